@@ -1,0 +1,33 @@
+//! The piaf capture file (`formats/capture.md` is its specification): the per-pixel,
+//! per-layer sample clusters of Doidge & Jones, "Probabilistic Illumination-Aware
+//! Filtering for Monte Carlo Rendering" (§4.1), with the G-buffers the filter needs.
+//!
+//! Writers fill a [`CaptureData`] (or a [`CaptureBuilder`]) and write it atomically;
+//! readers [`Capture::open`] a file, which maps it and views each section as a typed
+//! slice without copying. This crate knows the file, not who writes or reads it.
+
+mod capture;
+mod cluster;
+mod data;
+mod error;
+mod example;
+mod header;
+mod layout;
+mod stats;
+mod verify;
+mod write;
+
+pub use capture::{Capture, OpenMode};
+pub use cluster::{ClusterStatistics, CountOverflow, luminance};
+pub use data::{CaptureBuilder, CaptureData, ExtraSection};
+pub use error::{CaptureError, Problem};
+pub use example::{random_capture, tiny_capture};
+pub use header::{
+    CameraRecord, CaptureHeader, HeaderProblem, LayerDescription, MAX_CLUSTERS_LIMIT,
+    MAX_DIMENSION, MAX_HEADER_BYTES, MAX_LAYERS, SceneIdentity, StageTiming, paper_layers,
+};
+pub use layout::{
+    ElementType, MAGIC, PRELUDE_LEN, Prelude, SECTION_ALIGN, SECTION_ENTRY_LEN, SectionEntry,
+    SectionKind, VERSION_MAJOR, VERSION_MINOR,
+};
+pub use stats::{CaptureStatistics, LayerStatistics};

@@ -1,0 +1,171 @@
+//! Encoding a capture: lays out the prelude, header, section table and 64-byte-aligned
+//! sections, computes every checksum, and writes the bytes to any `Write` or atomically
+//! to a file (temporary file in the target directory, fsync, rename).
+//!
+//! Nothing here reads a capture back; see [`crate::capture`].
+
+use std::io::{self, Write};
+use std::path::Path;
+
+use crate::data::CaptureData;
+use crate::error::{CaptureError, Problem};
+use crate::header::{self, CaptureHeader};
+use crate::layout::{
+    ElementType, PRELUDE_LEN, Prelude, SECTION_ENTRY_LEN, SectionEntry, SectionKind, VERSION_MAJOR,
+    VERSION_MINOR, align_up,
+};
+
+/// One section's bytes, borrowed from wherever they live (owned data or a mapping).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SectionRef<'a> {
+    pub tag: [u8; 8],
+    pub element_type: u32,
+    pub element_size: u32,
+    pub bytes: &'a [u8],
+}
+
+impl<'a> SectionRef<'a> {
+    pub fn known(kind: SectionKind, bytes: &'a [u8]) -> Self {
+        let ty: ElementType = kind.element_type();
+        Self {
+            tag: kind.tag(),
+            element_type: ty.code(),
+            element_size: ty.size(),
+            bytes,
+        }
+    }
+}
+
+/// The sections of `data` in the order the spec lists them, then any extra sections.
+pub(crate) fn sections_of(data: &CaptureData) -> Vec<SectionRef<'_>> {
+    use bytemuck::cast_slice;
+    let mut s = vec![
+        SectionRef::known(SectionKind::ClusterIndex, cast_slice(&data.cluster_index)),
+        SectionRef::known(SectionKind::Clusters, cast_slice(&data.clusters)),
+        SectionRef::known(SectionKind::Depth, cast_slice(&data.depth)),
+        SectionRef::known(SectionKind::Normal, cast_slice(&data.normal)),
+        SectionRef::known(SectionKind::Texture, cast_slice(&data.texture)),
+        SectionRef::known(SectionKind::Emission, cast_slice(&data.emission)),
+        SectionRef::known(SectionKind::Radiance, cast_slice(&data.radiance)),
+        SectionRef::known(SectionKind::SampleCount, cast_slice(&data.sample_count)),
+    ];
+    s.extend(data.extra_sections.iter().map(|e| SectionRef {
+        tag: e.tag,
+        element_type: e.element_type,
+        element_size: e.element_size,
+        bytes: &e.bytes,
+    }));
+    s
+}
+
+/// Writes a complete capture of `header` and `sections` to `w`; returns the bytes written.
+pub(crate) fn encode(
+    header: &CaptureHeader,
+    sections: &[SectionRef<'_>],
+    w: &mut impl Write,
+) -> io::Result<u64> {
+    let header_bytes = header::encode(header);
+    let header_offset = PRELUDE_LEN as u64;
+    let table_offset = align_up(header_offset + header_bytes.len() as u64);
+    let table_len = (sections.len() * SECTION_ENTRY_LEN) as u64;
+
+    let mut entries = Vec::with_capacity(sections.len());
+    let mut pos = align_up(table_offset + table_len);
+    let mut file_len = table_offset + table_len;
+    for s in sections {
+        debug_assert_eq!(s.bytes.len() % s.element_size.max(1) as usize, 0);
+        let length = s.bytes.len() as u64;
+        entries.push(SectionEntry {
+            tag: s.tag,
+            element_type: s.element_type,
+            element_size: s.element_size,
+            element_count: length / s.element_size.max(1) as u64,
+            offset: pos,
+            length,
+            crc32: crc32fast::hash(s.bytes),
+        });
+        file_len = pos + length;
+        pos = align_up(file_len);
+    }
+    let table: Vec<u8> = entries.iter().flat_map(|e| e.encode()).collect();
+    let prelude = Prelude {
+        major: VERSION_MAJOR,
+        minor: VERSION_MINOR,
+        flags: 0,
+        header_offset,
+        header_len: header_bytes.len() as u64,
+        header_crc32: crc32fast::hash(&header_bytes),
+        section_count: sections.len() as u32,
+        table_offset,
+        table_crc32: crc32fast::hash(&table),
+        file_len,
+    };
+
+    let mut at = 0u64;
+    let mut put = |w: &mut dyn Write, offset: u64, bytes: &[u8]| -> io::Result<()> {
+        debug_assert!(offset >= at, "sections are laid out in increasing order");
+        io::copy(&mut io::repeat(0).take(offset - at), w)?;
+        w.write_all(bytes)?;
+        at = offset + bytes.len() as u64;
+        Ok(())
+    };
+    put(w, 0, &prelude.encode())?;
+    put(w, header_offset, &header_bytes)?;
+    put(w, table_offset, &table)?;
+    for (e, s) in entries.iter().zip(sections) {
+        put(w, e.offset, s.bytes)?;
+    }
+    Ok(file_len)
+}
+
+use io::Read as _;
+
+/// Writes a capture to `path` atomically: the bytes go to a temporary file in the same
+/// directory, which is fsynced and renamed over `path` only when complete. An
+/// interrupted or failed write leaves any earlier file of that name untouched.
+pub(crate) fn write_atomically(
+    path: &Path,
+    header: &CaptureHeader,
+    sections: &[SectionRef<'_>],
+) -> Result<(), CaptureError> {
+    let fail = |e: io::Error| CaptureError::new(path, Problem::Io(e));
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".piaf-capture-")
+        .suffix(".partial")
+        .tempfile_in(dir)
+        .map_err(fail)?;
+    {
+        let mut w = io::BufWriter::with_capacity(1 << 20, tmp.as_file_mut());
+        encode(header, sections, &mut w).map_err(fail)?;
+        w.flush().map_err(fail)?;
+    }
+    tmp.as_file().sync_all().map_err(fail)?;
+    tmp.persist(path).map_err(|e| fail(e.error))?;
+    // Make the rename itself durable; not every file system lets a directory be synced.
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+impl CaptureData {
+    /// The capture as bytes, exactly as [`CaptureData::write_atomic`] writes it.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, CaptureError> {
+        self.check_consistent()
+            .map_err(|e| CaptureError::new(Path::new("<memory>"), Problem::Inconsistent(e)))?;
+        let mut out = Vec::new();
+        encode(&self.header, &sections_of(self), &mut out).expect("writing to a Vec cannot fail");
+        Ok(out)
+    }
+
+    /// Checks the data, then writes it to `path` atomically.
+    pub fn write_atomic(&self, path: &Path) -> Result<(), CaptureError> {
+        self.check_consistent()
+            .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e)))?;
+        write_atomically(path, &self.header, &sections_of(self))
+    }
+}

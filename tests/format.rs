@@ -1,0 +1,379 @@
+//! The capture format through its public API: the spec's tiny capture, the golden
+//! files, round trips, damaged files (every truncation and byte flip), mapping modes and
+//! atomic writes.
+
+use piaf_format::{Capture, CaptureData, OpenMode, Problem, random_capture, tiny_capture};
+use proptest::prelude::*;
+
+use crate::support::{fix_checksums, repo_root, table_field, temp_dir};
+
+const SPEC: &str = "formats/capture.md";
+const GOLDEN_V1_0: &str = "tests/data/tiny-v1.0.capture";
+const HEX_BEGIN: &str =
+    "<!-- BEGIN tiny-capture hex dump (generated: UPDATE_GOLDEN=1 cargo test) -->";
+const HEX_END: &str = "<!-- END tiny-capture hex dump -->";
+
+fn hex_dump(bytes: &[u8]) -> String {
+    let mut out = String::new();
+    for (i, row) in bytes.chunks(16).enumerate() {
+        let hex: Vec<String> = row.iter().map(|b| format!("{b:02x}")).collect();
+        let ascii: String = row
+            .iter()
+            .map(|&b| if b.is_ascii_graphic() { b as char } else { '.' })
+            .collect();
+        out += &format!("{:08x}  {:<47}  |{ascii}|\n", i * 16, hex.join(" "));
+    }
+    out
+}
+
+fn parse_hex_dump(text: &str) -> Vec<u8> {
+    text.lines()
+        .filter(|l| l.len() > 10 && l.as_bytes()[..8].iter().all(u8::is_ascii_hexdigit))
+        .flat_map(|l| {
+            let hex = l[10..].split('|').next().unwrap_or("");
+            hex.split_whitespace()
+                .map(|h| u8::from_str_radix(h, 16).expect("hex byte in the spec's dump"))
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+fn spec_block(spec: &str) -> (usize, usize) {
+    let begin = spec
+        .find(HEX_BEGIN)
+        .expect("spec has the hex dump begin marker")
+        + HEX_BEGIN.len();
+    let end = spec
+        .find(HEX_END)
+        .expect("spec has the hex dump end marker");
+    (begin, end)
+}
+
+#[test]
+fn spec_hex_dump_and_golden_file_are_what_the_code_writes() {
+    let bytes = tiny_capture().to_bytes().unwrap();
+    let spec_path = repo_root().join(SPEC);
+    let golden_path = repo_root().join(GOLDEN_V1_0);
+    if std::env::var_os("UPDATE_GOLDEN").is_some() {
+        let spec = std::fs::read_to_string(&spec_path).unwrap();
+        let (b, e) = spec_block(&spec);
+        let block = format!("\n```text\n{}```\n", hex_dump(&bytes));
+        std::fs::write(&spec_path, format!("{}{block}{}", &spec[..b], &spec[e..])).unwrap();
+        std::fs::write(&golden_path, &bytes).unwrap();
+    }
+    let spec = std::fs::read_to_string(&spec_path).unwrap();
+    let (b, e) = spec_block(&spec);
+    assert_eq!(
+        parse_hex_dump(&spec[b..e]),
+        bytes,
+        "the hex dump in {SPEC} differs from what the writer produces (UPDATE_GOLDEN=1 regenerates it; review the diff)"
+    );
+    assert_eq!(
+        std::fs::read(&golden_path).unwrap(),
+        bytes,
+        "{GOLDEN_V1_0} differs from the writer"
+    );
+}
+
+/// Captures of every released format version keep loading, and mean what they meant.
+#[test]
+fn golden_captures_of_every_version_load_and_verify() {
+    let c = Capture::open(&repo_root().join(GOLDEN_V1_0)).unwrap();
+    c.verify().unwrap();
+    assert_eq!(c.to_data(), tiny_capture());
+    assert_eq!((c.header().width, c.header().height), (2, 1));
+    assert_eq!(c.clusters_of(0, 0).len(), 2);
+    assert_eq!(c.clusters_of(0, 1)[0].n_samples(), 2);
+}
+
+#[test]
+fn every_truncation_of_a_capture_is_an_error() {
+    let bytes = tiny_capture().to_bytes().unwrap();
+    for cut in 0..bytes.len() {
+        let err = Capture::from_bytes(&bytes[..cut]).unwrap_err();
+        assert!(err.is_damaged(), "cut at {cut}: {err}");
+    }
+    let mut longer = bytes.clone();
+    longer.push(0);
+    assert!(matches!(
+        Capture::from_bytes(&longer).unwrap_err().problem,
+        Problem::FileLength { .. }
+    ));
+}
+
+/// Every bit of every byte of the tiny capture, flipped alone, is caught at open or by
+/// `verify`.
+#[test]
+fn every_single_bit_flip_is_caught() {
+    let bytes = tiny_capture().to_bytes().unwrap();
+    for i in 0..bytes.len() {
+        for bit in 0..8 {
+            let mut damaged = bytes.clone();
+            damaged[i] ^= 1 << bit;
+            if let Ok(c) = Capture::from_bytes(&damaged) {
+                assert!(
+                    c.verify().is_err(),
+                    "flip of bit {bit} at byte {i} went unnoticed"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn wrong_magic_and_newer_major_are_named() {
+    let bytes = tiny_capture().to_bytes().unwrap();
+    let mut b = bytes.clone();
+    b[0] = b'X';
+    let err = Capture::from_bytes(&b).unwrap_err();
+    assert!(matches!(err.problem, Problem::BadMagic { .. }), "{err}");
+    assert!(err.to_string().contains("not a piaf capture"));
+
+    let mut b = bytes.clone();
+    b[8..10].copy_from_slice(&2u16.to_le_bytes());
+    let err = Capture::from_bytes(&b).unwrap_err();
+    assert!(
+        matches!(
+            err.problem,
+            Problem::UnsupportedVersion { major: 2, minor: 0 }
+        ),
+        "{err}"
+    );
+    assert!(!err.is_damaged());
+    assert!(err.to_string().contains("2.0 is not supported"), "{err}");
+}
+
+#[test]
+fn a_newer_minor_with_unknown_sections_still_opens() {
+    let mut data = tiny_capture();
+    data.extra_sections.push(piaf_format::ExtraSection {
+        tag: *b"FUTURE\0\0",
+        element_type: 99,
+        element_size: 2,
+        bytes: vec![1, 2, 3, 4, 5, 6],
+    });
+    let mut b = data.to_bytes().unwrap();
+    b[10..12].copy_from_slice(&1u16.to_le_bytes());
+    fix_checksums(&mut b);
+    let c = Capture::from_bytes(&b).unwrap();
+    assert_eq!(c.prelude().minor, 1);
+    c.verify().unwrap();
+    assert_eq!(c.sections().len(), 9);
+    assert_eq!(c.to_data(), data, "unknown sections are kept byte for byte");
+}
+
+#[test]
+fn absurd_sizes_offsets_and_overlaps_get_typed_errors() {
+    let bytes = tiny_capture().to_bytes().unwrap();
+
+    // A header claiming 10^9 × 10^9 pixels.
+    let mut b = bytes.clone();
+    b[64..68].copy_from_slice(&1_000_000_000u32.to_le_bytes());
+    b[68..72].copy_from_slice(&1_000_000_000u32.to_le_bytes());
+    fix_checksums(&mut b);
+    let err = Capture::from_bytes(&b).unwrap_err();
+    assert!(matches!(err.problem, Problem::HeaderRange(_)), "{err}");
+
+    // A section offset past the end of the file.
+    let mut b = bytes.clone();
+    let at = table_field(&b, 1, 24);
+    b[at..at + 8].copy_from_slice(&(1u64 << 40).to_le_bytes());
+    fix_checksums(&mut b);
+    let err = Capture::from_bytes(&b).unwrap_err();
+    assert!(
+        matches!(err.problem, Problem::SectionOutOfBounds { .. }),
+        "{err}"
+    );
+
+    // A length so large that offset + length overflows.
+    let mut b = bytes.clone();
+    let at = table_field(&b, 1, 16);
+    b[at..at + 8].copy_from_slice(&(u64::MAX / 36).to_le_bytes());
+    let at = table_field(&b, 1, 32);
+    b[at..at + 8].copy_from_slice(&(u64::MAX / 36 * 36).to_le_bytes());
+    fix_checksums(&mut b);
+    assert!(Capture::from_bytes(&b).is_err());
+
+    // Two sections at the same offset.
+    let mut b = bytes.clone();
+    let first = u64::from_le_bytes(b[table_field(&b, 2, 24)..][..8].try_into().unwrap());
+    let at = table_field(&b, 3, 24);
+    b[at..at + 8].copy_from_slice(&first.to_le_bytes());
+    fix_checksums(&mut b);
+    let err = Capture::from_bytes(&b).unwrap_err();
+    assert!(
+        matches!(err.problem, Problem::SectionOverlap { .. }),
+        "{err}"
+    );
+
+    // A misaligned section.
+    let mut b = bytes.clone();
+    let at = table_field(&b, 2, 24);
+    let off = u64::from_le_bytes(b[at..at + 8].try_into().unwrap());
+    b[at..at + 8].copy_from_slice(&(off + 4).to_le_bytes());
+    fix_checksums(&mut b);
+    let err = Capture::from_bytes(&b).unwrap_err();
+    assert!(
+        matches!(err.problem, Problem::SectionMisaligned { .. }),
+        "{err}"
+    );
+
+    // A known section with the wrong element type.
+    let mut b = bytes;
+    let at = table_field(&b, 2, 8);
+    b[at..at + 4].copy_from_slice(&1u32.to_le_bytes());
+    fix_checksums(&mut b);
+    let err = Capture::from_bytes(&b).unwrap_err();
+    assert!(matches!(err.problem, Problem::SectionType { .. }), "{err}");
+}
+
+#[test]
+fn verify_names_a_broken_invariant() {
+    let mut data = tiny_capture();
+    data.sample_count[1] = 3;
+    let c = Capture::from_bytes(&data.to_bytes().unwrap()).unwrap();
+    let err = c.verify().unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("pixel (1, 0) layer 0: cluster counts sum to 2, the pixel has 3 samples"),
+        "{err}"
+    );
+    let mut data = tiny_capture();
+    data.clusters.swap(0, 1);
+    let c = Capture::from_bytes(&data.to_bytes().unwrap()).unwrap();
+    assert!(
+        c.verify()
+            .unwrap_err()
+            .to_string()
+            .contains("not sorted by luminance")
+    );
+}
+
+#[test]
+fn the_three_open_modes_see_the_same_capture_and_cow_never_writes() {
+    let dir = temp_dir();
+    let path = dir.path().join("r.capture");
+    let data = random_capture(5, 3, 3, 8, 16, 42);
+    data.write_atomic(&path).unwrap();
+    let before = std::fs::read(&path).unwrap();
+    for mode in [
+        OpenMode::ReadOnly,
+        OpenMode::CopyOnWrite,
+        OpenMode::InMemory,
+    ] {
+        let c = Capture::open_with(&path, mode).unwrap();
+        c.verify().unwrap();
+        assert_eq!(c.to_data(), data, "{mode:?}");
+    }
+    let mut ro = Capture::open(&path).unwrap();
+    assert!(
+        ro.clusters_mut().is_none(),
+        "a read-only mapping is not writable"
+    );
+    let mut cow = Capture::open_copy_on_write(&path).unwrap();
+    for c in cow.clusters_mut().unwrap() {
+        c.set_outlier(!c.is_outlier());
+    }
+    assert_ne!(cow.clusters(), data.clusters.as_slice());
+    drop(cow);
+    assert_eq!(
+        std::fs::read(&path).unwrap(),
+        before,
+        "copy-on-write changed the file"
+    );
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        names.len(),
+        1,
+        "no temporary file is left behind: {names:?}"
+    );
+}
+
+#[test]
+fn rewriting_a_mapped_capture_keeps_the_old_mapping_valid() {
+    let dir = temp_dir();
+    let path = dir.path().join("c.capture");
+    let old = random_capture(4, 4, 3, 8, 8, 1);
+    old.write_atomic(&path).unwrap();
+    let mapped = Capture::open(&path).unwrap();
+    let new = random_capture(4, 4, 3, 8, 8, 2);
+    new.write_atomic(&path).unwrap();
+    assert_eq!(
+        mapped.to_data(),
+        old,
+        "the rename left the old inode mapped and intact"
+    );
+    assert_eq!(Capture::open(&path).unwrap().to_data(), new);
+}
+
+#[test]
+fn writing_into_a_missing_directory_fails_cleanly() {
+    let dir = temp_dir();
+    let path = dir.path().join("missing").join("c.capture");
+    let err = tiny_capture().write_atomic(&path).unwrap_err();
+    assert!(matches!(err.problem, Problem::Io(_)));
+    assert!(err.to_string().contains("missing"), "{err}");
+}
+
+#[test]
+fn an_inconsistent_capture_is_refused_before_writing() {
+    let dir = temp_dir();
+    let path = dir.path().join("c.capture");
+    let mut data = tiny_capture();
+    data.depth.pop();
+    let err = data.write_atomic(&path).unwrap_err();
+    assert!(matches!(err.problem, Problem::Inconsistent(_)), "{err}");
+    assert!(!path.exists());
+}
+
+#[test]
+fn opening_a_missing_or_empty_file_names_it() {
+    let dir = temp_dir();
+    let missing = dir.path().join("nope.capture");
+    let err = Capture::open(&missing).unwrap_err();
+    assert!(err.to_string().contains("nope.capture"), "{err}");
+    let empty = dir.path().join("empty.capture");
+    std::fs::write(&empty, b"").unwrap();
+    let err = Capture::open(&empty).unwrap_err();
+    assert!(matches!(err.problem, Problem::TooShort { len: 0 }), "{err}");
+}
+
+fn random_shape() -> impl Strategy<Value = CaptureData> {
+    (1u32..6, 1u32..5, 1usize..4, 1u32..9, 0u32..20, any::<u64>())
+        .prop_map(|(w, h, l, k, spp, seed)| random_capture(w, h, l, k, spp, seed))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn random_captures_round_trip_bit_for_bit(data in random_shape()) {
+        let bytes = data.to_bytes().unwrap();
+        let c = Capture::from_bytes(&bytes).unwrap();
+        c.verify().unwrap();
+        let back = c.to_data();
+        prop_assert_eq!(&back, &data);
+        prop_assert_eq!(back.to_bytes().unwrap(), bytes);
+    }
+
+    #[test]
+    fn damaged_random_captures_error_never_panic(
+        data in random_shape(),
+        at in any::<prop::sample::Index>(),
+        xor in 1u8..=255,
+        cut in any::<prop::sample::Index>(),
+    ) {
+        let bytes = data.to_bytes().unwrap();
+        let mut flipped = bytes.clone();
+        let i = at.index(bytes.len());
+        flipped[i] ^= xor;
+        if let Ok(c) = Capture::from_bytes(&flipped) {
+            prop_assert!(c.verify().is_err(), "byte {} ^ {:#x} went unnoticed", i, xor);
+        }
+        let n = cut.index(bytes.len());
+        prop_assert!(Capture::from_bytes(&bytes[..n]).is_err());
+    }
+}

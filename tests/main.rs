@@ -1,0 +1,7 @@
+//! End-to-end tests of the piaf workspace: one test binary over the public library APIs
+//! and the `piaf` command line (see ARCHITECTURE.md, "Tests"). Fixtures are tiny and
+//! deterministic; nothing here asserts on time.
+
+mod cli;
+mod format;
+mod support;
