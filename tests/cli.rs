@@ -1,1 +1,149 @@
+//! The `piaf` command line end to end: `inspect` and `compare` on captures written
+//! through the format crate's public writer, and the errors users see on bad input.
 
+use piaf_format::{Capture, CaptureStatistics, random_capture};
+
+use crate::support::{piaf, stderr, stdout, temp_dir};
+
+/// Also leaves a capture at `target/tmp/example.capture` for the README's
+/// "inspect a capture produced by the test suite".
+#[test]
+fn inspect_verify_reports_the_table_2_statistics() {
+    let dir = temp_dir();
+    let path = dir.path().join("r.capture");
+    let data = random_capture(16, 8, 3, 8, 12, 3);
+    data.write_atomic(&path).unwrap();
+    data.write_atomic(&std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("example.capture"))
+        .unwrap();
+    let stats = CaptureStatistics::of(&Capture::open(&path).unwrap());
+
+    let o = piaf(&["inspect", "--verify", path.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    assert!(text.contains("16 × 8 pixels, 3 layers, 12 spp"), "{text}");
+    assert!(
+        text.contains(&format!("clusters            {} (", stats.n_clusters)),
+        "{text}"
+    );
+    assert!(text.contains("verify       ok"), "{text}");
+
+    let o = piaf(&["inspect", "--json", path.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["statistics"]["n_clusters"], stats.n_clusters);
+    assert_eq!(v["statistics"]["n_samples"], 16 * 8 * 3 * 12);
+    assert_eq!(
+        v["statistics"]["n_outlier_samples"],
+        stats.n_outlier_samples
+    );
+    assert_eq!(v["header"]["width"], 16);
+    assert_eq!(v["sections"].as_array().unwrap().len(), 8);
+    assert_eq!(v["verified"], false);
+    let histogram: u64 = v["statistics"]["clusters_per_pixel_layer"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_u64().unwrap())
+        .sum();
+    assert_eq!(
+        histogram,
+        16 * 8 * 3,
+        "every pixel layer is in the histogram"
+    );
+}
+
+#[test]
+fn inspect_of_a_damaged_capture_exits_1_naming_file_and_problem() {
+    let dir = temp_dir();
+    let path = dir.path().join("bad.capture");
+    let mut bytes = random_capture(4, 4, 3, 8, 4, 5).to_bytes().unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0x40; // inside the SPP section: only --verify sees it
+    std::fs::write(&path, &bytes).unwrap();
+
+    let o = piaf(&["inspect", path.to_str().unwrap()]);
+    assert!(
+        o.status.success(),
+        "a CRC'd section is not read without --verify"
+    );
+    let o = piaf(&["inspect", "--verify", path.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(
+        err.contains("bad.capture") && err.contains("\"SPP\" checksum"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+
+    bytes.truncate(100);
+    std::fs::write(&path, &bytes).unwrap();
+    let o = piaf(&["inspect", path.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("truncated"), "{}", stderr(&o));
+
+    let o = piaf(&["inspect", dir.path().join("none.capture").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("none.capture"), "{}", stderr(&o));
+}
+
+#[test]
+fn compare_lists_header_layer_and_radiance_differences() {
+    let dir = temp_dir();
+    let a = dir.path().join("a.capture");
+    let b = dir.path().join("b.capture");
+    random_capture(8, 8, 3, 8, 8, 1).write_atomic(&a).unwrap();
+    random_capture(8, 8, 3, 8, 8, 2).write_atomic(&b).unwrap();
+
+    let o = piaf(&[
+        "compare",
+        a.to_str().unwrap(),
+        a.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let same: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(same["header"].as_array().unwrap().len(), 0);
+    assert_eq!(same["radiance"]["max_abs"], 0.0);
+
+    let o = piaf(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let diff: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let fields: Vec<&str> = diff["header"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| d["field"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        fields,
+        ["scene.name", "seed"],
+        "only the seed and name differ"
+    );
+    assert!(diff["radiance"]["mean_abs"].as_f64().unwrap() > 0.0);
+    assert_eq!(diff["layers"].as_array().unwrap().len(), 3);
+
+    let o = piaf(&["compare", a.to_str().unwrap(), b.to_str().unwrap()]);
+    assert!(stdout(&o).contains("2 fields differ"), "{}", stdout(&o));
+}
+
+#[test]
+fn compare_refuses_different_resolutions() {
+    let dir = temp_dir();
+    let a = dir.path().join("a.capture");
+    let b = dir.path().join("b.capture");
+    random_capture(8, 8, 3, 8, 4, 1).write_atomic(&a).unwrap();
+    random_capture(8, 4, 3, 8, 4, 1).write_atomic(&b).unwrap();
+    let o = piaf(&["compare", a.to_str().unwrap(), b.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("different resolutions"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(stderr(&o).contains("8 × 4"), "{}", stderr(&o));
+}

@@ -377,3 +377,27 @@ proptest! {
         prop_assert!(Capture::from_bytes(&bytes[..n]).is_err());
     }
 }
+
+#[test]
+fn a_damaged_cluster_index_step_never_indexes_out_of_bounds_and_verify_names_it() {
+    let data = random_capture(4, 3, 3, 8, 8, 9);
+    let mut b = data.to_bytes().unwrap();
+    let index_at =
+        u64::from_le_bytes(b[table_field(&b, 0, 24)..][..8].try_into().unwrap()) as usize;
+    let index_len =
+        u64::from_le_bytes(b[table_field(&b, 0, 32)..][..8].try_into().unwrap()) as usize;
+    b[index_at + 4..index_at + 8].copy_from_slice(&1_000_000u32.to_le_bytes());
+    // Give the index section a matching CRC, so verify must find the step itself.
+    let crc = crc32fast::hash(&b[index_at..index_at + index_len]);
+    let at = table_field(&b, 0, 40);
+    b[at..at + 4].copy_from_slice(&crc.to_le_bytes());
+    fix_checksums(&mut b);
+    let c = Capture::from_bytes(&b).unwrap();
+    for layer in 0..3 {
+        for pixel in 0..12 {
+            let _ = c.clusters_of(layer, pixel);
+        }
+    }
+    let err = c.verify().unwrap_err();
+    assert!(matches!(err.problem, Problem::ClusterIndex(_)), "{err}");
+}

@@ -1,1 +1,70 @@
-fn main() {}
+//! `piaf`, the command line: parses arguments, opens files, reports progress and errors,
+//! and calls the library crates. It holds no algorithm of its own.
+//!
+//! Exit codes: 0 success; 1 the command failed on its input or environment (a damaged or
+//! missing file, an unsupported version, a refused comparison); 2 a usage error (clap);
+//! 101 an internal bug (a panic).
+
+mod compare;
+mod inspect;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Render Monte Carlo images once, denoise them many times.
+#[derive(Parser, Debug)]
+#[command(name = "piaf", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Show a capture's header, section table and cluster statistics (the paper's Table 2).
+    Inspect {
+        /// The capture file.
+        capture: PathBuf,
+        /// Also check every section checksum and every invariant (reads the whole file).
+        #[arg(long)]
+        verify: bool,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Compare two captures: header differences, per-layer clusters and energy, and the
+    /// per-pixel difference of their path-traced images.
+    Compare {
+        a: PathBuf,
+        b: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        default_hook(info);
+        eprintln!("piaf: internal error (a bug in piaf, not in your input); please report it");
+    }));
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Inspect {
+            capture,
+            verify,
+            json,
+        } => inspect::run(&capture, verify, json),
+        Command::Compare { a, b, json } => compare::run(&a, &b, json),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("piaf: error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

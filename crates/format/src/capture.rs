@@ -2,10 +2,11 @@
 //! copy-on-write) or read into memory, validated at open, with each section viewed as a
 //! typed slice without copying.
 //!
-//! Opening checks everything that makes the views safe to index (magic, version,
-//! checksums of prelude, header and table, section bounds, alignment, padding, element
-//! types and counts, the cluster index). It does not read the large sections: their
-//! CRCs and the cluster invariants are checked on request by [`Capture::verify`].
+//! Opening is O(1) in the file size and checks everything that makes the views safe to
+//! index (magic, version, checksums of prelude, header and table, section bounds,
+//! alignment, padding, element types and counts, the ends of the cluster index). It
+//! does not read the sections: their CRCs, the steps of the cluster index and the
+//! cluster invariants are checked on request by [`Capture::verify`].
 
 use std::fs::File;
 use std::ops::Range;
@@ -199,11 +200,16 @@ impl Capture {
         )
     }
 
-    /// Index range into [`Capture::clusters`] of pixel `pixel_idx` in `layer`.
+    /// Index range into [`Capture::clusters`] of pixel `pixel_idx` in `layer`. Always in
+    /// bounds: in a capture whose index is damaged (which `verify` reports) the range is
+    /// clamped to the clusters that exist.
     pub fn cluster_range(&self, layer: usize, pixel_idx: usize) -> Range<usize> {
         let index = self.cluster_index();
+        let n = self.clusters().len();
         let i = layer * self.header.n_pixels() + pixel_idx;
-        index[i] as usize..index[i + 1] as usize
+        let start = (index[i] as usize).min(n);
+        let end = (index[i + 1] as usize).clamp(start, n);
+        start..end
     }
 
     /// The clusters of pixel `pixel_idx` in `layer`, darkest first.
@@ -401,7 +407,9 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
         });
     }
     let (header, used) = header::decode(header_bytes).map_err(Problem::HeaderDecode)?;
-    if used != header_bytes.len() && prelude.minor <= VERSION_MINOR {
+    // A newer minor may append header fields; this build's minor may not.
+    let newer_minor = prelude.minor > VERSION_MINOR;
+    if used != header_bytes.len() && !newer_minor {
         return Err(Problem::HeaderTrailingBytes {
             extra: header_bytes.len() - used,
             major: prelude.major,
@@ -416,7 +424,7 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
     let table_range = match table_end {
         Some(end)
             if prelude.section_count <= MAX_SECTIONS
-                && prelude.table_offset % SECTION_ALIGN == 0
+                && prelude.table_offset.is_multiple_of(SECTION_ALIGN)
                 && prelude.table_offset >= header_range.end as u64
                 && end <= file_len =>
         {
@@ -448,7 +456,7 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
     let mut spans: Vec<(u64, u64, String)> = Vec::with_capacity(sections.len());
     for e in &sections {
         let tag = e.tag_name();
-        if e.offset % SECTION_ALIGN != 0 {
+        if !e.offset.is_multiple_of(SECTION_ALIGN) {
             return Err(Problem::SectionMisaligned {
                 tag,
                 offset: e.offset,
@@ -538,11 +546,13 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
         *range = slot.ok_or(Problem::MissingSection { tag: kind.name() })?;
     }
 
-    // The cluster index must be usable for slicing without further checks.
+    // The cluster index: its ends are checked here, in O(1); the steps between them
+    // by `verify`. `cluster_range` clamps, so a damaged step gives a wrong slice, never
+    // an out-of-bounds one.
     let index: &[u32] = bytemuck::try_cast_slice(&bytes[ranges[0].clone()])
         .expect("aligned, whole u32 elements (checked above)");
     let n_clusters = ranges[1].len() / std::mem::size_of::<ClusterStatistics>();
-    check_cluster_index(index, n_clusters, header.max_clusters).map_err(Problem::ClusterIndex)?;
+    check_index_ends(index, n_clusters).map_err(Problem::ClusterIndex)?;
 
     Ok((prelude, header, sections, ranges))
 }
@@ -558,6 +568,15 @@ fn check_zero(bytes: &[u8], start: usize, end: usize, before: &str) -> Result<()
     }
 }
 
+fn check_index_ends(index: &[u32], n_clusters: usize) -> Result<(), String> {
+    match (index.first(), index.last()) {
+        (Some(0), Some(&last)) if last as usize == n_clusters => Ok(()),
+        (first, last) => Err(format!(
+            "runs from {first:?} to {last:?}, must run from 0 to the {n_clusters} clusters"
+        )),
+    }
+}
+
 /// A valid CSR index starts at 0, never decreases, gives each pixel layer at most
 /// `max_clusters` clusters and ends at the number of clusters.
 pub(crate) fn check_cluster_index(
@@ -565,14 +584,7 @@ pub(crate) fn check_cluster_index(
     n_clusters: usize,
     max_clusters: u32,
 ) -> Result<(), String> {
-    match (index.first(), index.last()) {
-        (Some(0), Some(&last)) if last as usize == n_clusters => {}
-        (first, last) => {
-            return Err(format!(
-                "runs from {first:?} to {last:?}, must run from 0 to the {n_clusters} clusters"
-            ));
-        }
-    }
+    check_index_ends(index, n_clusters)?;
     for (i, w) in index.windows(2).enumerate() {
         if w[1] < w[0] || w[1] - w[0] > max_clusters {
             return Err(format!(

@@ -148,7 +148,7 @@ fn random_clusters(rng: &mut SplitMix64, spp: u32, max_clusters: u32) -> Vec<Clu
                 min,
                 max,
                 n,
-                rng.next() % 7 == 0,
+                rng.next().is_multiple_of(7),
             )
             .expect("counts are at most spp")
         })

@@ -5,7 +5,8 @@ use crate::capture::Capture;
 use crate::error::{CaptureError, Problem};
 
 impl Capture {
-    /// Checks every section checksum, then every invariant: each cluster holds at least
+    /// Checks every section checksum, then the cluster index (starts at 0, never
+    /// decreases, at most `max_clusters` per pixel layer), then every invariant: each cluster holds at least
     /// one sample, has finite sums and 0 ≤ min ≤ max; the clusters of a pixel layer are
     /// sorted and disjoint in luminance (max of one ≤ min of the next); the counts of
     /// every pixel layer sum to that pixel's samples; G-buffers are finite.
@@ -22,6 +23,12 @@ impl Capture {
                 }));
             }
         }
+        crate::capture::check_cluster_index(
+            self.cluster_index(),
+            self.clusters().len(),
+            self.header().max_clusters,
+        )
+        .map_err(|what| self.error(Problem::ClusterIndex(what)))?;
         self.check_invariants()
             .map_err(|what| self.error(Problem::Invariant(what)))
     }
