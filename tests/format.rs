@@ -401,3 +401,19 @@ fn a_damaged_cluster_index_step_never_indexes_out_of_bounds_and_verify_names_it(
     let err = c.verify().unwrap_err();
     assert!(matches!(err.problem, Problem::ClusterIndex(_)), "{err}");
 }
+
+/// A newer minor may append header fields; this build's minor may not.
+#[test]
+fn trailing_header_bytes_are_allowed_only_from_a_newer_minor() {
+    let mut b = tiny_capture().to_bytes().unwrap();
+    // The header is followed by zero padding up to the table: claim 4 of those bytes.
+    let header_len = u64::from_le_bytes(b[24..32].try_into().unwrap());
+    b[24..32].copy_from_slice(&(header_len + 4).to_le_bytes());
+    fix_checksums(&mut b);
+    let err = Capture::from_bytes(&b).unwrap_err();
+    assert!(matches!(err.problem, Problem::HeaderTrailingBytes { extra: 4, .. }), "{err}");
+    b[10..12].copy_from_slice(&1u16.to_le_bytes());
+    fix_checksums(&mut b);
+    let c = Capture::from_bytes(&b).unwrap();
+    assert_eq!(c.header(), &tiny_capture().header);
+}
