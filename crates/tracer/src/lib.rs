@@ -1,0 +1,23 @@
+//! piaf's CPU path tracer (Doidge & Jones, "Probabilistic Illumination-Aware Filtering
+//! for Monte Carlo Rendering", §4.1): loads OBJ/MTL scenes, traces paths with next event
+//! estimation and MIS, splits each light contribution into path-vertex layers (R_v and
+//! I_v, Eqns. 4–5), clusters them per pixel layer (Eqn. 6) and returns a capture.
+//!
+//! It writes no files itself: the caller stores the returned `CaptureData` and image.
+
+#![forbid(unsafe_code)]
+
+pub mod bsdf;
+pub mod camera;
+pub mod clusters;
+pub mod integrator;
+mod render;
+pub mod sampler;
+pub mod scene;
+pub mod texture;
+
+pub use camera::{Camera, CameraSpec};
+pub use clusters::{ClusterParams, GradientDifference};
+pub use integrator::{Estimator, MAX_TRACE_LAYERS, PathSample, PathSettings};
+pub use render::{RenderControl, RenderOutput, RenderSettings, SettingsError, render};
+pub use scene::{Scene, SceneError, SceneFile};

@@ -1,0 +1,380 @@
+//! A whole render: passes of `batch` samples per pixel over every pixel (rows in
+//! parallel with rayon), each pixel's samples clustered per layer, then the capture
+//! (`piaf_format::CaptureData`) and the plain path-traced image.
+//!
+//! Every number a pixel uses comes from `SampleStream(seed, pixel, sample)`, and each
+//! pixel's samples are added in sample order, so the result is the same for any number
+//! of threads. A cancel flag is checked between passes: a cancelled render still returns
+//! a valid capture of the passes it finished.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use glam::Vec3;
+use piaf_format::{
+    CameraRecord, CaptureData, CaptureHeader, ClusterStatistics, LayerDescription, SceneIdentity,
+    StageTiming,
+};
+use rayon::prelude::*;
+
+use crate::camera::Camera;
+use crate::clusters::{ClusterParams, add_sample, merge_to};
+use crate::integrator::{MAX_TRACE_LAYERS, PathSettings, trace_path};
+use crate::sampler::SampleStream;
+use crate::scene::Scene;
+
+/// Everything a render needs besides the scene.
+#[derive(Debug, Clone)]
+pub struct RenderSettings {
+    pub width: u32,
+    pub height: u32,
+    /// Samples per pixel, 1..=2^31 − 1.
+    pub spp: u32,
+    pub seed: u64,
+    pub path: PathSettings,
+    /// `None` traces without clustering (for benchmarks) and writes no capture.
+    pub clusters: Option<ClusterParams>,
+}
+
+/// Optional hooks: a cancel flag checked between passes, and progress after each pass.
+#[derive(Default)]
+pub struct RenderControl<'a> {
+    pub cancel: Option<&'a AtomicBool>,
+    /// Called with (samples per pixel done, samples per pixel asked for).
+    pub progress: Option<&'a (dyn Fn(u32, u32) + Sync)>,
+}
+
+/// The result of a render.
+#[derive(Debug, Clone)]
+pub struct RenderOutput {
+    /// The capture, when clustering was on.
+    pub capture: Option<CaptureData>,
+    /// Mean path-traced radiance per pixel, row 0 at the top.
+    pub image: Vec<[f32; 3]>,
+    pub width: u32,
+    pub height: u32,
+    pub spp_done: u32,
+    pub n_rays: u64,
+    pub trace_seconds: f64,
+    pub cancelled: bool,
+}
+
+/// Settings a render refuses before it starts.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid render setting: {0}")]
+pub struct SettingsError(pub String);
+
+impl RenderSettings {
+    pub fn check(&self) -> Result<(), SettingsError> {
+        let bad = |m: String| Err(SettingsError(m));
+        if self.spp == 0 || self.spp > ClusterStatistics::MAX_SAMPLES {
+            return bad(format!(
+                "spp = {} must lie in 1..=2147483647 (the 31-bit cluster count)",
+                self.spp
+            ));
+        }
+        if self.width == 0
+            || self.height == 0
+            || self.width > piaf_format::MAX_DIMENSION
+            || self.height > piaf_format::MAX_DIMENSION
+        {
+            return bad(format!(
+                "{} × {} pixels: each side must lie in 1..=65536",
+                self.width, self.height
+            ));
+        }
+        if self.path.max_depth == 0 {
+            return bad("max depth must be at least 1".into());
+        }
+        if self.path.n_layers == 0 || self.path.n_layers > MAX_TRACE_LAYERS {
+            return bad(format!(
+                "layers = {} must lie in 1..={MAX_TRACE_LAYERS}",
+                self.path.n_layers
+            ));
+        }
+        if let Some(c) = &self.clusters {
+            if c.max_clusters == 0 || c.max_clusters > piaf_format::MAX_CLUSTERS_LIMIT as usize {
+                return bad(format!(
+                    "max clusters = {} must lie in 1..=255",
+                    c.max_clusters
+                ));
+            }
+            if c.batch == 0 || c.batch > 4096 {
+                return bad(format!("batch = {} must lie in 1..=4096", c.batch));
+            }
+            if !(c.mu.is_finite() && c.mu > 0.0) {
+                return bad(format!("mu = {} must be a positive number", c.mu));
+            }
+            if !(c.phi.is_finite() && c.phi >= 0.0) {
+                return bad(format!("phi = {} must be a non-negative number", c.phi));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Per-pixel sums over the samples taken.
+#[derive(Debug, Clone, Copy, Default)]
+struct PixelSums {
+    radiance: [f64; 3],
+    emission: [f64; 3],
+    depth: f64,
+    normal: [f64; 3],
+    n_hits: u32,
+    texture: [[f64; 3]; MAX_TRACE_LAYERS],
+    n_texture: [u32; MAX_TRACE_LAYERS],
+    n_samples: u32,
+    n_rays: u64,
+}
+
+fn add3(acc: &mut [f64; 3], v: Vec3) {
+    acc[0] += v.x as f64;
+    acc[1] += v.y as f64;
+    acc[2] += v.z as f64;
+}
+
+fn mean3(sum: [f64; 3], n: u32) -> [f32; 3] {
+    if n == 0 {
+        [0.0; 3]
+    } else {
+        [
+            (sum[0] / n as f64) as f32,
+            (sum[1] / n as f64) as f32,
+            (sum[2] / n as f64) as f32,
+        ]
+    }
+}
+
+/// Renders `scene` with `settings`.
+pub fn render(
+    scene: &Scene,
+    settings: &RenderSettings,
+    control: &RenderControl<'_>,
+) -> Result<RenderOutput, SettingsError> {
+    settings.check()?;
+    let mut spec = scene.camera.clone();
+    spec.width = settings.width;
+    spec.height = settings.height;
+    let camera = Camera::new(&spec).map_err(SettingsError)?;
+    let (w, h) = (settings.width as usize, settings.height as usize);
+    let n_layers = settings.path.n_layers;
+    let batch = settings.clusters.map_or(4, |c| c.batch) as u32;
+    let cap = settings.clusters.map_or(0, |c| c.capacity());
+
+    let mut sums = vec![PixelSums::default(); w * h];
+    let mut lens = vec![0u16; w * h * n_layers];
+    let mut arena = vec![ClusterStatistics::default(); w * h * n_layers * cap];
+    let start = Instant::now();
+    let mut done = 0u32;
+    let mut cancelled = false;
+
+    while done < settings.spp {
+        if control.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            cancelled = true;
+            break;
+        }
+        let pass = batch.min(settings.spp - done);
+        let samples = done..done + pass;
+        let row_arena = (w * n_layers * cap).max(1);
+        sums.par_chunks_mut(w)
+            .zip(lens.par_chunks_mut(w * n_layers))
+            .zip(arena.par_chunks_mut(row_arena))
+            .enumerate()
+            .for_each(|(row, ((row_sums, row_lens), row_clusters))| {
+                for col in 0..w {
+                    let pixel_idx = row * w + col;
+                    let acc = &mut row_sums[col];
+                    for sample_idx in samples.clone() {
+                        let mut rng =
+                            SampleStream::new(settings.seed, pixel_idx as u64, sample_idx as u64);
+                        let (jx, jy) = rng.next2();
+                        let dir = camera.direction(col as f32 + jx, row as f32 + jy);
+                        let path = trace_path(scene, camera.eye, dir, &mut rng, &settings.path);
+                        add3(&mut acc.radiance, path.total());
+                        add3(&mut acc.emission, path.emission);
+                        if let Some((t, n)) = path.first_hit {
+                            acc.depth += t as f64;
+                            add3(&mut acc.normal, n);
+                            acc.n_hits += 1;
+                        }
+                        for layer in 0..n_layers {
+                            if path.contributes[layer] {
+                                add3(&mut acc.texture[layer], path.texture);
+                                acc.n_texture[layer] += 1;
+                            }
+                        }
+                        acc.n_samples += 1;
+                        acc.n_rays += path.n_rays as u64;
+                        if let Some(c) = &settings.clusters {
+                            for layer in 0..n_layers {
+                                let slot = col * n_layers + layer;
+                                let items = &mut row_clusters[slot * cap..(slot + 1) * cap];
+                                let mut len = row_lens[slot] as usize;
+                                add_sample(
+                                    items,
+                                    &mut len,
+                                    path.radiance[layer].to_array(),
+                                    path.irradiance[layer].to_array(),
+                                    c.mu,
+                                );
+                                row_lens[slot] = len as u16;
+                            }
+                        }
+                    }
+                    if let Some(c) = &settings.clusters {
+                        // Eqn. 6 merges, once per batch.
+                        for layer in 0..n_layers {
+                            let slot = col * n_layers + layer;
+                            let items = &mut row_clusters[slot * cap..(slot + 1) * cap];
+                            let mut len = row_lens[slot] as usize;
+                            merge_to(items, &mut len, c.max_clusters, c.phi, c.gradient);
+                            row_lens[slot] = len as u16;
+                        }
+                    }
+                }
+            });
+        done += pass;
+        if let Some(progress) = control.progress {
+            progress(done, settings.spp);
+        }
+    }
+    let trace_seconds = start.elapsed().as_secs_f64();
+    let n_rays: u64 = sums.iter().map(|s| s.n_rays).sum();
+    let image: Vec<[f32; 3]> = sums
+        .iter()
+        .map(|s| mean3(s.radiance, s.n_samples))
+        .collect();
+
+    let capture = settings.clusters.map(|c| {
+        let mut header = CaptureHeader::with_paper_defaults(settings.width, settings.height);
+        header.layers = layer_descriptions(n_layers);
+        header.max_clusters = c.max_clusters as u32;
+        header.samples_per_pixel = done;
+        header.batch_size = c.batch as u32;
+        header.mu = c.mu;
+        header.phi = c.phi;
+        header.seed = settings.seed;
+        header.max_depth = settings.path.max_depth;
+        header.russian_roulette_depth = settings.path.rr_depth;
+        header.piaf_version = env!("CARGO_PKG_VERSION").to_string();
+        header.scene = SceneIdentity {
+            name: scene.name.clone(),
+            content_hash: scene.content_hash.clone(),
+        };
+        header.camera = CameraRecord {
+            eye: spec.eye,
+            target: spec.target,
+            up: spec.up,
+            fov_y_deg: spec.fov_y_deg,
+        };
+        header.timings = vec![StageTiming {
+            stage: "trace".into(),
+            seconds: trace_seconds,
+        }];
+        header
+            .metadata
+            .insert("estimator".into(), format!("{:?}", settings.path.estimator));
+        header.metadata.insert(
+            "merge gradient difference".into(),
+            format!("{:?}", c.gradient),
+        );
+        header.metadata.insert("rays".into(), n_rays.to_string());
+        header
+            .metadata
+            .insert("threads".into(), rayon::current_num_threads().to_string());
+        build_capture(header, &sums, &lens, &arena, cap)
+    });
+    Ok(RenderOutput {
+        capture,
+        image,
+        width: settings.width,
+        height: settings.height,
+        spp_done: done,
+        n_rays,
+        trace_seconds,
+        cancelled,
+    })
+}
+
+/// The layers of the tracer: v = 1, …, v = n−1, then v ≥ n merged (the paper: n = 3).
+fn layer_descriptions(n_layers: usize) -> Vec<LayerDescription> {
+    if n_layers == 3 {
+        return piaf_format::paper_layers();
+    }
+    (1..=n_layers as u32)
+        .map(|v| {
+            let last = v as usize == n_layers;
+            LayerDescription {
+                name: if last {
+                    format!("v>={v}")
+                } else {
+                    format!("v={v}")
+                },
+                first_vertex: v,
+                last_vertex: if last { None } else { Some(v) },
+            }
+        })
+        .collect()
+}
+
+fn build_capture(
+    header: CaptureHeader,
+    sums: &[PixelSums],
+    lens: &[u16],
+    arena: &[ClusterStatistics],
+    cap: usize,
+) -> CaptureData {
+    let n_pixels = sums.len();
+    let n_layers = header.n_layers();
+    let mut cluster_index = Vec::with_capacity(n_pixels * n_layers + 1);
+    let mut clusters = Vec::new();
+    let mut texture = Vec::with_capacity(n_pixels * n_layers);
+    cluster_index.push(0u32);
+    for layer in 0..n_layers {
+        for (pixel, s) in sums.iter().enumerate() {
+            let slot = pixel * n_layers + layer;
+            clusters.extend_from_slice(&arena[slot * cap..slot * cap + lens[slot] as usize]);
+            cluster_index.push(clusters.len() as u32);
+            texture.push(mean3(s.texture[layer], s.n_texture[layer]));
+        }
+    }
+    let normal = sums
+        .iter()
+        .map(|s| {
+            let n = Vec3::from_array(mean3(s.normal, s.n_hits)).normalize_or_zero();
+            n.to_array()
+        })
+        .collect();
+    let data = CaptureData {
+        header,
+        cluster_index,
+        clusters,
+        depth: sums
+            .iter()
+            .map(|s| {
+                if s.n_hits == 0 {
+                    0.0
+                } else {
+                    (s.depth / s.n_hits as f64) as f32
+                }
+            })
+            .collect(),
+        normal,
+        texture,
+        emission: sums
+            .iter()
+            .map(|s| mean3(s.emission, s.n_samples))
+            .collect(),
+        radiance: sums
+            .iter()
+            .map(|s| mean3(s.radiance, s.n_samples))
+            .collect(),
+        sample_count: sums.iter().map(|s| s.n_samples).collect(),
+        extra_sections: Vec::new(),
+    };
+    debug_assert!(
+        data.check_consistent().is_ok(),
+        "the tracer builds consistent captures"
+    );
+    data
+}

@@ -1,0 +1,109 @@
+//! Image textures for `map_Kd`: 8-bit sRGB PNGs decoded with the exact sRGB curve,
+//! sampled bilinearly in linear space, texel centres at (k + 0.5)/size, wrap = repeat,
+//! no MIP-maps, OBJ convention v = 0 at the bottom row.
+
+use glam::{Vec2, Vec3};
+
+#[derive(Debug, Clone)]
+pub struct Texture {
+    width: usize,
+    height: usize,
+    /// Linear RGB, row 0 at the top (as stored in the PNG).
+    texels: Vec<Vec3>,
+}
+
+/// The exact sRGB decoding curve (IEC 61966-2-1).
+pub fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+impl Texture {
+    /// Decodes a PNG file's bytes.
+    pub fn from_png(bytes: &[u8]) -> Result<Texture, String> {
+        let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png)
+            .map_err(|e| format!("not a readable PNG: {e}"))?
+            .to_rgb8();
+        let (width, height) = (img.width() as usize, img.height() as usize);
+        if width == 0 || height == 0 {
+            return Err("the image is empty".into());
+        }
+        let lut: Vec<f32> = (0..256).map(|i| srgb_to_linear(i as f32 / 255.0)).collect();
+        let texels = img
+            .pixels()
+            .map(|p| Vec3::new(lut[p[0] as usize], lut[p[1] as usize], lut[p[2] as usize]))
+            .collect();
+        Ok(Texture {
+            width,
+            height,
+            texels,
+        })
+    }
+
+    /// A texture from linear texels, row 0 at the top (for tests).
+    pub fn from_linear(width: usize, height: usize, texels: Vec<Vec3>) -> Texture {
+        assert_eq!(texels.len(), width * height, "texel count matches the size");
+        Texture {
+            width,
+            height,
+            texels,
+        }
+    }
+
+    fn texel(&self, x: i64, y_from_bottom: i64) -> Vec3 {
+        let x = x.rem_euclid(self.width as i64) as usize;
+        let y = y_from_bottom.rem_euclid(self.height as i64) as usize;
+        self.texels[(self.height - 1 - y) * self.width + x]
+    }
+
+    /// Bilinear lookup at texture coordinates `uv` (repeat wrap).
+    pub fn sample(&self, uv: Vec2) -> Vec3 {
+        if !uv.is_finite() {
+            return Vec3::ZERO;
+        }
+        // Texel k covers [k, k+1)/size with its centre at (k + 0.5)/size.
+        let x = uv.x * self.width as f32 - 0.5;
+        let y = uv.y * self.height as f32 - 0.5;
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let a = self.texel(x0, y0).lerp(self.texel(x0 + 1, y0), fx);
+        let b = self.texel(x0, y0 + 1).lerp(self.texel(x0 + 1, y0 + 1), fx);
+        a.lerp(b, fy)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn srgb_curve_matches_known_values() {
+        assert_eq!(srgb_to_linear(0.0), 0.0);
+        assert!((srgb_to_linear(1.0) - 1.0).abs() < 1e-6);
+        assert!((srgb_to_linear(0.5) - 0.214_041).abs() < 1e-5);
+    }
+
+    #[test]
+    fn bilinear_hits_texel_centres_and_repeats() {
+        // 2×1: left texel black, right white.
+        let t = Texture::from_linear(2, 1, vec![Vec3::ZERO, Vec3::ONE]);
+        assert_eq!(t.sample(Vec2::new(0.25, 0.5)), Vec3::ZERO);
+        assert_eq!(t.sample(Vec2::new(0.75, 0.5)), Vec3::ONE);
+        assert!((t.sample(Vec2::new(0.5, 0.5)).x - 0.5).abs() < 1e-6);
+        // Wraps: u = 1.0 is halfway between the right texel and the left one again.
+        assert!((t.sample(Vec2::new(1.0, 0.5)).x - 0.5).abs() < 1e-6);
+        assert_eq!(t.sample(Vec2::new(1.25, 7.5)), Vec3::ZERO);
+    }
+
+    #[test]
+    fn v_zero_is_the_bottom_row() {
+        // 1×2: top row red, bottom row blue.
+        let t = Texture::from_linear(1, 2, vec![Vec3::X, Vec3::Z]);
+        assert_eq!(t.sample(Vec2::new(0.5, 0.25)), Vec3::Z);
+        assert_eq!(t.sample(Vec2::new(0.5, 0.75)), Vec3::X);
+    }
+}
