@@ -411,7 +411,10 @@ fn trailing_header_bytes_are_allowed_only_from_a_newer_minor() {
     b[24..32].copy_from_slice(&(header_len + 4).to_le_bytes());
     fix_checksums(&mut b);
     let err = Capture::from_bytes(&b).unwrap_err();
-    assert!(matches!(err.problem, Problem::HeaderTrailingBytes { extra: 4, .. }), "{err}");
+    assert!(
+        matches!(err.problem, Problem::HeaderTrailingBytes { extra: 4, .. }),
+        "{err}"
+    );
     b[10..12].copy_from_slice(&1u16.to_le_bytes());
     fix_checksums(&mut b);
     let c = Capture::from_bytes(&b).unwrap();

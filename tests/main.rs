@@ -4,4 +4,6 @@
 
 mod cli;
 mod format;
+mod scenes;
 mod support;
+mod tracer;

@@ -253,14 +253,19 @@ fn sample_light(
     if f.max_element() <= 0.0 {
         return None;
     }
+    // Both ends are pushed off their surfaces along their normals, toward each other, so
+    // that neither the receiver nor the light itself counts as an occluder.
     let side = if hit.ng.dot(wi) >= 0.0 {
         hit.ng
     } else {
         -hit.ng
     };
     let origin = hit.p + side * scene.epsilon;
+    let target = q + tri.ng * scene.epsilon;
+    let shadow = target - origin;
+    let shadow_len = shadow.length();
     *n_rays += 1;
-    if scene.occluded(origin, wi, (dist - 2.0 * scene.epsilon).max(0.0)) {
+    if shadow_len > 0.0 && scene.occluded(origin, shadow / shadow_len, shadow_len * (1.0 - 1e-5)) {
         return None;
     }
     let pdf_light = lights.pdf_area[id] * dist2 / cos_light;

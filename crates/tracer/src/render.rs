@@ -65,6 +65,24 @@ pub struct RenderOutput {
 pub struct SettingsError(pub String);
 
 impl RenderSettings {
+    /// The scene's camera size and max depth, its default spp (else 16), seed 0, the
+    /// paper's clustering, 3 layers, Russian roulette after 3 bounces, NEE + MIS.
+    pub fn defaults_for(scene: &Scene) -> RenderSettings {
+        RenderSettings {
+            width: scene.camera.width,
+            height: scene.camera.height,
+            spp: scene.default_spp.unwrap_or(16),
+            seed: 0,
+            path: PathSettings {
+                max_depth: scene.camera.max_depth.unwrap_or(16),
+                rr_depth: 3,
+                n_layers: 3,
+                estimator: crate::integrator::Estimator::NeeMis,
+            },
+            clusters: Some(ClusterParams::paper()),
+        }
+    }
+
     pub fn check(&self) -> Result<(), SettingsError> {
         let bad = |m: String| Err(SettingsError(m));
         if self.spp == 0 || self.spp > ClusterStatistics::MAX_SAMPLES {

@@ -453,7 +453,7 @@ impl Scene {
 
     /// Closest hit along `origin + t·dir`, t in (0, tmax).
     pub fn intersect(&self, origin: Vec3, dir: Vec3, tmax: f32) -> Option<Hit> {
-        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), 0.0, tmax);
+        let ray = Ray::new(Vec3A::from(origin), traversal_direction(dir), 0.0, tmax);
         let mut hit = RayHit::none();
         if !self
             .bvh
@@ -493,7 +493,7 @@ impl Scene {
 
     /// Whether anything blocks the open segment from `origin` along `dir` up to `dist`.
     pub fn occluded(&self, origin: Vec3, dir: Vec3, dist: f32) -> bool {
-        let ray = Ray::new(Vec3A::from(origin), Vec3A::from(dir), 0.0, dist);
+        let ray = Ray::new(Vec3A::from(origin), traversal_direction(dir), 0.0, dist);
         !self
             .bvh
             .ray_traverse_miss(ray, |r, id| self.rt[id].intersect(r))
@@ -514,6 +514,14 @@ impl Scene {
             MaterialKind::Dielectric { eta } => Bsdf::Dielectric { eta },
         }
     }
+}
+
+/// obvhs's node test misses flat (zero-thickness) boxes for rays with an exactly zero
+/// direction component, e.g. a ray straight down onto a floor. A nudge far below float
+/// resolution of any real direction avoids that and changes no hit distance measurably.
+fn traversal_direction(dir: Vec3) -> Vec3A {
+    let nudge = |c: f32| if c == 0.0 { 1e-20 } else { c };
+    Vec3A::new(nudge(dir.x), nudge(dir.y), nudge(dir.z))
 }
 
 const USED_STATEMENTS: [&str; 9] = [

@@ -1,0 +1,242 @@
+//! The tracer against closed-form answers (white furnace, a plane under a square light),
+//! against itself with another estimator, and its bookkeeping invariants: layer energy
+//! sums to the image, R = I · f_s · T per Lambertian sample, counts sum to spp,
+//! determinism over thread counts.
+
+use glam::Vec3;
+use piaf_format::Capture;
+use piaf_tracer::{Estimator, RenderControl, RenderOutput, RenderSettings, Scene, render};
+
+use crate::scenes;
+use crate::support::temp_dir;
+
+fn lum(c: [f32; 3]) -> f64 {
+    piaf_format::luminance(c) as f64
+}
+
+fn mean_and_standard_error(values: &[f64]) -> (f64, f64) {
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, (var / n).sqrt())
+}
+
+fn run(scene: &Scene, spp: u32, seed: u64) -> RenderOutput {
+    let mut s = RenderSettings::defaults_for(scene);
+    s.spp = spp;
+    s.seed = seed;
+    render(scene, &s, &RenderControl::default()).unwrap()
+}
+
+#[test]
+fn white_furnace_gives_le_over_one_minus_albedo() {
+    let dir = temp_dir();
+    let (albedo, le) = (0.5, 1.0);
+    let obj = scenes::furnace(dir.path(), albedo, le, 8);
+    let scene = Scene::from_obj(&obj, &dir.path().join("camera.json")).unwrap();
+    let out = run(&scene, 32, 1);
+    let values: Vec<f64> = out.image.iter().map(|&c| lum(c)).collect();
+    let (mean, se) = mean_and_standard_error(&values);
+    let expected = le as f64 / (1.0 - albedo as f64);
+    assert!(
+        (mean - expected).abs() < 4.0 * se + 1e-3,
+        "furnace: {mean} ± {se}, expected {expected}"
+    );
+
+    // Layers: emission Le, then a·Le, a²·Le and Σ_{k≥3} a^k·Le.
+    let capture = Capture::from_data(out.capture.as_ref().unwrap()).unwrap();
+    capture.verify().unwrap();
+    assert!(
+        capture
+            .emission()
+            .iter()
+            .all(|e| (lum(*e) - le as f64).abs() < 1e-6)
+    );
+    let stats = piaf_format::CaptureStatistics::of(&capture);
+    let a = albedo as f64;
+    let expected_layers = [
+        a * le as f64,
+        a * a * le as f64,
+        a.powi(3) / (1.0 - a) * le as f64,
+    ];
+    for (l, want) in stats.layers.iter().zip(expected_layers) {
+        let got =
+            0.2126 * l.mean_radiance[0] + 0.7152 * l.mean_radiance[1] + 0.0722 * l.mean_radiance[2];
+        assert!(
+            (got - want).abs() < 0.03 * want + 4.0 * se,
+            "layer {}: {got}, expected {want}",
+            l.name
+        );
+    }
+}
+
+#[test]
+fn plane_under_a_square_light_matches_the_form_factor() {
+    let dir = temp_dir();
+    let (albedo, le, side, height) = (0.5f32, 2.0f32, 1.0f32, 1.0f32);
+    let obj = scenes::plane_under_light(dir.path(), albedo, le, side, height, 24);
+    let scene = Scene::from_obj(&obj, &dir.path().join("camera.json")).unwrap();
+    let out = run(&scene, 64, 2);
+    let camera = piaf_tracer::Camera::new(&scene.camera).unwrap();
+    let h = side as f64 / 2.0;
+    // The lower half of the image sees only the plane; rows go from near the light to
+    // far from it, so a bias that grows with distance or grazing angle shows per row.
+    let mut all = Vec::new();
+    for row in 14..24 {
+        let mut rel_errors = Vec::new();
+        for col in 0..24 {
+            // Expected value averaged over the pixel footprint (box filter), 8 × 8 points.
+            let mut expected = 0.0;
+            for sy in 0..8 {
+                for sx in 0..8 {
+                    let d = camera.direction(
+                        col as f32 + (sx as f32 + 0.5) / 8.0,
+                        row as f32 + (sy as f32 + 0.5) / 8.0,
+                    );
+                    let t = -camera.eye.y / d.y;
+                    let p = camera.eye + t * d;
+                    let f = scenes::form_factor_to_parallel_rectangle(
+                        -h - p.x as f64,
+                        h - p.x as f64,
+                        -h - p.z as f64,
+                        h - p.z as f64,
+                        height as f64,
+                    );
+                    expected += albedo as f64 * le as f64 * f / 64.0;
+                }
+            }
+            let got = lum(out.image[row * 24 + col]);
+            rel_errors.push((got - expected) / expected);
+        }
+        let (mean, se) = mean_and_standard_error(&rel_errors);
+        assert!(
+            mean.abs() < 4.5 * se + 2e-3,
+            "row {row}: mean relative error {mean} ± {se}"
+        );
+        all.extend(rel_errors);
+    }
+    let (mean, se) = mean_and_standard_error(&all);
+    assert!(
+        mean.abs() < 4.0 * se + 1e-3,
+        "mean relative error {mean} ± {se}"
+    );
+}
+
+#[test]
+fn nee_with_mis_and_bsdf_sampling_alone_agree() {
+    let dir = temp_dir();
+    let obj = scenes::plane_under_light(dir.path(), 0.7, 1.0, 1.0, 1.0, 16);
+    let scene = Scene::from_obj(&obj, &dir.path().join("camera.json")).unwrap();
+    let mut s = RenderSettings::defaults_for(&scene);
+    s.spp = 256;
+    let nee = render(&scene, &s, &RenderControl::default()).unwrap();
+    s.path.estimator = Estimator::BsdfOnly;
+    s.seed = 99;
+    let bsdf = render(&scene, &s, &RenderControl::default()).unwrap();
+    // Compare 4×4-pixel block means of the plane: difference within 4 standard errors.
+    let diffs: Vec<f64> = (8..16)
+        .flat_map(|row| (0..16).map(move |col| row * 16 + col))
+        .map(|i| lum(nee.image[i]) - lum(bsdf.image[i]))
+        .collect();
+    let (mean, se) = mean_and_standard_error(&diffs);
+    assert!(mean.abs() < 4.0 * se, "NEE+MIS − BSDF-only = {mean} ± {se}");
+}
+
+#[test]
+fn layer_energy_sums_to_the_path_traced_pixel() {
+    let dir = temp_dir();
+    let obj = scenes::plane_under_light(dir.path(), 0.5, 1.0, 1.0, 1.0, 12);
+    let scene = Scene::from_obj(&obj, &dir.path().join("camera.json")).unwrap();
+    let mut s = RenderSettings::defaults_for(&scene);
+    s.path.max_depth = 8;
+    s.spp = 10; // not a multiple of the batch: the last pass is short
+    let out = render(&scene, &s, &RenderControl::default()).unwrap();
+    let c = Capture::from_data(out.capture.as_ref().unwrap()).unwrap();
+    c.verify().unwrap(); // includes: counts of every pixel layer sum to its samples
+    for pixel in 0..c.header().n_pixels() {
+        assert_eq!(c.sample_count()[pixel], 10);
+        let mut sum = Vec3::from_array(c.emission()[pixel]);
+        for layer in 0..3 {
+            for cl in c.clusters_of(layer, pixel) {
+                sum += Vec3::from_array(cl.radiance) / 10.0;
+            }
+        }
+        let want = Vec3::from_array(c.radiance()[pixel]);
+        assert!(
+            (sum - want).abs().max_element() <= 1e-5 * want.max_element().max(1e-3),
+            "pixel {pixel}: {sum} vs {want}"
+        );
+    }
+}
+
+#[test]
+fn radiance_is_irradiance_times_f_s_times_texture_for_lambertian_samples() {
+    let dir = temp_dir();
+    let obj = scenes::plane_under_light(dir.path(), 0.6, 1.0, 1.0, 1.0, 8);
+    let scene = Scene::from_obj(&obj, &dir.path().join("camera.json")).unwrap();
+    let camera = piaf_tracer::Camera::new(&scene.camera).unwrap();
+    let settings = piaf_tracer::PathSettings {
+        max_depth: 6,
+        rr_depth: 3,
+        n_layers: 3,
+        estimator: Estimator::NeeMis,
+    };
+    let mut checked = 0;
+    for i in 0..400u64 {
+        let mut rng = piaf_tracer::sampler::SampleStream::new(5, i, 0);
+        let dir = camera.direction(4.0 + rng.next(), 6.0 + rng.next());
+        let path =
+            piaf_tracer::integrator::trace_path(&scene, camera.eye, dir, &mut rng, &settings);
+        for layer in 0..3 {
+            let (r, i) = (path.radiance[layer], path.irradiance[layer]);
+            let want = i * path.texture / std::f32::consts::PI;
+            assert!(
+                (r - want).abs().max_element() <= 1e-5 * r.max_element().max(1e-6),
+                "{r} vs {want}"
+            );
+            checked += (i.max_element() > 0.0) as u32;
+        }
+    }
+    assert!(checked > 100, "only {checked} lit samples checked");
+}
+
+#[test]
+fn same_seed_gives_the_same_capture_with_one_or_two_threads() {
+    let dir = temp_dir();
+    let obj = scenes::furnace(dir.path(), 0.6, 1.0, 12);
+    let scene = Scene::from_obj(&obj, &dir.path().join("camera.json")).unwrap();
+    let mut runs = Vec::new();
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut data = pool.install(|| run(&scene, 8, 7)).capture.unwrap();
+        // Timings and host facts may differ; every section must not.
+        data.header.timings.clear();
+        data.header.metadata.remove("threads");
+        runs.push(data);
+    }
+    assert_eq!(runs[0], runs[1]);
+    let other_seed = run(&scene, 8, 8).capture.unwrap();
+    assert_ne!(other_seed.clusters, runs[0].clusters);
+}
+
+/// Regression: rays with exactly zero direction components (straight down) used to miss
+/// flat geometry in the BVH.
+#[test]
+fn axis_aligned_rays_hit_flat_geometry() {
+    let dir = temp_dir();
+    let obj = scenes::plane_under_light(dir.path(), 0.5, 2.0, 1.0, 1.0, 8);
+    let scene = Scene::from_obj(&obj, &dir.path().join("camera.json")).unwrap();
+    for (o, d) in [
+        (Vec3::new(0.0, 0.3, 2.0), -Vec3::Y),
+        (Vec3::new(0.0, 0.5, 0.0), Vec3::Y),
+        (Vec3::new(3.0, 0.5, 0.0), -Vec3::Y),
+    ] {
+        let hit = scene
+            .intersect(o, d, f32::INFINITY)
+            .expect("axis-aligned ray hits");
+        assert!((hit.t - if d.y > 0.0 { 0.5 } else { o.y }).abs() < 1e-5);
+    }
+}
