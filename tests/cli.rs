@@ -147,3 +147,98 @@ fn compare_refuses_different_resolutions() {
     );
     assert!(stderr(&o).contains("8 × 4"), "{}", stderr(&o));
 }
+
+#[test]
+fn render_writes_a_verified_capture_an_exr_and_a_png() {
+    let dir = temp_dir();
+    let out = dir.path().join("cornell.capture");
+    let root = crate::support::repo_root();
+    let o = std::process::Command::new(crate::support::piaf_bin())
+        .current_dir(root)
+        .args([
+            "render", "cornell", "--spp", "4", "--width", "16", "--height", "12", "--seed", "3",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c = Capture::open(&out).unwrap();
+    c.verify().unwrap();
+    assert_eq!(
+        (
+            c.header().width,
+            c.header().height,
+            c.header().samples_per_pixel
+        ),
+        (16, 12, 4)
+    );
+    assert_eq!(c.header().scene.name, "cornell");
+    assert!(c.header().scene.content_hash.starts_with("sha256:"));
+    assert!(std::fs::metadata(out.with_extension("exr")).unwrap().len() > 16 * 12 * 12);
+    let png = std::fs::read(out.with_extension("png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 3, "no temporary files left: {names:?}");
+}
+
+#[test]
+fn render_refuses_bad_input_before_work() {
+    let dir = temp_dir();
+    let out = dir.path().join("x.capture");
+    let out = out.to_str().unwrap();
+    let cases: [(&[&str], &str); 5] = [
+        (&["render", "no-such-scene", "--out", out], "no scene"),
+        (&["render", "model.obj", "--out", out], "needs --camera"),
+        (
+            &["render", "cornell", "--spp", "0", "--out", out],
+            "spp = 0",
+        ),
+        (&["render", "cornell", "--mu=-1", "--out", out], "mu = -1"),
+        (
+            &["render", "cornell", "--max-clusters", "0", "--out", out],
+            "max clusters = 0",
+        ),
+    ];
+    for (args, needle) in cases {
+        let o = std::process::Command::new(crate::support::piaf_bin())
+            .current_dir(crate::support::repo_root())
+            .args(args)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{args:?}: {}", stderr(&o));
+        assert!(!std::path::Path::new(out).exists());
+    }
+}
+
+#[test]
+fn render_of_an_obj_with_a_missing_mtl_names_the_file() {
+    let dir = temp_dir();
+    let obj = dir.path().join("m.obj");
+    std::fs::write(
+        &obj,
+        "mtllib missing.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    )
+    .unwrap();
+    let cam = dir.path().join("camera.json");
+    std::fs::write(
+        &cam,
+        r#"{"eye":[0,0,3],"target":[0,0,0],"up":[0,1,0],"fov_y_deg":40,"width":8,"height":8}"#,
+    )
+    .unwrap();
+    let out = dir.path().join("m.capture");
+    let o = piaf(&[
+        "render",
+        obj.to_str().unwrap(),
+        "--camera",
+        cam.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("missing.mtl"), "{}", stderr(&o));
+}

@@ -7,6 +7,8 @@
 
 mod compare;
 mod inspect;
+mod output;
+mod render;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -23,6 +25,8 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Render a scene: write its capture, the path-traced image (EXR) and a PNG preview.
+    Render(render::RenderArgs),
     /// Show a capture's header, section table and cluster statistics (the paper's Table 2).
     Inspect {
         /// The capture file.
@@ -53,6 +57,7 @@ fn main() -> ExitCode {
     }));
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Render(args) => render::run(&args),
         Command::Inspect {
             capture,
             verify,

@@ -1,0 +1,236 @@
+//! `piaf render`: loads a scene (a bundled name, a `scene.toml`, or an OBJ with
+//! `--camera`), traces it with a progress bar, and writes the capture, the path-traced
+//! image as EXR and a PNG preview, all atomically. Ctrl-C finishes the current batch and
+//! writes a valid capture of the samples done.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use piaf_tracer::{
+    ClusterParams, Estimator, GradientDifference, RenderControl, RenderSettings, Scene, render,
+};
+
+use crate::output;
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum EstimatorArg {
+    /// Next event estimation + BSDF sampling with MIS.
+    NeeMis,
+    /// BSDF sampling only (for cross-checks).
+    Bsdf,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum GradientArg {
+    Absolute,
+    Signed,
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// A bundled scene name (`cornell`, `spheres`, `bars`, `water`), a scene.toml or its
+    /// directory, or an OBJ file (then --camera is required).
+    pub scene: String,
+    /// camera.json for an OBJ scene.
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
+    /// The capture to write; the image goes beside it as .exr and .png.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Samples per pixel (default: the scene's, else 16).
+    #[arg(long)]
+    pub spp: Option<u32>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Override the scene's image width.
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Override the scene's image height.
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// Most path segments from the camera (Mitsuba's convention; default: the scene's, else 16).
+    #[arg(long)]
+    pub max_depth: Option<u32>,
+    /// Luminance similarity µ of the clustering, a fraction.
+    #[arg(long, default_value_t = 0.5)]
+    pub mu: f32,
+    /// Weight φ of the gradient change in the merge score.
+    #[arg(long, default_value_t = 0.75)]
+    pub phi: f32,
+    /// Clusters kept per pixel per layer.
+    #[arg(long, default_value_t = 8)]
+    pub max_clusters: usize,
+    /// Samples per pixel between cluster merges.
+    #[arg(long, default_value_t = 4)]
+    pub batch: usize,
+    /// How the merge score compares gradients (ALGORITHM.md §2).
+    #[arg(long, value_enum, default_value_t = GradientArg::Absolute)]
+    pub gradient: GradientArg,
+    /// Trace without clustering and write no capture (for benchmarks only).
+    #[arg(long)]
+    pub no_clusters: bool,
+    #[arg(long, value_enum, default_value_t = EstimatorArg::NeeMis)]
+    pub estimator: EstimatorArg,
+    /// Exposure of the PNG preview.
+    #[arg(long, default_value_t = 1.0)]
+    pub exposure: f32,
+}
+
+/// Resolves SCENE to a loaded scene.
+pub fn load_scene(scene: &str, camera: Option<&Path>) -> Result<Scene> {
+    let path = PathBuf::from(scene);
+    let bundled = Path::new("scenes").join(scene).join("scene.toml");
+    let loaded = if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("obj"))
+    {
+        let Some(camera) = camera else {
+            bail!("an OBJ scene needs --camera camera.json");
+        };
+        Scene::from_obj(&path, camera)?
+    } else if path.is_dir() {
+        Scene::from_scene_file(&path.join("scene.toml"))?
+    } else if path.is_file() {
+        Scene::from_scene_file(&path)?
+    } else if bundled.is_file() {
+        Scene::from_scene_file(&bundled)?
+    } else {
+        bail!(
+            "no scene {scene:?}: not a file, a directory with scene.toml, or a bundled scene under scenes/ (run from the repository root)"
+        );
+    };
+    for w in &loaded.warnings {
+        eprintln!("piaf: warning: {w}");
+    }
+    Ok(loaded)
+}
+
+pub fn run(args: &RenderArgs) -> Result<()> {
+    let scene = load_scene(&args.scene, args.camera.as_deref())
+        .with_context(|| format!("loading scene {}", args.scene))?;
+    let mut settings = RenderSettings::defaults_for(&scene);
+    if let Some(spp) = args.spp {
+        settings.spp = spp;
+    }
+    settings.seed = args.seed;
+    settings.width = args.width.unwrap_or(settings.width);
+    settings.height = args.height.unwrap_or(settings.height);
+    if let Some(d) = args.max_depth {
+        settings.path.max_depth = d;
+    }
+    settings.path.estimator = match args.estimator {
+        EstimatorArg::NeeMis => Estimator::NeeMis,
+        EstimatorArg::Bsdf => Estimator::BsdfOnly,
+    };
+    settings.clusters = (!args.no_clusters).then_some(ClusterParams {
+        max_clusters: args.max_clusters,
+        batch: args.batch,
+        mu: args.mu,
+        phi: args.phi,
+        gradient: match args.gradient {
+            GradientArg::Absolute => GradientDifference::Absolute,
+            GradientArg::Signed => GradientDifference::Signed,
+        },
+    });
+    settings.check()?;
+    if !(args.exposure.is_finite() && args.exposure > 0.0) {
+        bail!("--exposure {} must be a positive number", args.exposure);
+    }
+    let exr_path = args.out.with_extension("exr");
+    let png_path = args.out.with_extension("png");
+    if args
+        .out
+        .extension()
+        .is_some_and(|e| e == "exr" || e == "png")
+    {
+        bail!(
+            "--out names the capture (e.g. scene.capture); the .exr and .png are written beside it"
+        );
+    }
+
+    // Ctrl-C once: finish the batch and write what is done. Twice: stop now.
+    let cancel = Arc::new(AtomicBool::new(false));
+    {
+        let cancel = cancel.clone();
+        let _ = ctrlc::set_handler(move || {
+            if cancel.swap(true, Ordering::SeqCst) {
+                eprintln!("\npiaf: interrupted again; stopping without writing");
+                std::process::exit(130);
+            }
+            eprintln!(
+                "\npiaf: interrupted; finishing the current batch and writing the samples done (Ctrl-C again to abort)"
+            );
+        });
+    }
+    let pixels = settings.width as u64 * settings.height as u64;
+    let bar = ProgressBar::new(settings.spp as u64 * pixels);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} tracing [{bar:30}] {msg} {per_sec} samples, ETA {eta}",
+        )
+        .expect("a valid progress template")
+        .progress_chars("=> "),
+    );
+    let progress = |done: u32, total: u32| {
+        bar.set_position(done as u64 * pixels);
+        bar.set_message(format!("{done}/{total} spp"));
+    };
+    eprintln!(
+        "piaf: rendering {} ({} triangles) at {} × {}, {} spp, seed {}, {} threads",
+        scene.name,
+        scene.n_triangles(),
+        settings.width,
+        settings.height,
+        settings.spp,
+        settings.seed,
+        rayon::current_num_threads()
+    );
+    let control = RenderControl {
+        cancel: Some(&cancel),
+        progress: Some(&progress),
+    };
+    let out = render(&scene, &settings, &control)?;
+    bar.finish_and_clear();
+    if out.spp_done == 0 {
+        bail!("interrupted before the first batch finished; nothing written");
+    }
+    if let Some(capture) = &out.capture {
+        capture
+            .write_atomic(&args.out)
+            .context("writing the capture")?;
+    }
+    output::write_exr(&exr_path, out.width, out.height, &out.image)?;
+    output::write_png_preview(&png_path, out.width, out.height, &out.image, args.exposure)?;
+    let rays_per_s = out.n_rays as f64 / out.trace_seconds.max(1e-9);
+    eprintln!(
+        "piaf: {} spp in {:.2} s ({:.3} M samples/s, {:.3} M rays/s){}",
+        out.spp_done,
+        out.trace_seconds,
+        out.spp_done as f64 * pixels as f64 / out.trace_seconds.max(1e-9) / 1e6,
+        rays_per_s / 1e6,
+        if out.cancelled {
+            format!(" — interrupted: wrote the {} spp done", out.spp_done)
+        } else {
+            String::new()
+        }
+    );
+    if out.capture.is_some() {
+        eprintln!(
+            "piaf: wrote {}, {}, {}",
+            args.out.display(),
+            exr_path.display(),
+            png_path.display()
+        );
+    } else {
+        eprintln!(
+            "piaf: wrote {}, {} (no capture: --no-clusters)",
+            exr_path.display(),
+            png_path.display()
+        );
+    }
+    Ok(())
+}
