@@ -4,6 +4,7 @@
 
 mod cli;
 mod format;
+mod mitsuba;
 mod scenes;
 mod support;
 mod tracer;

@@ -184,7 +184,7 @@ fn radiance_is_irradiance_times_f_s_times_texture_for_lambertian_samples() {
     let mut checked = 0;
     for i in 0..400u64 {
         let mut rng = piaf_tracer::sampler::SampleStream::new(5, i, 0);
-        let dir = camera.direction(4.0 + rng.next(), 6.0 + rng.next());
+        let dir = camera.direction(4.0 + rng.uniform(), 6.0 + rng.uniform());
         let path =
             piaf_tracer::integrator::trace_path(&scene, camera.eye, dir, &mut rng, &settings);
         for layer in 0..3 {
@@ -239,4 +239,21 @@ fn axis_aligned_rays_hit_flat_geometry() {
             .expect("axis-aligned ray hits");
         assert!((hit.t - if d.y > 0.0 { 0.5 } else { o.y }).abs() < 1e-5);
     }
+}
+
+/// Clustering only observes the samples: the image is the same with it off.
+#[test]
+fn clustering_does_not_change_the_path_traced_image() {
+    let dir = temp_dir();
+    let obj = scenes::plane_under_light(dir.path(), 0.5, 1.0, 1.0, 1.0, 8);
+    let scene = Scene::from_obj(&obj, &dir.path().join("camera.json")).unwrap();
+    let mut s = RenderSettings::defaults_for(&scene);
+    s.spp = 8;
+    let with = render(&scene, &s, &RenderControl::default()).unwrap();
+    s.clusters = None;
+    let without = render(&scene, &s, &RenderControl::default()).unwrap();
+    assert!(without.capture.is_none());
+    assert_eq!(with.image, without.image);
+    assert_eq!(with.n_rays, without.n_rays);
+    assert!(with.n_rays > 8 * 64);
 }

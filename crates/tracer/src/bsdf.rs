@@ -31,6 +31,8 @@ pub struct BsdfSample {
     /// Solid-angle pdf; meaningless when `is_delta`.
     pub pdf: f32,
     pub is_delta: bool,
+    /// Relative index η_t/η_i crossed by a refraction, 1 otherwise (for Russian roulette).
+    pub eta: f32,
 }
 
 impl Bsdf {
@@ -88,6 +90,7 @@ impl Bsdf {
                     cos_over_pdf: PI,
                     pdf,
                     is_delta: false,
+                    eta: 1.0,
                 })
             }
             Bsdf::Conductor { alpha, .. } => {
@@ -109,6 +112,7 @@ impl Bsdf {
                     cos_over_pdf: wi.z / pdf,
                     pdf,
                     is_delta: false,
+                    eta: 1.0,
                 })
             }
             Bsdf::Mirror { ks } => {
@@ -122,6 +126,7 @@ impl Bsdf {
                     cos_over_pdf: 1.0,
                     pdf: 1.0,
                     is_delta: true,
+                    eta: 1.0,
                 })
             }
             Bsdf::Dielectric { eta } => {
@@ -138,6 +143,7 @@ impl Bsdf {
                         cos_over_pdf: 1.0,
                         pdf: 1.0,
                         is_delta: true,
+                        eta: 1.0,
                     })
                 } else {
                     let side = if entering { 1.0 } else { -1.0 };
@@ -150,6 +156,7 @@ impl Bsdf {
                         cos_over_pdf: 1.0,
                         pdf: 1.0,
                         is_delta: true,
+                        eta: eta_ti,
                     })
                 }
             }
@@ -258,8 +265,8 @@ mod tests {
         let mut s = SampleStream::new(1, 2, 3);
         let mut sum = Vec3::ZERO;
         for _ in 0..n {
-            let u0 = s.next();
-            if let Some(x) = b.sample(wo, u0, s.next2()) {
+            let u0 = s.uniform();
+            if let Some(x) = b.sample(wo, u0, s.uniform2()) {
                 sum += x.weight;
             }
         }
@@ -271,7 +278,7 @@ mod tests {
         let mut s = SampleStream::new(4, 5, 6);
         let mut sum = Vec3::ZERO;
         for _ in 0..n {
-            let (u1, u2) = s.next2();
+            let (u1, u2) = s.uniform2();
             let z = u1;
             let r = (1.0 - z * z).max(0.0).sqrt();
             let wi = Vec3::new(r * (2.0 * PI * u2).cos(), r * (2.0 * PI * u2).sin(), z);
@@ -314,8 +321,8 @@ mod tests {
         };
         let mut s = SampleStream::new(7, 0, 0);
         for _ in 0..1000 {
-            let u0 = s.next();
-            if let Some(x) = b.sample(wo, u0, s.next2()) {
+            let u0 = s.uniform();
+            if let Some(x) = b.sample(wo, u0, s.uniform2()) {
                 let (_, pdf) = b.eval(wo, x.wi);
                 assert!((pdf - x.pdf).abs() <= 1e-3 * pdf.max(1.0));
             }
@@ -337,15 +344,15 @@ mod tests {
             let n = 400_000;
             let mut sum = 0.0;
             for _ in 0..n {
-                let (u1, u2) = s.next2();
+                let (u1, u2) = s.uniform2();
                 let r = (1.0 - u1 * u1).sqrt();
                 let wi = Vec3::new(r * (2.0 * PI * u2).cos(), r * (2.0 * PI * u2).sin(), u1);
                 sum += b.eval(wo, wi).1 * 2.0 * PI;
             }
             let integral = sum / n as f32;
             let valid = (0..n).filter(|_| {
-                let u0 = s.next();
-                b.sample(wo, u0, s.next2()).is_some()
+                let u0 = s.uniform();
+                b.sample(wo, u0, s.uniform2()).is_some()
             });
             let share = valid.count() as f32 / n as f32;
             assert!(

@@ -61,6 +61,7 @@ fn distance(c: &ClusterStatistics, l: f32) -> f32 {
 /// Adds one sample (R, I) to the sorted clusters `items[..*len]`: into the nearest
 /// cluster if its luminance lies inside it or within µ·L of it, else as a new cluster in
 /// order. `items` must have room for one more.
+#[inline]
 pub fn add_sample(
     items: &mut [ClusterStatistics],
     len: &mut usize,
@@ -70,14 +71,24 @@ pub fn add_sample(
 ) {
     let l = luminance(irradiance).max(0.0);
     let n = *len;
-    let mut best: Option<(usize, f32)> = None;
-    for (k, c) in items[..n].iter().enumerate() {
-        let dist = distance(c, l);
-        if best.is_none_or(|(_, b)| dist < b) {
-            best = Some((k, dist));
-        }
+    // Fast path: paths that bring no light to a layer (common in the deeper layers) join
+    // the black cluster, which is always first.
+    if l == 0.0 && n > 0 && items[0].max == 0.0 {
+        items[0]
+            .add_sample(radiance, irradiance, l)
+            .expect("invariant: renders take at most 2^31 - 1 samples per pixel");
+        return;
     }
-    if let Some((k, dist)) = best
+    // Clusters are sorted and disjoint, so the nearest one is the first whose max reaches
+    // l (it contains l or lies above it) or the one just below it.
+    let at = items[..n].partition_point(|c| c.max < l);
+    let above = (at < n).then(|| (at, distance(&items[at], l)));
+    let below = (at > 0).then(|| (at - 1, distance(&items[at - 1], l)));
+    let nearest = match (below, above) {
+        (Some(b), Some(a)) => Some(if b.1 <= a.1 { b } else { a }),
+        (b, a) => b.or(a),
+    };
+    if let Some((k, dist)) = nearest
         && (dist == 0.0 || dist <= mu * l)
     {
         items[k]
@@ -89,7 +100,6 @@ pub fn add_sample(
         n < items.len(),
         "invariant: cluster storage has room for one batch"
     );
-    let at = items[..n].partition_point(|c| c.min <= l);
     items.copy_within(at..n, at + 1);
     items[at] = ClusterStatistics::from_sample(radiance, irradiance);
     *len = n + 1;
@@ -122,21 +132,34 @@ pub fn merge_to(
     phi: f32,
     gradient: GradientDifference,
 ) {
-    while *len > max.max(1) {
-        let n = *len;
-        let (k, _) = (0..n - 1)
-            .map(|k| (k, merge_score(&items[k], &items[k + 1], phi, gradient)))
-            .fold(
-                (0, f64::INFINITY),
-                |best, x| if x.1 < best.1 { x } else { best },
-            );
+    let max = max.max(1);
+    if *len <= max {
+        return;
+    }
+    // Scores of adjacent pairs; a merge changes only the scores next to it.
+    let mut scores = [0.0f64; 512];
+    let n = *len;
+    for k in 0..n - 1 {
+        scores[k] = merge_score(&items[k], &items[k + 1], phi, gradient);
+    }
+    let mut n = n;
+    while n > max {
+        let k = (0..n - 1).fold(0, |best, k| if scores[k] < scores[best] { k } else { best });
         let next = items[k + 1];
         items[k]
             .merge(&next)
             .expect("invariant: renders take at most 2^31 - 1 samples per pixel");
         items.copy_within(k + 2..n, k + 1);
-        *len = n - 1;
+        scores.copy_within(k + 1..n - 1, k);
+        n -= 1;
+        if k > 0 {
+            scores[k - 1] = merge_score(&items[k - 1], &items[k], phi, gradient);
+        }
+        if k + 1 < n {
+            scores[k] = merge_score(&items[k], &items[k + 1], phi, gradient);
+        }
     }
+    *len = n;
 }
 
 #[cfg(test)]
@@ -183,7 +206,9 @@ mod tests {
     fn clusters_stay_sorted_bounded_and_count_every_sample() {
         let p = ClusterParams::paper();
         let mut s = crate::sampler::SampleStream::new(3, 0, 0);
-        let samples: Vec<f32> = (0..997).map(|_| (s.next() * 12.0).exp2() - 1.0).collect();
+        let samples: Vec<f32> = (0..997)
+            .map(|_| (s.uniform() * 12.0).exp2() - 1.0)
+            .collect();
         let c = build(&samples, &p);
         assert!(c.len() <= 8);
         assert_eq!(c.iter().map(|c| c.n_samples()).sum::<u32>(), 997);

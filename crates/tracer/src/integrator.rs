@@ -92,6 +92,10 @@ pub fn trace_path(
     let mut d: Option<u32> = None;
     let mut prev_pdf = 0.0f32;
     let mut prev_delta = true;
+    // Product of η² over the refractions so far: Russian roulette judges the throughput
+    // without the 1/η² radiance scaling, as Mitsuba does, so paths that enter water are
+    // not killed more often than paths that do not.
+    let mut eta_scale = 1.0f32;
 
     for v in 1..=s.max_depth {
         out.n_rays += 1;
@@ -164,12 +168,12 @@ pub fn trace_path(
             }
         } else if use_nee {
             // Keep the dimension count fixed per vertex whether or not a light is sampled.
-            rng.next();
-            rng.next2();
+            rng.uniform();
+            rng.uniform2();
         }
 
-        let u_lobe = rng.next();
-        let u = rng.next2();
+        let u_lobe = rng.uniform();
+        let u = rng.uniform2();
         let Some(sample) = bsdf.sample(wo, u_lobe, u) else {
             break;
         };
@@ -181,6 +185,7 @@ pub fn trace_path(
         beta *= sample.weight;
         prev_pdf = sample.pdf;
         prev_delta = sample.is_delta;
+        eta_scale *= sample.eta * sample.eta;
 
         let wi_world = frame.to_world(sample.wi);
         let side = if hit.ng.dot(wi_world) >= 0.0 {
@@ -192,10 +197,10 @@ pub fn trace_path(
         dir = wi_world.normalize();
 
         // Russian roulette after `rr_depth` bounces.
-        let u_rr = rng.next();
+        let u_rr = rng.uniform();
         if v >= s.rr_depth {
-            let q = beta.max_element().min(0.95);
-            if !(q > 0.0) || u_rr >= q {
+            let q = (beta.max_element() * eta_scale).min(0.95);
+            if q.is_nan() || q <= 0.0 || u_rr >= q {
                 break;
             }
             beta /= q;
@@ -226,8 +231,8 @@ fn sample_light(
     n_rays: &mut u32,
 ) -> Option<LightContribution> {
     let lights = &scene.lights;
-    let u_pick = rng.next();
-    let (u1, u2) = rng.next2();
+    let u_pick = rng.uniform();
+    let (u1, u2) = rng.uniform2();
     let k = lights
         .cdf
         .partition_point(|&c| c <= u_pick)
@@ -240,7 +245,7 @@ fn sample_light(
     let to = q - hit.p;
     let dist2 = to.length_squared();
     let dist = dist2.sqrt();
-    if !(dist > 0.0) {
+    if dist.is_nan() || dist <= 0.0 {
         return None;
     }
     let wi = to / dist;

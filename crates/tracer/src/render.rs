@@ -117,8 +117,8 @@ impl RenderSettings {
                     c.max_clusters
                 ));
             }
-            if c.batch == 0 || c.batch > 4096 {
-                return bad(format!("batch = {} must lie in 1..=4096", c.batch));
+            if c.batch == 0 || c.batch > 256 {
+                return bad(format!("batch = {} must lie in 1..=256", c.batch));
             }
             if !(c.mu.is_finite() && c.mu > 0.0) {
                 return bad(format!("mu = {} must be a positive number", c.mu));
@@ -177,7 +177,8 @@ pub fn render(
     let (w, h) = (settings.width as usize, settings.height as usize);
     let n_layers = settings.path.n_layers;
     let batch = settings.clusters.map_or(4, |c| c.batch) as u32;
-    let cap = settings.clusters.map_or(0, |c| c.capacity());
+    // Without clustering one unused slot per pixel layer keeps the row chunks aligned.
+    let cap = settings.clusters.map_or(1, |c| c.capacity());
 
     let mut sums = vec![PixelSums::default(); w * h];
     let mut lens = vec![0u16; w * h * n_layers];
@@ -193,19 +194,18 @@ pub fn render(
         }
         let pass = batch.min(settings.spp - done);
         let samples = done..done + pass;
-        let row_arena = (w * n_layers * cap).max(1);
+        let row_arena = w * n_layers * cap;
         sums.par_chunks_mut(w)
             .zip(lens.par_chunks_mut(w * n_layers))
             .zip(arena.par_chunks_mut(row_arena))
             .enumerate()
             .for_each(|(row, ((row_sums, row_lens), row_clusters))| {
-                for col in 0..w {
+                for (col, acc) in row_sums.iter_mut().enumerate() {
                     let pixel_idx = row * w + col;
-                    let acc = &mut row_sums[col];
                     for sample_idx in samples.clone() {
                         let mut rng =
                             SampleStream::new(settings.seed, pixel_idx as u64, sample_idx as u64);
-                        let (jx, jy) = rng.next2();
+                        let (jx, jy) = rng.uniform2();
                         let dir = camera.direction(col as f32 + jx, row as f32 + jy);
                         let path = trace_path(scene, camera.eye, dir, &mut rng, &settings.path);
                         add3(&mut acc.radiance, path.total());

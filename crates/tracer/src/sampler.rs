@@ -23,16 +23,16 @@ impl SampleStream {
     }
 
     /// The next uniform number in [0, 1).
-    pub fn next(&mut self) -> f32 {
+    pub fn uniform(&mut self) -> f32 {
         let bits = splitmix64(self.key ^ splitmix64(self.dimension));
         self.dimension += 1;
         // 24 random mantissa bits: exactly representable, strictly below 1.
         (bits >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
     }
 
-    pub fn next2(&mut self) -> (f32, f32) {
-        let a = self.next();
-        (a, self.next())
+    pub fn uniform2(&mut self) -> (f32, f32) {
+        let a = self.uniform();
+        (a, self.uniform())
     }
 }
 
@@ -44,13 +44,13 @@ mod tests {
     fn streams_are_pure_functions_of_their_key() {
         let a: Vec<f32> = {
             let mut s = SampleStream::new(1, 2, 3);
-            (0..8).map(|_| s.next()).collect()
+            (0..8).map(|_| s.uniform()).collect()
         };
         let mut s = SampleStream::new(1, 2, 3);
-        let b: Vec<f32> = (0..8).map(|_| s.next()).collect();
+        let b: Vec<f32> = (0..8).map(|_| s.uniform()).collect();
         assert_eq!(a, b);
         let mut other = SampleStream::new(1, 2, 4);
-        assert_ne!(a[0], other.next());
+        assert_ne!(a[0], other.uniform());
     }
 
     #[test]
@@ -59,7 +59,7 @@ mod tests {
         let n = 100_000;
         let mut sum = 0.0f64;
         for _ in 0..n {
-            let x = s.next();
+            let x = s.uniform();
             assert!((0.0..1.0).contains(&x));
             sum += x as f64;
         }

@@ -337,7 +337,7 @@ impl Scene {
                     let p = [vertex(face[0])?, vertex(face[1])?, vertex(face[2])?];
                     let cross = (p[1] - p[0]).cross(p[2] - p[0]);
                     let area = 0.5 * cross.length();
-                    if !(area > 0.0) || !area.is_finite() {
+                    if !(area.is_finite() && area > 0.0) {
                         dropped += 1;
                         continue;
                     }
