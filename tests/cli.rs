@@ -242,3 +242,42 @@ fn render_of_an_obj_with_a_missing_mtl_names_the_file() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("missing.mtl"), "{}", stderr(&o));
 }
+
+/// Ctrl-C (SIGINT) during a render finishes the batch and writes a valid capture of the
+/// samples done.
+#[cfg(unix)]
+#[test]
+fn interrupted_render_writes_the_samples_done() {
+    use std::io::{BufRead, BufReader};
+    let dir = temp_dir();
+    let out = dir.path().join("i.capture");
+    let mut child = std::process::Command::new(crate::support::piaf_bin())
+        .current_dir(crate::support::repo_root())
+        .args([
+            "render", "cornell", "--spp", "2000000", "--width", "8", "--height", "8", "--out",
+        ])
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stderr = BufReader::new(child.stderr.take().unwrap());
+    let mut line = String::new();
+    stderr.read_line(&mut line).unwrap();
+    assert!(line.contains("rendering cornell"), "{line}");
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let kill = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut stderr, &mut rest).unwrap();
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{rest}");
+    assert!(rest.contains("interrupted"), "{rest}");
+    let c = Capture::open(&out).unwrap();
+    c.verify().unwrap();
+    let spp = c.header().samples_per_pixel;
+    assert!(spp > 0 && spp < 2_000_000 && spp % 4 == 0, "{spp} spp");
+    assert!(c.sample_count().iter().all(|&n| n == spp));
+}

@@ -257,3 +257,49 @@ fn clustering_does_not_change_the_path_traced_image() {
     assert_eq!(with.n_rays, without.n_rays);
     assert!(with.n_rays > 8 * 64);
 }
+
+#[test]
+fn bundled_scenes_load_and_render_at_4_spp() {
+    for name in ["cornell", "spheres", "bars", "water"] {
+        let path = crate::support::repo_root()
+            .join("scenes")
+            .join(name)
+            .join("scene.toml");
+        let scene = Scene::from_scene_file(&path).unwrap();
+        assert!(scene.warnings.is_empty(), "{name}: {:?}", scene.warnings);
+        let mut s = RenderSettings::defaults_for(&scene);
+        (s.width, s.height, s.spp) = (16, 16, 4);
+        let out = render(&scene, &s, &RenderControl::default()).unwrap();
+        let c = Capture::from_data(out.capture.as_ref().unwrap()).unwrap();
+        c.verify().unwrap();
+        let mean: f64 = out.image.iter().map(|&p| lum(p)).sum::<f64>() / 256.0;
+        assert!(mean > 0.0 && mean.is_finite(), "{name}: mean {mean}");
+    }
+}
+
+/// The cross-check on `spheres` pixels (glossy metals, a mirror, textures): NEE
+/// with MIS and BSDF sampling alone estimate the same image.
+#[test]
+fn nee_with_mis_and_bsdf_sampling_alone_agree_on_spheres() {
+    let path = crate::support::repo_root().join("scenes/spheres/scene.toml");
+    let scene = Scene::from_scene_file(&path).unwrap();
+    let mut s = RenderSettings::defaults_for(&scene);
+    (s.width, s.height, s.spp) = (12, 12, 128);
+    s.clusters = None;
+    let nee = render(&scene, &s, &RenderControl::default()).unwrap();
+    s.path.estimator = Estimator::BsdfOnly;
+    (s.spp, s.seed) = (2048, 1);
+    let bsdf = render(&scene, &s, &RenderControl::default()).unwrap();
+    let diffs: Vec<f64> = nee
+        .image
+        .iter()
+        .zip(&bsdf.image)
+        .map(|(&a, &b)| lum(a) - lum(b))
+        .collect();
+    let (mean, se) = mean_and_standard_error(&diffs);
+    let level = nee.image.iter().map(|&p| lum(p)).sum::<f64>() / 144.0;
+    assert!(
+        mean.abs() < 4.0 * se + 0.01 * level,
+        "NEE+MIS − BSDF-only = {mean} ± {se} (image mean {level})"
+    );
+}
