@@ -278,6 +278,9 @@ fn interrupted_render_writes_the_samples_done() {
     let c = Capture::open(&out).unwrap();
     c.verify().unwrap();
     let spp = c.header().samples_per_pixel;
-    assert!(spp > 0 && spp < 2_000_000 && spp.is_multiple_of(4), "{spp} spp");
+    assert!(
+        spp > 0 && spp < 2_000_000 && spp.is_multiple_of(4),
+        "{spp} spp"
+    );
     assert!(c.sample_count().iter().all(|&n| n == spp));
 }
