@@ -14,6 +14,22 @@ pub fn luminance(rgb: [f32; 3]) -> f32 {
     0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]
 }
 
+/// Eqn. 7: Overlap(Cp, C) = |A(C′) ∩ A(Cp)| / |A(Cp)|, the share of the luminance
+/// interval `cp` = [min, max] that lies inside `c` widened by µ to
+/// [min·(1 − µ), max·(1 + µ)] (ALGORITHM.md §3, "Reading"). A zero-length `cp` (one
+/// sample, or identical samples) overlaps fully if it lies inside the widened `c`, else
+/// not at all. Shared by noise removal and the filter, so it lives with the cluster.
+pub fn overlap(cp: (f32, f32), c: (f32, f32), mu: f32) -> f32 {
+    let lo = c.0 * (1.0 - mu);
+    let hi = c.1 * (1.0 + mu);
+    let (a, b) = cp;
+    if b <= a {
+        return if a >= lo && a <= hi { 1.0 } else { 0.0 };
+    }
+    let inter = (b.min(hi) - a.max(lo)).max(0.0);
+    inter / (b - a)
+}
+
 /// Adding samples would push a cluster's count past the 31 bits it has.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[error("cluster sample count {have} + {adding} exceeds the 31-bit maximum {max}", max = ClusterStatistics::MAX_SAMPLES)]
@@ -259,6 +275,21 @@ mod tests {
         assert_eq!(c.gradient(), 0.0);
         c.add_sample([0.0; 3], [0.0; 3], 5.0).unwrap();
         assert_eq!((c.min, c.max, c.n_samples()), (5.0, 5.0, 1));
+    }
+
+    #[test]
+    fn overlap_of_hand_worked_intervals() {
+        // C = [1, 2] widened by 0.5 is [0.5, 3]; Cp = [2, 4] lies half inside.
+        assert!((overlap((2.0, 4.0), (1.0, 2.0), 0.5) - 0.5).abs() < 1e-6);
+        assert_eq!(overlap((0.1, 0.2), (1.0, 2.0), 0.5), 0.0);
+        assert_eq!(overlap((5.0, 6.0), (1.0, 2.0), 0.5), 0.0);
+        assert_eq!(overlap((0.6, 2.9), (1.0, 2.0), 0.5), 1.0);
+        // One-sample Cp: inside or not.
+        assert_eq!(overlap((2.9, 2.9), (1.0, 2.0), 0.5), 1.0);
+        assert_eq!(overlap((3.1, 3.1), (1.0, 2.0), 0.5), 0.0);
+        // Black clusters overlap black clusters only.
+        assert_eq!(overlap((0.0, 0.0), (0.0, 0.0), 0.5), 1.0);
+        assert_eq!(overlap((0.0, 0.0), (1.0, 2.0), 0.5), 0.0);
     }
 
     #[test]

@@ -18,7 +18,7 @@ mod verify;
 mod write;
 
 pub use capture::{Capture, OpenMode};
-pub use cluster::{ClusterStatistics, CountOverflow, luminance};
+pub use cluster::{ClusterStatistics, CountOverflow, luminance, overlap};
 pub use data::{CaptureBuilder, CaptureData, ExtraSection};
 pub use error::{CaptureError, Problem};
 pub use example::{random_capture, tiny_capture};

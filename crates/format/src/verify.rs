@@ -5,11 +5,23 @@ use crate::capture::Capture;
 use crate::error::{CaptureError, Problem};
 
 impl Capture {
-    /// Checks every section checksum, then the cluster index (starts at 0, never
-    /// decreases, at most `max_clusters` per pixel layer), then every invariant: each cluster holds at least
-    /// one sample, has finite sums and 0 ≤ min ≤ max; the clusters of a pixel layer are
-    /// sorted and disjoint in luminance (max of one ≤ min of the next); the counts of
-    /// every pixel layer sum to that pixel's samples; G-buffers are finite.
+    /// Checks every step of the cluster index (never decreasing, at most `max_clusters`
+    /// per pixel layer): O(pixels), reading only `CLINDEX`. Stages that walk every pixel
+    /// layer call it before they start; `verify` includes it.
+    pub fn check_cluster_index(&self) -> Result<(), CaptureError> {
+        crate::capture::check_cluster_index(
+            self.cluster_index(),
+            self.clusters().len(),
+            self.header().max_clusters,
+        )
+        .map_err(|what| self.error(Problem::ClusterIndex(what)))
+    }
+
+    /// Checks every section checksum, then the cluster index, then every invariant: each
+    /// cluster holds at least one sample, has finite sums and 0 ≤ min ≤ max; the clusters
+    /// of a pixel layer are sorted and disjoint in luminance (max of one ≤ min of the
+    /// next); the counts of every pixel layer sum to that pixel's samples; G-buffers are
+    /// finite.
     pub fn verify(&self) -> Result<(), CaptureError> {
         let bytes = self.bytes();
         for e in self.sections() {
@@ -23,12 +35,7 @@ impl Capture {
                 }));
             }
         }
-        crate::capture::check_cluster_index(
-            self.cluster_index(),
-            self.clusters().len(),
-            self.header().max_clusters,
-        )
-        .map_err(|what| self.error(Problem::ClusterIndex(what)))?;
+        self.check_cluster_index()?;
         self.check_invariants()
             .map_err(|what| self.error(Problem::Invariant(what)))
     }
