@@ -3,6 +3,7 @@
 //! deterministic; nothing here asserts on time.
 
 mod cli;
+mod filter;
 mod format;
 mod mitsuba;
 mod scenes;

@@ -6,6 +6,7 @@
 //! 101 an internal bug (a panic).
 
 mod compare;
+mod filter;
 mod inspect;
 mod output;
 mod render;
@@ -27,6 +28,12 @@ struct Cli {
 enum Command {
     /// Render a scene: write its capture, the path-traced image (EXR) and a PNG preview.
     Render(render::RenderArgs),
+    /// Remove noise and filter a capture into an image (the capture file is never modified).
+    Filter(filter::FilterArgs),
+    /// Run noise removal and write a new capture with the outlier bits set.
+    Reject(filter::RejectArgs),
+    /// Try several noise removal settings from one mapping: images, a contact sheet, a table.
+    Sweep(filter::SweepArgs),
     /// Show a capture's header, section table and cluster statistics (the paper's Table 2).
     Inspect {
         /// The capture file.
@@ -58,6 +65,9 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Render(args) => render::run(&args),
+        Command::Filter(args) => filter::run_filter(&args),
+        Command::Reject(args) => filter::run_reject(&args),
+        Command::Sweep(args) => filter::run_sweep(&args),
         Command::Inspect {
             capture,
             verify,

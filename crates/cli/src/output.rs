@@ -87,3 +87,24 @@ pub fn write_png_preview(
         .with_context(|| format!("encoding {}", path.display()))?;
     write_atomically(path, &png.into_inner())
 }
+
+/// Reads the first RGB(A) layer of an EXR as linear RGB, row 0 at the top.
+pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<[f32; 3]>)> {
+    use exr::prelude::*;
+    let image = read_first_rgba_layer_from_file(
+        path,
+        |resolution, _| {
+            (
+                resolution.width(),
+                vec![[0.0f32; 3]; resolution.width() * resolution.height()],
+            )
+        },
+        |(w, pixels), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
+            pixels[pos.y() * *w + pos.x()] = [r, g, b]
+        },
+    )
+    .with_context(|| format!("reading the EXR image {}", path.display()))?;
+    let size = image.layer_data.size;
+    let (_, pixels) = image.layer_data.channel_data.pixels;
+    Ok((size.width() as u32, size.height() as u32, pixels))
+}

@@ -1,0 +1,357 @@
+//! `piaf filter`, `piaf reject` and `piaf sweep`: noise removal and filtering of a
+//! capture, retuned after the render. Captures are opened copy-on-write, so the file on
+//! disk is never modified (only `reject --in-place` replaces it, atomically, by rename).
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use piaf_filter::{FilterParams, Method};
+use piaf_format::Capture;
+use piaf_rejection::RejectionParams;
+
+use crate::output;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MethodArg {
+    /// The illumination-aware Poisson filter.
+    Poisson,
+    /// The paper's baseline: a cross-bilateral filter on the radiance.
+    CrossBilateral,
+    /// The path-traced image, unfiltered.
+    None,
+}
+
+impl MethodArg {
+    fn method(self) -> Method {
+        match self {
+            MethodArg::Poisson => Method::Poisson,
+            MethodArg::CrossBilateral => Method::CrossBilateral,
+            MethodArg::None => Method::None,
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct FilterArgs {
+    pub capture: PathBuf,
+    /// The filtered image (EXR).
+    #[arg(long, short)]
+    pub out: PathBuf,
+    #[arg(long, value_enum, default_value_t = MethodArg::Poisson)]
+    pub method: MethodArg,
+    /// Window width σ in pixels (odd).
+    #[arg(long, default_value_t = 11)]
+    pub sigma: u32,
+    /// Luminance similarity µ, a fraction.
+    #[arg(long, default_value_t = 0.5)]
+    pub mu: f32,
+    /// Density threshold d of the noise removal.
+    #[arg(long, default_value_t = 4, conflicts_with = "no_rejection")]
+    pub density: u32,
+    /// Filter without noise removal.
+    #[arg(long)]
+    pub no_rejection: bool,
+    /// Also write a tone-mapped PNG preview here.
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+    /// Exposure of the PNG preview.
+    #[arg(long, default_value_t = 1.0)]
+    pub exposure: f32,
+}
+
+fn rejection_params(density: u32, mu: f32, sigma: u32) -> Result<RejectionParams> {
+    let p = RejectionParams {
+        density,
+        mu,
+        window_px: sigma,
+    };
+    p.check()?;
+    Ok(p)
+}
+
+fn filter_params(mu: f32, sigma: u32) -> Result<FilterParams> {
+    let p = FilterParams {
+        mu,
+        ..FilterParams::with_window(sigma)
+    };
+    p.check()?;
+    Ok(p)
+}
+
+fn check_exposure(exposure: f32) -> Result<()> {
+    if !(exposure.is_finite() && exposure > 0.0) {
+        bail!("--exposure {exposure} must be a positive number");
+    }
+    Ok(())
+}
+
+pub fn run_filter(a: &FilterArgs) -> Result<()> {
+    // Every parameter is checked before any work.
+    let rejection = if a.no_rejection {
+        None
+    } else {
+        Some(rejection_params(a.density, a.mu, a.sigma)?)
+    };
+    let params = filter_params(a.mu, a.sigma)?;
+    check_exposure(a.exposure)?;
+    if a.out.extension().is_none_or(|e| e != "exr") {
+        bail!("--out {} must name an .exr file", a.out.display());
+    }
+    let mut capture = Capture::open_copy_on_write(&a.capture).context("opening the capture")?;
+    let start = Instant::now();
+    match (&rejection, a.method) {
+        (Some(r), MethodArg::Poisson) => {
+            let report = piaf_rejection::reject(&mut capture, r)?;
+            eprintln!(
+                "piaf: noise removal (d = {}, µ = {}, σ = {}): {} of {} samples flagged ({:.3} %), {:.3} s",
+                r.density,
+                r.mu,
+                r.window_px,
+                report.n_outlier_samples,
+                report.n_samples,
+                100.0 * report.sample_share(),
+                start.elapsed().as_secs_f64()
+            );
+        }
+        _ => piaf_rejection::clear(&mut capture)?,
+    }
+    let t = Instant::now();
+    let image = piaf_filter::filter(&capture, a.method.method(), &params)?;
+    let filter_s = t.elapsed().as_secs_f64();
+    let h = capture.header();
+    output::write_exr(&a.out, h.width, h.height, &image)?;
+    if let Some(png) = &a.png {
+        output::write_png_preview(png, h.width, h.height, &image, a.exposure)?;
+    }
+    eprintln!(
+        "piaf: {:?} filter (σ = {}, µ = {}) in {filter_s:.3} s; wrote {}",
+        a.method,
+        a.sigma,
+        a.mu,
+        a.out.display()
+    );
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+pub struct RejectArgs {
+    pub capture: PathBuf,
+    /// Density threshold d.
+    #[arg(long, default_value_t = 4)]
+    pub density: u32,
+    #[arg(long, default_value_t = 0.5)]
+    pub mu: f32,
+    #[arg(long, default_value_t = 11)]
+    pub sigma: u32,
+    /// The new capture, with outlier bits set.
+    #[arg(
+        long,
+        short,
+        required_unless_present = "in_place",
+        conflicts_with = "in_place"
+    )]
+    pub out: Option<PathBuf>,
+    /// Replace CAPTURE itself (atomically, by writing a new file and renaming it).
+    #[arg(long)]
+    pub in_place: bool,
+}
+
+pub fn run_reject(a: &RejectArgs) -> Result<()> {
+    let params = rejection_params(a.density, a.mu, a.sigma)?;
+    let out = if a.in_place {
+        a.capture.clone()
+    } else {
+        a.out.clone().expect("clap requires --out or --in-place")
+    };
+    let mut capture = Capture::open_copy_on_write(&a.capture).context("opening the capture")?;
+    let start = Instant::now();
+    let report = piaf_rejection::reject(&mut capture, &params)?;
+    let mut header = capture.header().clone();
+    header
+        .metadata
+        .insert("rejection.density".into(), params.density.to_string());
+    header
+        .metadata
+        .insert("rejection.mu".into(), params.mu.to_string());
+    header
+        .metadata
+        .insert("rejection.sigma".into(), params.window_px.to_string());
+    header.timings.push(piaf_format::StageTiming {
+        stage: "rejection".into(),
+        seconds: start.elapsed().as_secs_f64(),
+    });
+    // Writing goes to a new file renamed over `out`; the mapping of the old file stays valid.
+    capture
+        .write_atomic(&out, &header)
+        .context("writing the capture")?;
+    eprintln!(
+        "piaf: {} of {} samples ({:.3} %), {} of {} clusters flagged; wrote {}",
+        report.n_outlier_samples,
+        report.n_samples,
+        100.0 * report.sample_share(),
+        report.n_outlier_clusters,
+        report.n_clusters,
+        out.display()
+    );
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    pub capture: PathBuf,
+    /// Density thresholds d to try, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,4,8,16")]
+    pub density: Vec<u32>,
+    /// Window widths σ to try, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "11")]
+    pub sigma: Vec<u32>,
+    #[arg(long, default_value_t = 0.5)]
+    pub mu: f32,
+    /// A reference image (EXR) to measure relMSE against.
+    #[arg(long)]
+    pub reference: Option<PathBuf>,
+    /// Directory for the images, the contact sheet and the table.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 1.0)]
+    pub exposure: f32,
+}
+
+pub fn run_sweep(a: &SweepArgs) -> Result<()> {
+    let mut settings = Vec::new();
+    for &sigma in &a.sigma {
+        filter_params(a.mu, sigma)?;
+        for &d in &a.density {
+            settings.push(rejection_params(d, a.mu, sigma)?);
+        }
+    }
+    if settings.is_empty() {
+        bail!("nothing to sweep: give --density and --sigma values");
+    }
+    check_exposure(a.exposure)?;
+    let mut capture = Capture::open_copy_on_write(&a.capture).context("opening the capture")?;
+    let (w, h) = (capture.header().width, capture.header().height);
+    let reference = match &a.reference {
+        Some(path) => {
+            let (rw, rh, px) = output::read_exr(path)?;
+            if (rw, rh) != (w, h) {
+                bail!(
+                    "reference {} is {rw} × {rh}, the capture {w} × {h}",
+                    path.display()
+                );
+            }
+            Some(px)
+        }
+        None => None,
+    };
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let trace_s: f64 = capture
+        .header()
+        .timings
+        .iter()
+        .filter(|t| t.stage == "trace")
+        .map(|t| t.seconds)
+        .sum();
+    let mut table = String::from(
+        "| d | σ | outlier samples | rejection s | filter s | total s | share of render | relMSE |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut csv = String::from(
+        "density,sigma,outlier_sample_share,rejection_s,filter_s,total_s,share_of_render,rel_mse\n",
+    );
+    let mut previews = Vec::new();
+    let bar = indicatif::ProgressBar::new(settings.len() as u64);
+    for r in &settings {
+        let t0 = Instant::now();
+        let report = piaf_rejection::reject(&mut capture, r)?;
+        let rejection_s = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let image = piaf_filter::filter(
+            &capture,
+            Method::Poisson,
+            &filter_params(a.mu, r.window_px)?,
+        )?;
+        let filter_s = t1.elapsed().as_secs_f64();
+        let name = format!("d{}-s{}", r.density, r.window_px);
+        output::write_exr(&a.out.join(format!("{name}.exr")), w, h, &image)?;
+        let err = reference
+            .as_ref()
+            .map(|reference| piaf_eval::rel_mse(&image, reference, piaf_eval::REL_MSE_EPSILON));
+        let total = rejection_s + filter_s;
+        let share = if trace_s > 0.0 {
+            format!("{:.2} %", 100.0 * total / trace_s)
+        } else {
+            "–".into()
+        };
+        let err_text = err.map_or("–".into(), |e| format!("{e:.6}"));
+        let _ = writeln!(
+            table,
+            "| {} | {} | {:.4} % | {rejection_s:.3} | {filter_s:.3} | {total:.3} | {share} | {err_text} |",
+            r.density,
+            r.window_px,
+            100.0 * report.sample_share()
+        );
+        let _ = writeln!(
+            csv,
+            "{},{},{},{rejection_s},{filter_s},{total},{},{}",
+            r.density,
+            r.window_px,
+            report.sample_share(),
+            if trace_s > 0.0 {
+                (total / trace_s).to_string()
+            } else {
+                String::new()
+            },
+            err.map_or(String::new(), |e| e.to_string())
+        );
+        previews.push(image);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let cols = a.density.len().max(1) as u32;
+    let rows = previews.len().div_ceil(cols as usize) as u32;
+    let mut sheet = vec![[0.0f32; 3]; (w * cols * h * rows) as usize];
+    for (i, img) in previews.iter().enumerate() {
+        let (cx, cy) = (i as u32 % cols, i as u32 / cols);
+        for y in 0..h {
+            for x in 0..w {
+                sheet[((cy * h + y) * w * cols + cx * w + x) as usize] = img[(y * w + x) as usize];
+            }
+        }
+    }
+    output::write_png_preview(
+        &a.out.join("contact-sheet.png"),
+        w * cols,
+        h * rows,
+        &sheet,
+        a.exposure,
+    )?;
+    let header = format!(
+        "# Sweep of {}\n\nNoise removal + Poisson filter from one copy-on-write mapping; the capture took {trace_s:.3} s to trace.\nContact sheet: one column per d ({}), one row per σ ({}).\n\n",
+        a.capture.display(),
+        a.density
+            .iter()
+            .map(|d| d.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        a.sigma
+            .iter()
+            .map(|s| s.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    output::write_atomically(
+        &a.out.join("sweep.md"),
+        format!("{header}{table}").as_bytes(),
+    )?;
+    output::write_atomically(&a.out.join("sweep.csv"), csv.as_bytes())?;
+    print!("{table}");
+    eprintln!(
+        "piaf: wrote {} images, contact-sheet.png, sweep.md and sweep.csv to {}",
+        settings.len(),
+        a.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,69 @@
+//! The weights both filters share (Eqn. 9's W_g and W_n): a spatial Gaussian and the
+//! geometry weights from the first-hit normal and depth buffers.
+
+/// Widths of the shared weights.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GeometryParams {
+    /// Standard deviation of the spatial Gaussian W_g, pixels.
+    pub spatial_sigma_px: f32,
+    /// Standard deviation of the normal weight on |n_p − n_c|.
+    pub normal_sigma: f32,
+    /// Standard deviation of the depth weight on |d_p − d_c| / d_p (relative).
+    pub depth_sigma: f32,
+}
+
+impl GeometryParams {
+    /// W_g falls to e^-2 at the window's edge; normals and depths tolerate small
+    /// differences (curved surfaces, slanted planes) but not object boundaries.
+    pub fn default_for_window(window_px: u32) -> Self {
+        Self {
+            spatial_sigma_px: (window_px as f32 / 4.0).max(0.5),
+            normal_sigma: 0.3,
+            depth_sigma: 0.05,
+        }
+    }
+
+    pub fn check(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("spatial sigma", self.spatial_sigma_px),
+            ("normal sigma", self.normal_sigma),
+            ("depth sigma", self.depth_sigma),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} = {v} must be a positive number"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Per-pixel geometry of the first hit, read from the capture.
+pub(crate) struct Geometry<'a> {
+    pub normal: &'a [[f32; 3]],
+    pub depth: &'a [f32],
+    pub params: GeometryParams,
+}
+
+impl Geometry<'_> {
+    /// W_g(c) · W_n(c) between pixel p and window pixel c at offset (dx, dy).
+    pub fn weight(&self, p: usize, c: usize, dx: i32, dy: i32) -> f32 {
+        let g = &self.params;
+        let spatial =
+            (-((dx * dx + dy * dy) as f32) / (2.0 * g.spatial_sigma_px * g.spatial_sigma_px)).exp();
+        let (dp, dc) = (self.depth[p], self.depth[c]);
+        // Depth 0 means no sample hit anything: such pixels only match each other.
+        if (dp == 0.0) != (dc == 0.0) {
+            return 0.0;
+        }
+        let depth = if dp == 0.0 {
+            1.0
+        } else {
+            let rel = (dp - dc) / dp;
+            (-(rel * rel) / (2.0 * g.depth_sigma * g.depth_sigma)).exp()
+        };
+        let (np, nc) = (self.normal[p], self.normal[c]);
+        let dn2 = (np[0] - nc[0]).powi(2) + (np[1] - nc[1]).powi(2) + (np[2] - nc[2]).powi(2);
+        let normal = (-dn2 / (2.0 * g.normal_sigma * g.normal_sigma)).exp();
+        spatial * depth * normal
+    }
+}

@@ -1,0 +1,393 @@
+//! The illumination-aware Poisson filter (§5, Algorithm 2), per layer and pixel p:
+//!
+//! 1. Kernel clusters: p's clusters, then every cluster of every window pixel c joins
+//!    the first kernel cluster it overlaps (Eqn. 7) or starts a new one. Each kernel
+//!    cluster K keeps, per window pixel, the radiance R̂ and count N that pixel gave it.
+//! 2. W(c) = W_g(c) · W_n(c) · W_pois(c) (Eqn. 9) with the Poisson weight (Eqn. 8)
+//!    W_pois(c) = P(X = N_p | λ = N_c) / P(X = N_c | λ = N_c), in log space.
+//! 3. R̂_cp = Î_c · f̂_s · T_p (Eqns. 12–13): the neighbour's irradiance with p's
+//!    texture (and, where p has samples in the kernel cluster, p's own f̂_s; see the
+//!    deviation noted in `filter_pixel_layer`).
+//! 4. The pixel's layer radiance is Σ_K Σ_c W·R̂_cp / Σ_K Σ_c W·N_c (ALGORITHM.md §4.5),
+//!    a weighted mean over samples: with a 1×1 window it is the path-traced layer.
+//!
+//! The image is the sum of the filtered layers plus the emission buffer.
+
+use piaf_format::{Capture, ClusterStatistics, luminance, overlap};
+use rayon::prelude::*;
+
+use crate::geometry::Geometry;
+use crate::{FilterError, FilterParams};
+
+/// Most kernel clusters per pixel layer; past it a new band joins the nearest one.
+const MAX_KERNEL_CLUSTERS: usize = 32;
+/// Texture values at or below this carry no information about illumination.
+const BLACK: f32 = 1e-6;
+
+/// ln n! for the Poisson weights: a table for small n, Stirling's series beyond.
+pub struct PoissonFilter {
+    ln_factorial: Vec<f64>,
+}
+
+impl PoissonFilter {
+    pub fn new(max_count: u32) -> Self {
+        let n = (max_count as usize).min(1 << 16) + 1;
+        let mut ln_factorial = Vec::with_capacity(n);
+        let mut acc = 0.0f64;
+        ln_factorial.push(0.0);
+        for k in 1..n {
+            acc += (k as f64).ln();
+            ln_factorial.push(acc);
+        }
+        Self { ln_factorial }
+    }
+
+    fn ln_fact(&self, n: u32) -> f64 {
+        match self.ln_factorial.get(n as usize) {
+            Some(&v) => v,
+            None => {
+                // Stirling's series; its error at n > 65536 is far below f64 resolution.
+                let n = n as f64;
+                n * n.ln() - n + 0.5 * (2.0 * std::f64::consts::PI * n).ln() + 1.0 / (12.0 * n)
+                    - 1.0 / (360.0 * n * n * n)
+            }
+        }
+    }
+
+    /// Eqn. 8 normalised by its maximum: P(X = n_p | λ = n_c) / P(X = n_c | λ = n_c).
+    pub fn weight(&self, n_p: u32, n_c: u32) -> f32 {
+        if n_c == 0 {
+            return if n_p == 0 { 1.0 } else { 0.0 };
+        }
+        let ln_w =
+            (n_p as f64 - n_c as f64) * (n_c as f64).ln() - self.ln_fact(n_p) + self.ln_fact(n_c);
+        ln_w.exp() as f32
+    }
+}
+
+/// Per-thread working memory, allocated once per row chunk, never per pixel.
+struct Scratch {
+    window: usize,
+    lo: Vec<f32>,
+    hi: Vec<f32>,
+    radiance: Vec<[f32; 3]>,
+    irradiance: Vec<[f32; 3]>,
+    count: Vec<u32>,
+    /// Indices k·window + c of the entries in use.
+    touched: Vec<u32>,
+    geometry: Vec<f32>,
+    /// Which window slots hold an image pixel, and which pixel.
+    pixel_of: Vec<usize>,
+    in_image: Vec<bool>,
+}
+
+impl Scratch {
+    fn new(window_px: usize) -> Self {
+        let window = window_px * window_px;
+        Self {
+            window,
+            lo: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
+            hi: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
+            radiance: vec![[0.0; 3]; MAX_KERNEL_CLUSTERS * window],
+            irradiance: vec![[0.0; 3]; MAX_KERNEL_CLUSTERS * window],
+            count: vec![0; MAX_KERNEL_CLUSTERS * window],
+            touched: Vec::with_capacity(4 * window),
+            geometry: vec![0.0; window],
+            pixel_of: vec![0; window],
+            in_image: vec![false; window],
+        }
+    }
+
+    fn reset(&mut self) {
+        for &i in &self.touched {
+            self.radiance[i as usize] = [0.0; 3];
+            self.irradiance[i as usize] = [0.0; 3];
+            self.count[i as usize] = 0;
+        }
+        self.touched.clear();
+        self.lo.clear();
+        self.hi.clear();
+    }
+
+    fn add(&mut self, k: usize, slot: usize, c: &ClusterStatistics) {
+        let i = k * self.window + slot;
+        if self.count[i] == 0 {
+            self.touched.push(i as u32);
+        }
+        for ch in 0..3 {
+            self.radiance[i][ch] += c.radiance[ch];
+            self.irradiance[i][ch] += c.irradiance[ch];
+        }
+        self.count[i] += c.n_samples();
+    }
+
+    /// The kernel cluster `c` joins: the one it overlaps most (Eqn. 7), else a new one
+    /// (or, when there are too many, the nearest).
+    ///
+    /// Deviation from paper: Algorithm 2 takes the first kernel cluster that overlaps at
+    /// all. A neighbour's wide cluster then often joined p's narrowest band (p's first,
+    /// darkest cluster), whose count is not comparable with it: a pixel with one sample in
+    /// that band gave every neighbour a Poisson weight of 1e-5 and kept its own noise
+    /// (a 6 % error on a smoothly lit pixel at 16 spp, against 0.3 % for its neighbours;
+    /// `tests/filter.rs`, thin dark lines).
+    fn kernel_cluster_for(&mut self, c: &ClusterStatistics, mu: f32) -> usize {
+        // Ties in the widened share (a wide neighbour cluster lies inside several widened
+        // bands) go to the band it overlaps most without widening.
+        let mut best = (0.0f32, 0.0f32, 0usize);
+        for k in 0..self.lo.len() {
+            let share = overlap((c.min, c.max), (self.lo[k], self.hi[k]), mu);
+            let raw = overlap((c.min, c.max), (self.lo[k], self.hi[k]), 0.0);
+            if (share, raw) > (best.0, best.1) {
+                best = (share, raw, k);
+            }
+        }
+        if best.0 > 0.0 {
+            return best.2;
+        }
+        if self.lo.len() < MAX_KERNEL_CLUSTERS {
+            self.lo.push(c.min);
+            self.hi.push(c.max);
+            return self.lo.len() - 1;
+        }
+        let gap = |k: usize| (c.min - self.hi[k]).max(self.lo[k] - c.max).max(0.0);
+        (0..self.lo.len()).fold(0, |best, k| if gap(k) < gap(best) { k } else { best })
+    }
+}
+
+/// The Poisson-filtered image: every layer filtered, plus the emission buffer.
+pub fn poisson_filter(
+    capture: &Capture,
+    params: &FilterParams,
+) -> Result<Vec<[f32; 3]>, FilterError> {
+    run(capture, params, 0..capture.header().n_layers(), true)
+}
+
+/// One filtered layer, without emission (for tests and per-layer output).
+pub fn poisson_filter_layer(
+    capture: &Capture,
+    layer: usize,
+    params: &FilterParams,
+) -> Result<Vec<[f32; 3]>, FilterError> {
+    if layer >= capture.header().n_layers() {
+        return Err(FilterError::Params(format!("layer {layer} does not exist")));
+    }
+    run(capture, params, layer..layer + 1, false)
+}
+
+fn run(
+    capture: &Capture,
+    params: &FilterParams,
+    layers: std::ops::Range<usize>,
+    with_emission: bool,
+) -> Result<Vec<[f32; 3]>, FilterError> {
+    params.check()?;
+    capture.check_cluster_index()?;
+    let h = capture.header();
+    let (w, ht) = (h.width as usize, h.height as usize);
+    let max_count = capture.sample_count().iter().copied().max().unwrap_or(0);
+    let poisson = PoissonFilter::new(max_count);
+    let geometry = Geometry {
+        normal: capture.normal(),
+        depth: capture.depth(),
+        params: params.geometry,
+    };
+    let win = params.window_px as usize;
+    let half = (win / 2) as i32;
+    let mut image = vec![[0.0f32; 3]; w * ht];
+    image.par_chunks_mut(w).enumerate().for_each_init(
+        || Scratch::new(win),
+        |s, (y, row)| {
+            for (x, out) in row.iter_mut().enumerate() {
+                let p = y * w + x;
+                // Window slots and their geometry weights, shared by every layer.
+                for dy in -half..=half {
+                    for dx in -half..=half {
+                        let slot = ((dy + half) as usize) * win + (dx + half) as usize;
+                        let (qx, qy) = (x as i32 + dx, y as i32 + dy);
+                        let inside = qx >= 0 && qy >= 0 && (qx as usize) < w && (qy as usize) < ht;
+                        s.in_image[slot] = inside;
+                        if inside {
+                            let q = qy as usize * w + qx as usize;
+                            s.pixel_of[slot] = q;
+                            s.geometry[slot] = geometry.weight(p, q, dx, dy);
+                        }
+                    }
+                }
+                let mut sum = if with_emission {
+                    capture.emission()[p]
+                } else {
+                    [0.0; 3]
+                };
+                for layer in layers.clone() {
+                    let v = filter_pixel_layer(
+                        capture,
+                        layer,
+                        p,
+                        (win / 2) * win + win / 2,
+                        s,
+                        &poisson,
+                        params.mu,
+                    );
+                    for ch in 0..3 {
+                        sum[ch] += v[ch];
+                    }
+                }
+                *out = sum;
+            }
+        },
+    );
+    Ok(image)
+}
+
+/// Eqn. 12 as a scalar: f̂_s = lum(R̂) / lum(Î · T); 0 where Î · T is black (no
+/// information about the BSDF).
+fn f_s_of(r: [f32; 3], i: [f32; 3], t: [f32; 3]) -> f32 {
+    let denom = luminance([i[0] * t[0], i[1] * t[1], i[2] * t[2]]);
+    if denom > BLACK {
+        luminance(r) / denom
+    } else {
+        0.0
+    }
+}
+
+fn filter_pixel_layer(
+    capture: &Capture,
+    layer: usize,
+    p: usize,
+    p_slot: usize,
+    s: &mut Scratch,
+    poisson: &PoissonFilter,
+    mu: f32,
+) -> [f32; 3] {
+    let texture = capture.texture_of_layer(layer);
+    s.reset();
+    // Step 1: kernel clusters from p's clusters, then every window pixel's.
+    for c in capture
+        .clusters_of(layer, p)
+        .iter()
+        .filter(|c| !c.is_outlier())
+    {
+        s.lo.push(c.min);
+        s.hi.push(c.max);
+        let k = s.lo.len() - 1;
+        s.add(k.min(MAX_KERNEL_CLUSTERS - 1), p_slot, c);
+    }
+    for slot in 0..s.window {
+        if slot == p_slot || !s.in_image[slot] || s.geometry[slot] <= 0.0 {
+            continue;
+        }
+        let q = s.pixel_of[slot];
+        // A black texel has no information about illumination: no weight.
+        if luminance(texture[q]) <= BLACK {
+            continue;
+        }
+        for c in capture
+            .clusters_of(layer, q)
+            .iter()
+            .filter(|c| !c.is_outlier())
+        {
+            let k = s.kernel_cluster_for(c, mu);
+            s.add(k, slot, c);
+        }
+    }
+    // Steps 2–4: weights, reconstruction with p's texture, normalisation over samples.
+    let t_p = texture[p];
+    let (mut num, mut den) = ([0.0f64; 3], 0.0f64);
+    for &i in &s.touched {
+        let (k, slot) = (i as usize / s.window, i as usize % s.window);
+        let n_c = s.count[i as usize];
+        let p_entry = k * s.window + p_slot;
+        let n_p = s.count[p_entry];
+        let weight = if slot == p_slot {
+            1.0
+        } else {
+            s.geometry[slot] * poisson.weight(n_p, n_c)
+        }; // Eqn. 9
+        if weight <= 0.0 {
+            continue;
+        }
+        let r_cp = if slot == p_slot {
+            s.radiance[i as usize] // p's own samples need no reconstruction
+        } else {
+            let t_c = texture[s.pixel_of[slot]];
+            let i_c = s.irradiance[i as usize];
+            // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
+            // Deviation from paper: Eqn. 13 takes f̂_s from the neighbour c. Where p has
+            // samples in this kernel cluster we take p's own f̂_s instead, so that only
+            // irradiance crosses pixels: on glossy surfaces f_s changes faster than the
+            // window (highlights), and the neighbour's f̂_s smeared highlights into blobs
+            // (spheres at 16 spp: relMSE 3.97 with f̂_s^c). On diffuse surfaces the two
+            // are the same number, 1/π.
+            let f_s = if n_p > 0 {
+                f_s_of(s.radiance[p_entry], s.irradiance[p_entry], t_p)
+            } else {
+                f_s_of(s.radiance[i as usize], i_c, t_c)
+            };
+            [
+                i_c[0] * f_s * t_p[0],
+                i_c[1] * f_s * t_p[1],
+                i_c[2] * f_s * t_p[2],
+            ] // Eqn. 13
+        };
+        for ch in 0..3 {
+            num[ch] += weight as f64 * r_cp[ch] as f64;
+        }
+        den += weight as f64 * n_c as f64;
+    }
+    if den > 0.0 {
+        [
+            (num[0] / den) as f32,
+            (num[1] / den) as f32,
+            (num[2] / den) as f32,
+        ]
+    } else {
+        // Nothing usable (every cluster an outlier, every neighbour black): keep the
+        // path-traced layer.
+        let spp = capture.sample_count()[p].max(1) as f32;
+        let mut raw = [0.0f32; 3];
+        for c in capture.clusters_of(layer, p) {
+            for (acc, r) in raw.iter_mut().zip(c.radiance) {
+                *acc += r / spp;
+            }
+        }
+        raw
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn poisson_weight_is_one_at_equal_counts_and_falls_away() {
+        let f = PoissonFilter::new(100);
+        assert!((f.weight(16, 16) - 1.0).abs() < 1e-6);
+        // P(15 | 16) = P(16 | 16) for integer λ.
+        assert!((f.weight(15, 16) - 1.0).abs() < 1e-5);
+        // Hand-worked: P(8 | 16)/P(16 | 16) = 16! / (8! · 16^8) = 2.0923e13 / 1.7317e14 = 0.12082.
+        assert!(
+            (f.weight(8, 16) - 0.120_82).abs() < 1e-4,
+            "{}",
+            f.weight(8, 16)
+        );
+        assert!(f.weight(0, 16) < 1e-5);
+        assert_eq!(f.weight(3, 0), 0.0);
+        assert_eq!(f.weight(0, 0), 1.0);
+    }
+
+    #[test]
+    fn poisson_weight_is_stable_for_millions_of_samples() {
+        let f = PoissonFilter::new(4_000_000);
+        assert!((f.weight(3_000_000, 3_000_000) - 1.0).abs() < 1e-4);
+        let w = f.weight(2_999_000, 3_000_000);
+        // Near the peak the Poisson is a Gaussian of variance λ: exp(−1000²/(2·3e6)).
+        assert!(
+            (w - (-(1000.0f32 * 1000.0) / 6e6).exp()).abs() < 1e-3,
+            "{w}"
+        );
+        assert!(f.weight(1_000_000, 3_000_000).is_finite());
+        // Past the table, Stirling agrees with the table at its edge.
+        let small = PoissonFilter::new(10);
+        assert!((small.weight(70_000, 70_100) - f.weight(70_000, 70_100)).abs() < 1e-4);
+    }
+}

@@ -1,0 +1,371 @@
+//! High intensity noise removal (Doidge & Jones, "Probabilistic Illumination-Aware
+//! Filtering for Monte Carlo Rendering", §4.2, Eqn. 7, Algorithm 1): flags as outliers
+//! the bright clusters that too few similar samples support, in the pixel and in its
+//! σ×σ neighbourhood.
+//!
+//! A pure function of the capture's clusters (their flags are ignored and overwritten)
+//! and of (d, µ, σ), so it can be rerun with other parameters at any time. It never
+//! touches a file: the caller gives it a copy-on-write or in-memory capture.
+
+#![forbid(unsafe_code)]
+
+use piaf_format::{Capture, CaptureError, ClusterStatistics, overlap};
+use rayon::prelude::*;
+
+/// Parameters of noise removal (paper defaults: d = 4, µ = 0.5, σ = 11).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RejectionParams {
+    /// Density threshold d: a cluster needs this many similar samples (≥ 0; 0 flags
+    /// nothing).
+    pub density: u32,
+    /// Luminance similarity µ, a fraction > 0.
+    pub mu: f32,
+    /// Window width σ in pixels, odd, ≥ 1.
+    pub window_px: u32,
+}
+
+impl RejectionParams {
+    pub fn paper() -> Self {
+        Self {
+            density: 4,
+            mu: 0.5,
+            window_px: 11,
+        }
+    }
+
+    pub fn check(&self) -> Result<(), ParamsError> {
+        if !(self.mu.is_finite() && self.mu > 0.0) {
+            return Err(ParamsError(format!(
+                "mu = {} must be a positive number",
+                self.mu
+            )));
+        }
+        if self.window_px == 0 || self.window_px.is_multiple_of(2) || self.window_px > 255 {
+            return Err(ParamsError(format!(
+                "window σ = {} must be odd and in 1..=255",
+                self.window_px
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// A parameter out of range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid noise removal parameter: {0}")]
+pub struct ParamsError(pub String);
+
+#[derive(Debug, thiserror::Error)]
+pub enum RejectionError {
+    #[error(transparent)]
+    Params(#[from] ParamsError),
+    #[error(transparent)]
+    Capture(#[from] CaptureError),
+    #[error("capture {0} is mapped read-only; open it copy-on-write or in memory")]
+    ReadOnly(String),
+}
+
+/// What noise removal flagged (the last column of the paper's Table 2).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RejectionReport {
+    pub n_clusters: u64,
+    pub n_outlier_clusters: u64,
+    pub n_samples: u64,
+    pub n_outlier_samples: u64,
+}
+
+impl RejectionReport {
+    /// Share of samples flagged, 0..1.
+    pub fn sample_share(&self) -> f64 {
+        if self.n_samples == 0 {
+            0.0
+        } else {
+            self.n_outlier_samples as f64 / self.n_samples as f64
+        }
+    }
+
+    /// Share of clusters flagged, 0..1.
+    pub fn cluster_share(&self) -> f64 {
+        if self.n_clusters == 0 {
+            0.0
+        } else {
+            self.n_outlier_clusters as f64 / self.n_clusters as f64
+        }
+    }
+}
+
+/// The outlier flag of every cluster of `capture` (indexed like `capture.clusters()`).
+pub fn find_outliers(
+    capture: &Capture,
+    params: &RejectionParams,
+) -> Result<Vec<bool>, RejectionError> {
+    params.check()?;
+    capture.check_cluster_index()?;
+    let h = capture.header();
+    let (w, ht) = (h.width as usize, h.height as usize);
+    let n_layers = h.n_layers();
+    let half = (params.window_px / 2) as usize;
+    let clusters = capture.clusters();
+    let mut flags = vec![false; clusters.len()];
+    // Each pixel's flags are independent of every other pixel's: compute them in
+    // parallel as lists of cluster indices, then set them.
+    let outliers: Vec<Vec<usize>> = (0..w * ht)
+        .into_par_iter()
+        .map(|pixel| {
+            let (x, y) = (pixel % w, pixel / w);
+            let mut out = Vec::new();
+            let mut l_max = 0.0f32; // Alg. 1 line 2: carries from layer to layer
+            for layer in 0..n_layers {
+                let range = capture.cluster_range(layer, pixel);
+                let own = &clusters[range.clone()];
+                let mut density: u64 = 0; // line 4
+                // Lines 5–24: from the brightest cluster down.
+                for k in (0..own.len()).rev() {
+                    let c = &own[k];
+                    density += c.n_samples() as u64;
+                    let mut accepted = density >= params.density as u64 || c.min <= l_max;
+                    if !accepted {
+                        accepted = neighbours_reach_density(
+                            capture,
+                            layer,
+                            (x, y),
+                            (w, ht),
+                            half,
+                            c,
+                            params,
+                            &mut density,
+                        );
+                    }
+                    if accepted {
+                        l_max = l_max.max(c.max); // line 20; lines 21–23 accept the rest
+                        break;
+                    }
+                    out.push(range.start + k);
+                }
+            }
+            out
+        })
+        .collect();
+    for i in outliers.into_iter().flatten() {
+        flags[i] = true;
+    }
+    Ok(flags)
+}
+
+/// Alg. 1 lines 12–18: adds the counts of every overlapping cluster (Eqn. 7) of every
+/// other pixel in the window, stopping once `density` reaches d.
+#[allow(clippy::too_many_arguments)]
+fn neighbours_reach_density(
+    capture: &Capture,
+    layer: usize,
+    (x, y): (usize, usize),
+    (w, h): (usize, usize),
+    half: usize,
+    c: &ClusterStatistics,
+    params: &RejectionParams,
+    density: &mut u64,
+) -> bool {
+    let clusters = capture.clusters();
+    for qy in y.saturating_sub(half)..(y + half + 1).min(h) {
+        for qx in x.saturating_sub(half)..(x + half + 1).min(w) {
+            // Reading: the pixel's own clusters are already counted (line 8).
+            if (qx, qy) == (x, y) {
+                continue;
+            }
+            for cp in &clusters[capture.cluster_range(layer, qy * w + qx)] {
+                if overlap((cp.min, cp.max), (c.min, c.max), params.mu) > 0.0 {
+                    *density += cp.n_samples() as u64;
+                    if *density >= params.density as u64 {
+                        return true;
+                    }
+                }
+            }
+        }
+    }
+    false
+}
+
+/// Runs noise removal on a writable capture: sets every cluster's outlier flag (clearing
+/// earlier ones) and reports what was flagged.
+pub fn reject(
+    capture: &mut Capture,
+    params: &RejectionParams,
+) -> Result<RejectionReport, RejectionError> {
+    let flags = find_outliers(capture, params)?;
+    let path = capture.path().display().to_string();
+    let clusters = capture
+        .clusters_mut()
+        .ok_or(RejectionError::ReadOnly(path))?;
+    let mut report = RejectionReport::default();
+    for (c, &flag) in clusters.iter_mut().zip(&flags) {
+        c.set_outlier(flag);
+        let n = c.n_samples() as u64;
+        report.n_clusters += 1;
+        report.n_samples += n;
+        if flag {
+            report.n_outlier_clusters += 1;
+            report.n_outlier_samples += n;
+        }
+    }
+    Ok(report)
+}
+
+/// Clears every outlier flag (rejection off).
+pub fn clear(capture: &mut Capture) -> Result<(), RejectionError> {
+    let path = capture.path().display().to_string();
+    for c in capture
+        .clusters_mut()
+        .ok_or(RejectionError::ReadOnly(path))?
+    {
+        c.set_outlier(false);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use piaf_format::{CaptureBuilder, CaptureHeader};
+
+    fn grey(n: u32, l: f32) -> ClusterStatistics {
+        ClusterStatistics::from_parts([l * n as f32; 3], [l * n as f32; 3], l, l, n, false).unwrap()
+    }
+
+    /// A 9×9 one-layer capture: every pixel has 16 samples of luminance 1; the centre
+    /// pixel's last sample is `centre_bright` instead.
+    fn field(centre_bright: f32, neighbours_bright: u32) -> Capture {
+        let mut h = CaptureHeader::with_paper_defaults(9, 9);
+        h.layers.truncate(1);
+        h.samples_per_pixel = 16;
+        let mut b = CaptureBuilder::new(h);
+        for p in 0..81 {
+            b.sample_count[p] = 16;
+            let bright_here = p == 40 || (p < neighbours_bright as usize);
+            if bright_here {
+                b.set_clusters(0, p, &[grey(15, 1.0), grey(1, centre_bright)]);
+            } else {
+                b.set_clusters(0, p, &[grey(16, 1.0)]);
+            }
+        }
+        Capture::from_data(&b.build().unwrap()).unwrap()
+    }
+
+    #[test]
+    fn a_lone_bright_sample_is_flagged() {
+        let mut c = field(1000.0, 0);
+        let r = reject(&mut c, &RejectionParams::paper()).unwrap();
+        assert_eq!(r.n_outlier_clusters, 1);
+        assert_eq!(r.n_outlier_samples, 1);
+        assert!(c.clusters_of(0, 40)[1].is_outlier());
+        assert!(
+            !c.clusters_of(0, 40)[0].is_outlier(),
+            "the dimmer cluster is accepted"
+        );
+    }
+
+    #[test]
+    fn similar_bright_samples_in_the_window_are_kept() {
+        // Pixels 0..9 (the top row) also hold one sample at ~1000: with the centre, 4 or
+        // more similar samples lie in an 11×11 window.
+        let mut c = field(1000.0, 9);
+        let r = reject(&mut c, &RejectionParams::paper()).unwrap();
+        assert_eq!(r.n_outlier_clusters, 0);
+        // A 3×3 window does not reach the top row from the centre, and in the top row
+        // each bright sample sees at most two others: all ten are flagged.
+        let r = reject(
+            &mut c,
+            &RejectionParams {
+                window_px: 3,
+                ..RejectionParams::paper()
+            },
+        )
+        .unwrap();
+        assert!(c.clusters_of(0, 40)[1].is_outlier());
+        assert_eq!(r.n_outlier_samples, 10);
+        // With d = 3 the inner pixels of the top row (three bright samples each) are kept.
+        let r = reject(
+            &mut c,
+            &RejectionParams {
+                window_px: 3,
+                density: 3,
+                ..RejectionParams::paper()
+            },
+        )
+        .unwrap();
+        assert_eq!(
+            r.n_outlier_samples, 3,
+            "the centre and the two ends of the row"
+        );
+    }
+
+    #[test]
+    fn density_zero_flags_nothing_and_reruns_are_pure() {
+        let mut c = field(1000.0, 0);
+        let fresh = find_outliers(&c, &RejectionParams::paper()).unwrap();
+        reject(
+            &mut c,
+            &RejectionParams {
+                density: 100,
+                ..RejectionParams::paper()
+            },
+        )
+        .unwrap();
+        reject(&mut c, &RejectionParams::paper()).unwrap();
+        let again: Vec<bool> = c.clusters().iter().map(|x| x.is_outlier()).collect();
+        assert_eq!(
+            again, fresh,
+            "rerunning with other parameters and back gives a fresh run's bits"
+        );
+        let r = reject(
+            &mut c,
+            &RejectionParams {
+                density: 0,
+                ..RejectionParams::paper()
+            },
+        )
+        .unwrap();
+        assert_eq!(r.n_outlier_clusters, 0);
+    }
+
+    #[test]
+    fn bad_parameters_are_refused() {
+        let c = field(1.0, 0);
+        for p in [
+            RejectionParams {
+                window_px: 4,
+                ..RejectionParams::paper()
+            },
+            RejectionParams {
+                window_px: 0,
+                ..RejectionParams::paper()
+            },
+            RejectionParams {
+                mu: 0.0,
+                ..RejectionParams::paper()
+            },
+            RejectionParams {
+                mu: f32::NAN,
+                ..RejectionParams::paper()
+            },
+        ] {
+            assert!(
+                matches!(find_outliers(&c, &p), Err(RejectionError::Params(_))),
+                "{p:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn read_only_mappings_are_refused() {
+        let dir = std::env::temp_dir().join(format!("piaf-rejection-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("f.capture");
+        field(1.0, 0).to_data().write_atomic(&path).unwrap();
+        let mut ro = Capture::open(&path).unwrap();
+        assert!(matches!(
+            reject(&mut ro, &RejectionParams::paper()),
+            Err(RejectionError::ReadOnly(_))
+        ));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,285 @@
+//! Noise removal and the filters on synthetic captures with known answers, on damaged
+//! inputs, and on rendered scenes against a high-spp render.
+
+use piaf_filter::{FilterParams, Method, filter, poisson_filter_layer};
+use piaf_format::{Capture, CaptureBuilder, CaptureHeader, ClusterStatistics, random_capture};
+use piaf_rejection::{RejectionParams, reject};
+use piaf_tracer::clusters::{ClusterParams, add_sample, merge_to};
+use piaf_tracer::sampler::SampleStream;
+
+/// Clusters of one pixel layer built from (R, I) samples exactly as the tracer does.
+fn cluster(samples: &[([f32; 3], [f32; 3])]) -> Vec<ClusterStatistics> {
+    let p = ClusterParams::paper();
+    let mut items = vec![ClusterStatistics::default(); p.capacity()];
+    let mut len = 0;
+    for (i, (r, irr)) in samples.iter().enumerate() {
+        add_sample(&mut items, &mut len, *r, *irr, p.mu);
+        if (i + 1) % p.batch == 0 || i + 1 == samples.len() {
+            merge_to(&mut items, &mut len, p.max_clusters, p.phi, p.gradient);
+        }
+    }
+    items.truncate(len);
+    items
+}
+
+/// A one-layer capture of a flat diffuse plane: texture `t(x, y)`, per-sample
+/// irradiance `irr(x, y, rng)` (grey), R = I · T / π per sample.
+fn plane(
+    w: u32,
+    h: u32,
+    spp: u32,
+    t: impl Fn(u32, u32) -> f32,
+    irr: impl Fn(u32, u32, &mut SampleStream) -> f32,
+) -> Capture {
+    let mut header = CaptureHeader::with_paper_defaults(w, h);
+    header.layers.truncate(1);
+    header.samples_per_pixel = spp;
+    let mut b = CaptureBuilder::new(header);
+    for y in 0..h {
+        for x in 0..w {
+            let p = (y * w + x) as usize;
+            let texture = t(x, y);
+            let mut rng = SampleStream::new(1, p as u64, 0);
+            let samples: Vec<_> = (0..spp)
+                .map(|_| {
+                    let i = irr(x, y, &mut rng);
+                    ([i * texture / std::f32::consts::PI; 3], [i; 3])
+                })
+                .collect();
+            let mut radiance = [0.0f32; 3];
+            for (r, _) in &samples {
+                for ch in 0..3 {
+                    radiance[ch] += r[ch] / spp as f32;
+                }
+            }
+            b.set_clusters(0, p, &cluster(&samples));
+            b.texture[p] = [texture; 3];
+            b.radiance[p] = radiance;
+            b.sample_count[p] = spp;
+            b.depth[p] = 1.0;
+            b.normal[p] = [0.0, 0.0, 1.0];
+        }
+    }
+    Capture::from_data(&b.build().unwrap()).unwrap()
+}
+
+fn lum(c: [f32; 3]) -> f32 {
+    piaf_format::luminance(c)
+}
+
+#[test]
+fn a_1x1_window_without_rejection_reproduces_the_path_traced_image() {
+    let data = random_capture(12, 9, 3, 8, 16, 4);
+    let mut c = Capture::from_data(&data).unwrap();
+    piaf_rejection::clear(&mut c).unwrap();
+    let params = FilterParams::with_window(1);
+    let image = filter(&c, Method::Poisson, &params).unwrap();
+    for (p, (got, want)) in image.iter().zip(c.radiance()).enumerate() {
+        for ch in 0..3 {
+            assert!(
+                (got[ch] - want[ch]).abs() <= 1e-5 * want[ch].abs().max(1.0),
+                "pixel {p}: {got:?} vs {want:?}"
+            );
+        }
+    }
+    for layer in 0..3 {
+        let filtered = poisson_filter_layer(&c, layer, &params).unwrap();
+        for (p, got) in filtered.iter().enumerate() {
+            let spp = c.sample_count()[p] as f32;
+            let mut want = [0.0f32; 3];
+            for cl in c.clusters_of(layer, p) {
+                for (w, r) in want.iter_mut().zip(cl.radiance) {
+                    *w += r / spp;
+                }
+            }
+            for ch in 0..3 {
+                assert!(
+                    (got[ch] - want[ch]).abs() <= 1e-5 * want[ch].abs().max(1.0),
+                    "layer {layer} pixel {p}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn constant_irradiance_comes_back_constant() {
+    let c = plane(24, 24, 8, |_, _| 0.7, |_, _, _| 2.0);
+    let want = 2.0 * 0.7 / std::f32::consts::PI;
+    for method in [Method::Poisson, Method::CrossBilateral, Method::None] {
+        for v in filter(&c, method, &FilterParams::paper()).unwrap() {
+            assert!((lum(v) - want).abs() < 1e-5, "{method:?}: {v:?} vs {want}");
+        }
+    }
+}
+
+/// Lit (noisy irradiance around 1) left of x = 16, in shadow (0) right of it.
+fn hard_shadow_edge() -> Capture {
+    plane(
+        32,
+        16,
+        16,
+        |_, _| 0.8,
+        |x, _, rng| if x < 16 { 0.5 + rng.uniform() } else { 0.0 },
+    )
+}
+
+#[test]
+fn a_hard_shadow_edge_stays_sharp_under_the_poisson_filter_and_blurs_under_cross_bilateral() {
+    let c = hard_shadow_edge();
+    let lit = 0.8 / std::f32::consts::PI;
+    let poisson = filter(&c, Method::Poisson, &FilterParams::paper()).unwrap();
+    let cross = filter(&c, Method::CrossBilateral, &FilterParams::paper()).unwrap();
+    for y in 0..16 {
+        let first_dark = y * 32 + 16;
+        let last_lit = first_dark - 1;
+        assert!(
+            lum(poisson[first_dark]) < 0.01 * lit,
+            "Poisson leaks light into the shadow: {:?}",
+            poisson[first_dark]
+        );
+        assert!(
+            lum(poisson[last_lit]) > 0.9 * lit,
+            "Poisson darkens the lit side: {:?}",
+            poisson[last_lit]
+        );
+        assert!(
+            lum(cross[first_dark]) > 0.05 * lit,
+            "cross-bilateral expected to blur the edge: {:?}",
+            cross[first_dark]
+        );
+    }
+    // And the Poisson filter still removes noise on the lit side.
+    let noise = |img: &[[f32; 3]]| -> f32 {
+        let v: Vec<f32> = (0..16)
+            .flat_map(|y| (2..12).map(move |x| y * 32 + x))
+            .map(|p| lum(img[p]))
+            .collect();
+        let m = v.iter().sum::<f32>() / v.len() as f32;
+        (v.iter().map(|x| (x - m) * (x - m)).sum::<f32>() / v.len() as f32).sqrt()
+    };
+    let raw = filter(&c, Method::None, &FilterParams::paper()).unwrap();
+    assert!(
+        noise(&poisson) < 0.5 * noise(&raw),
+        "{} vs {}",
+        noise(&poisson),
+        noise(&raw)
+    );
+}
+
+#[test]
+fn thin_dark_lines_survive_a_21x21_window() {
+    // Mortar: every 12th column has texture 0.05, the bricks 0.8, so a window holds one
+    // line (with a line every 8 columns the cross-bilateral filter borrows from the
+    // neighbouring lines and the gap closes to 3×: measured 4.6e-6 against 1.5e-5).
+    // Smooth light: every sample's irradiance lies within ±25 % of 1.
+    let t = |x: u32, _| if x.is_multiple_of(12) { 0.05 } else { 0.8 };
+    let c = plane(48, 48, 16, t, |_, _, rng| 0.75 + 0.5 * rng.uniform());
+    let params = FilterParams::with_window(21);
+    let truth = |x: u32| 1.0 * t(x, 0) / std::f32::consts::PI; // E[I] = 1
+    let line_error = |img: &[[f32; 3]]| -> f32 {
+        let mut e = 0.0;
+        let mut n = 0.0;
+        // Lines away from the image border, where every window is whole.
+        for y in 11..37 {
+            for x in (11..37).filter(|x| x.is_multiple_of(12)) {
+                let d = lum(img[(y * 48 + x) as usize]) - truth(x);
+                e += d * d / (truth(x) * truth(x));
+                n += 1.0;
+            }
+        }
+        e / n
+    };
+    let poisson = line_error(&filter(&c, Method::Poisson, &params).unwrap());
+    let cross = line_error(&filter(&c, Method::CrossBilateral, &params).unwrap());
+    let raw = line_error(&filter(&c, Method::None, &params).unwrap());
+    assert!(poisson < 2e-5, "relative MSE on the lines {poisson}");
+    assert!(
+        poisson < 0.2 * cross,
+        "Poisson {poisson} vs cross-bilateral {cross} (raw {raw})"
+    );
+}
+
+#[test]
+fn no_nan_inf_or_negative_for_any_capture_or_window() {
+    let mut captures = vec![
+        plane(9, 7, 1, |_, _| 0.0, |_, _, rng| rng.uniform()), // black texture
+        plane(9, 7, 1, |_, _| 0.5, |_, _, _| 0.0),             // zero irradiance
+        plane(
+            9,
+            7,
+            1,
+            |x, _| x as f32 * 0.1,
+            |_, _, rng| rng.uniform() * 100.0,
+        ), // 1 spp
+    ];
+    for seed in 0..4 {
+        captures.push(
+            Capture::from_data(&random_capture(10, 6, 3, 8, 1 + seed as u32 * 5, seed)).unwrap(),
+        );
+    }
+    for mut c in captures {
+        for window in [1, 3, 11, 63] {
+            reject(
+                &mut c,
+                &RejectionParams {
+                    window_px: window.min(63),
+                    ..RejectionParams::paper()
+                },
+            )
+            .unwrap();
+            for method in [Method::Poisson, Method::CrossBilateral, Method::None] {
+                for v in filter(&c, method, &FilterParams::with_window(window)).unwrap() {
+                    assert!(
+                        v.iter().all(|x| x.is_finite() && *x >= 0.0),
+                        "{method:?} σ={window}: {v:?}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn a_firefly_is_flagged_and_a_caustic_is_kept() {
+    // A 16×16 dark plane; one sample of one pixel is 1000× brighter (a firefly); a
+    // 3×3 patch elsewhere has two bright samples per pixel (a caustic).
+    let c = plane(
+        16,
+        16,
+        8,
+        |_, _| 0.5,
+        |x, y, rng| {
+            let s = rng.uniform();
+            if (x, y) == (3, 3) && s < 0.15 {
+                1000.0
+            } else if (10..13).contains(&x) && (10..13).contains(&y) && s < 0.3 {
+                400.0 * (1.0 + 0.1 * s)
+            } else {
+                0.1 + 0.01 * s
+            }
+        },
+    );
+    let mut c = c;
+    let report = reject(&mut c, &RejectionParams::paper()).unwrap();
+    let bright = |c: &Capture, p: usize| {
+        c.clusters_of(0, p)
+            .iter()
+            .filter(|k| k.max > 100.0)
+            .map(|k| k.is_outlier())
+            .collect::<Vec<_>>()
+    };
+    assert!(
+        bright(&c, 3 * 16 + 3).iter().all(|&o| o),
+        "the firefly is flagged"
+    );
+    for y in 10..13 {
+        for x in 10..13 {
+            assert!(
+                bright(&c, y * 16 + x).iter().all(|&o| !o),
+                "the caustic at ({x}, {y}) is kept"
+            );
+        }
+    }
+    assert!(report.n_outlier_samples >= 1 && report.sample_share() < 0.01);
+}
