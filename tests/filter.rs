@@ -182,7 +182,7 @@ fn thin_dark_lines_survive_a_21x21_window() {
         let mut n = 0.0;
         // Lines away from the image border, where every window is whole.
         for y in 11..37 {
-            for x in (11..37).filter(|x| x.is_multiple_of(12)) {
+            for x in (11..37u32).filter(|x| x.is_multiple_of(12)) {
                 let d = lum(img[(y * 48 + x) as usize]) - truth(x);
                 e += d * d / (truth(x) * truth(x));
                 n += 1.0;
