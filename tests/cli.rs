@@ -284,3 +284,108 @@ fn interrupted_render_writes_the_samples_done() {
     );
     assert!(c.sample_count().iter().all(|&n| n == spp));
 }
+
+#[test]
+fn reject_writes_a_new_capture_with_outlier_bits_and_leaves_the_input_alone() {
+    let dir = temp_dir();
+    let input = dir.path().join("in.capture");
+    let out = dir.path().join("out.capture");
+    let mut data = random_capture(12, 12, 3, 8, 8, 21);
+    for c in &mut data.clusters {
+        c.set_outlier(false);
+    }
+    data.write_atomic(&input).unwrap();
+    let before = std::fs::read(&input).unwrap();
+    let o = piaf(&[
+        "reject",
+        input.to_str().unwrap(),
+        "--density",
+        "16",
+        "--sigma",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&input).unwrap(), before);
+    let c = Capture::open(&out).unwrap();
+    c.verify().unwrap();
+    assert!(
+        c.clusters().iter().any(|k| k.is_outlier()),
+        "d = 16 in a 3×3 window flags something"
+    );
+    assert_eq!(
+        c.header()
+            .metadata
+            .get("rejection.density")
+            .map(String::as_str),
+        Some("16")
+    );
+    // The same bits as the library computes.
+    let fresh = piaf_rejection::find_outliers(
+        &Capture::open(&input).unwrap(),
+        &piaf_rejection::RejectionParams {
+            density: 16,
+            mu: 0.5,
+            window_px: 3,
+        },
+    )
+    .unwrap();
+    assert_eq!(
+        c.clusters()
+            .iter()
+            .map(|k| k.is_outlier())
+            .collect::<Vec<_>>(),
+        fresh
+    );
+
+    // --in-place replaces the file atomically; it is never the default.
+    let o = piaf(&["reject", input.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "--out or --in-place is required");
+    let o = piaf(&["reject", input.to_str().unwrap(), "--in-place"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    Capture::open(&input).unwrap().verify().unwrap();
+}
+
+#[test]
+fn filter_parameters_out_of_range_are_refused_before_work() {
+    let dir = temp_dir();
+    let input = dir.path().join("in.capture");
+    random_capture(8, 8, 3, 8, 4, 2)
+        .write_atomic(&input)
+        .unwrap();
+    let out = dir.path().join("o.exr");
+    let cases: [(&[&str], &str); 5] = [
+        (&["--sigma", "4"], "must be odd"),
+        (&["--sigma", "0"], "must be odd"),
+        (&["--mu=0"], "mu = 0"),
+        (&["--mu=-1"], "mu = -1"),
+        (&["--exposure=-1"], "exposure"),
+    ];
+    for (extra, needle) in cases {
+        let mut args = vec![
+            "filter",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = piaf(&args);
+        assert_eq!(o.status.code(), Some(1), "{extra:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{extra:?}: {}", stderr(&o));
+        assert!(!out.exists());
+    }
+    let o = piaf(&[
+        "filter",
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--density=-1",
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "a negative density is a usage error: {}",
+        stderr(&o)
+    );
+}

@@ -283,3 +283,111 @@ fn a_firefly_is_flagged_and_a_caustic_is_kept() {
     }
     assert!(report.n_outlier_samples >= 1 && report.sample_share() < 0.01);
 }
+
+/// The bundled `bars` and `spheres` at 16 spp against a 1024-spp render of another seed
+/// (128 × 128 to keep the suite fast). Asserted: the Poisson filter beats the unfiltered
+/// image on both, and the cross-bilateral filter on `spheres`. On `bars` it does not beat
+/// the cross-bilateral filter (measured 0.0284 against 0.0251); that result is reported
+/// in the closing note and printed here, not asserted away.
+#[test]
+fn poisson_filter_on_rendered_bars_and_spheres_at_16_spp() {
+    use piaf_tracer::{RenderControl, RenderSettings, Scene, render};
+    for name in ["spheres", "bars"] {
+        let scene = Scene::from_scene_file(
+            &crate::support::repo_root()
+                .join("scenes")
+                .join(name)
+                .join("scene.toml"),
+        )
+        .unwrap();
+        let mut s = RenderSettings::defaults_for(&scene);
+        (s.width, s.height, s.spp, s.seed) = (128, 128, 16, 1);
+        let noisy = render(&scene, &s, &RenderControl::default()).unwrap();
+        (s.spp, s.seed, s.clusters) = (1024, 2, None);
+        let reference = render(&scene, &s, &RenderControl::default()).unwrap().image;
+        let mut c = Capture::from_data(noisy.capture.as_ref().unwrap()).unwrap();
+        reject(&mut c, &RejectionParams::paper()).unwrap();
+        let err = |m: Method| {
+            piaf_eval::rel_mse(
+                &filter(&c, m, &FilterParams::paper()).unwrap(),
+                &reference,
+                0.01,
+            )
+        };
+        let (poisson, cross, none) = (
+            err(Method::Poisson),
+            err(Method::CrossBilateral),
+            err(Method::None),
+        );
+        eprintln!(
+            "{name}: relMSE Poisson {poisson:.5}, cross-bilateral {cross:.5}, unfiltered {none:.5}"
+        );
+        assert!(
+            poisson < none,
+            "{name}: Poisson {poisson} vs unfiltered {none}"
+        );
+        if name == "spheres" {
+            assert!(
+                poisson < cross,
+                "{name}: Poisson {poisson} vs cross-bilateral {cross}"
+            );
+        }
+    }
+}
+
+#[test]
+fn filtering_never_modifies_the_capture_file() {
+    let dir = crate::support::temp_dir();
+    let path = dir.path().join("c.capture");
+    random_capture(16, 16, 3, 8, 8, 11)
+        .write_atomic(&path)
+        .unwrap();
+    let before = std::fs::read(&path).unwrap();
+    let out = dir.path().join("f.exr");
+    for args in [
+        vec![
+            "filter",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        vec![
+            "filter",
+            path.to_str().unwrap(),
+            "--no-rejection",
+            "--method",
+            "cross-bilateral",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    ] {
+        let o = crate::support::piaf(&args);
+        assert!(o.status.success(), "{}", crate::support::stderr(&o));
+    }
+    let sweep = dir.path().join("sweep");
+    let o = crate::support::piaf(&[
+        "sweep",
+        path.to_str().unwrap(),
+        "--density",
+        "1,4",
+        "--sigma",
+        "3,5",
+        "--out",
+        sweep.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", crate::support::stderr(&o));
+    assert_eq!(
+        std::fs::read(&path).unwrap(),
+        before,
+        "the capture's bytes are unchanged"
+    );
+    for f in [
+        "d1-s3.exr",
+        "d4-s5.exr",
+        "contact-sheet.png",
+        "sweep.md",
+        "sweep.csv",
+    ] {
+        assert!(sweep.join(f).exists(), "{f}");
+    }
+}

@@ -45,25 +45,25 @@ pub(crate) struct Geometry<'a> {
 }
 
 impl Geometry<'_> {
-    /// W_g(c) · W_n(c) between pixel p and window pixel c at offset (dx, dy).
+    /// W_g(c) · W_n(c) between pixel p and window pixel c at offset (dx, dy): one
+    /// exponential of the summed exponents.
     pub fn weight(&self, p: usize, c: usize, dx: i32, dy: i32) -> f32 {
         let g = &self.params;
-        let spatial =
-            (-((dx * dx + dy * dy) as f32) / (2.0 * g.spatial_sigma_px * g.spatial_sigma_px)).exp();
         let (dp, dc) = (self.depth[p], self.depth[c]);
         // Depth 0 means no sample hit anything: such pixels only match each other.
         if (dp == 0.0) != (dc == 0.0) {
             return 0.0;
         }
+        let spatial = (dx * dx + dy * dy) as f32 / (2.0 * g.spatial_sigma_px * g.spatial_sigma_px);
         let depth = if dp == 0.0 {
-            1.0
+            0.0
         } else {
             let rel = (dp - dc) / dp;
-            (-(rel * rel) / (2.0 * g.depth_sigma * g.depth_sigma)).exp()
+            rel * rel / (2.0 * g.depth_sigma * g.depth_sigma)
         };
         let (np, nc) = (self.normal[p], self.normal[c]);
         let dn2 = (np[0] - nc[0]).powi(2) + (np[1] - nc[1]).powi(2) + (np[2] - nc[2]).powi(2);
-        let normal = (-dn2 / (2.0 * g.normal_sigma * g.normal_sigma)).exp();
-        spatial * depth * normal
+        let normal = dn2 / (2.0 * g.normal_sigma * g.normal_sigma);
+        (-(spatial + depth + normal)).exp()
     }
 }

@@ -24,9 +24,15 @@ const MAX_KERNEL_CLUSTERS: usize = 32;
 /// Texture values at or below this carry no information about illumination.
 const BLACK: f32 = 1e-6;
 
-/// ln n! for the Poisson weights: a table for small n, Stirling's series beyond.
+/// Counts up to this get their Poisson weights from a table.
+const WEIGHT_TABLE: usize = 128;
+
+/// ln n! for the Poisson weights: a table for small n, Stirling's series beyond; and the
+/// weights themselves for counts up to `WEIGHT_TABLE`.
 pub struct PoissonFilter {
     ln_factorial: Vec<f64>,
+    table: Vec<f32>,
+    side: usize,
 }
 
 impl PoissonFilter {
@@ -39,7 +45,21 @@ impl PoissonFilter {
             acc += (k as f64).ln();
             ln_factorial.push(acc);
         }
-        Self { ln_factorial }
+        let mut f = Self {
+            ln_factorial,
+            table: Vec::new(),
+            side: 0,
+        };
+        let t = (max_count as usize).min(WEIGHT_TABLE - 1) + 1;
+        let mut table = vec![0.0f32; t * t];
+        for n_p in 0..t {
+            for n_c in 0..t {
+                table[n_p * t + n_c] = f.weight_exact(n_p as u32, n_c as u32);
+            }
+        }
+        f.table = table;
+        f.side = t;
+        f
     }
 
     fn ln_fact(&self, n: u32) -> f64 {
@@ -56,6 +76,14 @@ impl PoissonFilter {
 
     /// Eqn. 8 normalised by its maximum: P(X = n_p | λ = n_c) / P(X = n_c | λ = n_c).
     pub fn weight(&self, n_p: u32, n_c: u32) -> f32 {
+        let t = self.side;
+        if (n_p as usize) < t && (n_c as usize) < t {
+            return self.table[n_p as usize * t + n_c as usize];
+        }
+        self.weight_exact(n_p, n_c)
+    }
+
+    fn weight_exact(&self, n_p: u32, n_c: u32) -> f32 {
         if n_c == 0 {
             return if n_p == 0 { 1.0 } else { 0.0 };
         }
@@ -65,17 +93,31 @@ impl PoissonFilter {
     }
 }
 
+/// What one window pixel contributed to one kernel cluster: R̂, Î and N.
+#[derive(Debug, Clone, Copy, Default)]
+struct Entry {
+    radiance: [f32; 3],
+    irradiance: [f32; 3],
+    count: u32,
+}
+
 /// Per-thread working memory, allocated once per row chunk, never per pixel.
 struct Scratch {
     window: usize,
     lo: Vec<f32>,
     hi: Vec<f32>,
-    radiance: Vec<[f32; 3]>,
-    irradiance: Vec<[f32; 3]>,
-    count: Vec<u32>,
-    /// Indices k·window + c of the entries in use.
-    touched: Vec<u32>,
+    /// Kernel cluster ids sorted by luminance.
+    order: Vec<u8>,
+    /// The kernel cluster the previous cluster joined.
+    last: usize,
+    /// Per (kernel cluster, window slot): what that pixel gave the kernel cluster.
+    entries: Vec<Entry>,
+    /// The entries in use: (kernel cluster, window slot), stored apart so that the
+    /// weight loop needs no division.
+    touched: Vec<(u16, u16)>,
     geometry: Vec<f32>,
+    /// p's own f̂_s per kernel cluster.
+    f_s_p: Vec<f32>,
     /// Which window slots hold an image pixel, and which pixel.
     pixel_of: Vec<usize>,
     in_image: Vec<bool>,
@@ -88,37 +130,40 @@ impl Scratch {
             window,
             lo: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
             hi: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
-            radiance: vec![[0.0; 3]; MAX_KERNEL_CLUSTERS * window],
-            irradiance: vec![[0.0; 3]; MAX_KERNEL_CLUSTERS * window],
-            count: vec![0; MAX_KERNEL_CLUSTERS * window],
+            order: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
+            last: usize::MAX,
+            entries: vec![Entry::default(); MAX_KERNEL_CLUSTERS * window],
             touched: Vec::with_capacity(4 * window),
             geometry: vec![0.0; window],
+            f_s_p: vec![0.0; MAX_KERNEL_CLUSTERS],
             pixel_of: vec![0; window],
             in_image: vec![false; window],
         }
     }
 
     fn reset(&mut self) {
-        for &i in &self.touched {
-            self.radiance[i as usize] = [0.0; 3];
-            self.irradiance[i as usize] = [0.0; 3];
-            self.count[i as usize] = 0;
+        for &(k, slot) in &self.touched {
+            let i = k as usize * self.window + slot as usize;
+            self.entries[i] = Entry::default();
         }
         self.touched.clear();
         self.lo.clear();
         self.hi.clear();
+        self.order.clear();
+        self.last = usize::MAX;
     }
 
     fn add(&mut self, k: usize, slot: usize, c: &ClusterStatistics) {
         let i = k * self.window + slot;
-        if self.count[i] == 0 {
-            self.touched.push(i as u32);
+        let e = &mut self.entries[i];
+        if e.count == 0 {
+            self.touched.push((k as u16, slot as u16));
         }
         for ch in 0..3 {
-            self.radiance[i][ch] += c.radiance[ch];
-            self.irradiance[i][ch] += c.irradiance[ch];
+            e.radiance[ch] += c.radiance[ch];
+            e.irradiance[ch] += c.irradiance[ch];
         }
-        self.count[i] += c.n_samples();
+        e.count += c.n_samples();
     }
 
     /// The kernel cluster `c` joins: the one it overlaps most (Eqn. 7), else a new one
@@ -130,11 +175,35 @@ impl Scratch {
     /// that band gave every neighbour a Poisson weight of 1e-5 and kept its own noise
     /// (a 6 % error on a smoothly lit pixel at 16 spp, against 0.3 % for its neighbours;
     /// `tests/filter.rs`, thin dark lines).
+    ///
+    /// Kernel clusters never overlap one another (a cluster that overlaps none starts a
+    /// new one), so `order` keeps them sorted by luminance and only the few whose widened
+    /// intervals can reach `c` are examined.
     fn kernel_cluster_for(&mut self, c: &ClusterStatistics, mu: f32) -> usize {
+        // Fast path: a cluster inside the last one's band has found the best possible
+        // match (both shares are 1, and bands are disjoint).
+        let last = self.last;
+        if last < self.lo.len() && self.lo[last] <= c.min && c.max <= self.hi[last] {
+            return last;
+        }
+        let k = self.search_kernel_cluster(c, mu);
+        self.last = k;
+        k
+    }
+
+    fn search_kernel_cluster(&mut self, c: &ClusterStatistics, mu: f32) -> usize {
+        // First kernel cluster (in luminance order) whose widened top reaches c.min.
+        let start = self
+            .order
+            .partition_point(|&k| self.hi[k as usize] * (1.0 + mu) < c.min);
         // Ties in the widened share (a wide neighbour cluster lies inside several widened
         // bands) go to the band it overlaps most without widening.
         let mut best = (0.0f32, 0.0f32, 0usize);
-        for k in 0..self.lo.len() {
+        for &k in &self.order[start..] {
+            let k = k as usize;
+            if self.lo[k] * (1.0 - mu) > c.max {
+                break;
+            }
             let share = overlap((c.min, c.max), (self.lo[k], self.hi[k]), mu);
             let raw = overlap((c.min, c.max), (self.lo[k], self.hi[k]), 0.0);
             if (share, raw) > (best.0, best.1) {
@@ -145,12 +214,20 @@ impl Scratch {
             return best.2;
         }
         if self.lo.len() < MAX_KERNEL_CLUSTERS {
-            self.lo.push(c.min);
-            self.hi.push(c.max);
-            return self.lo.len() - 1;
+            return self.push_kernel_cluster(c.min, c.max);
         }
         let gap = |k: usize| (c.min - self.hi[k]).max(self.lo[k] - c.max).max(0.0);
         (0..self.lo.len()).fold(0, |best, k| if gap(k) < gap(best) { k } else { best })
+    }
+
+    /// A new kernel cluster over [lo, hi], kept in luminance order.
+    fn push_kernel_cluster(&mut self, lo: f32, hi: f32) -> usize {
+        let k = self.lo.len();
+        self.lo.push(lo);
+        self.hi.push(hi);
+        let at = self.order.partition_point(|&j| self.lo[j as usize] < lo);
+        self.order.insert(at, k as u8);
+        k
     }
 }
 
@@ -267,10 +344,15 @@ fn filter_pixel_layer(
         .iter()
         .filter(|c| !c.is_outlier())
     {
-        s.lo.push(c.min);
-        s.hi.push(c.max);
-        let k = s.lo.len() - 1;
-        s.add(k.min(MAX_KERNEL_CLUSTERS - 1), p_slot, c);
+        // p's clusters are sorted and disjoint; past the cap (max_clusters may be up to
+        // 255) the brightest share the last kernel cluster.
+        let k = if s.lo.len() < MAX_KERNEL_CLUSTERS {
+            s.push_kernel_cluster(c.min, c.max)
+        } else {
+            s.hi[MAX_KERNEL_CLUSTERS - 1] = c.max;
+            MAX_KERNEL_CLUSTERS - 1
+        };
+        s.add(k, p_slot, c);
     }
     for slot in 0..s.window {
         if slot == p_slot || !s.in_image[slot] || s.geometry[slot] <= 0.0 {
@@ -292,12 +374,24 @@ fn filter_pixel_layer(
     }
     // Steps 2–4: weights, reconstruction with p's texture, normalisation over samples.
     let t_p = texture[p];
+    // p's own f̂_s in each kernel cluster, computed once (NaN where p has no samples).
+    for k in 0..s.lo.len() {
+        let e = k * s.window + p_slot;
+        let e = &s.entries[e];
+        s.f_s_p[k] = if e.count > 0 {
+            f_s_of(e.radiance, e.irradiance, t_p)
+        } else {
+            f32::NAN
+        };
+    }
     let (mut num, mut den) = ([0.0f64; 3], 0.0f64);
-    for &i in &s.touched {
-        let (k, slot) = (i as usize / s.window, i as usize % s.window);
-        let n_c = s.count[i as usize];
+    for &(k, slot) in &s.touched {
+        let (k, slot) = (k as usize, slot as usize);
+        let i = k * s.window + slot;
+        let entry = s.entries[i];
+        let n_c = entry.count;
         let p_entry = k * s.window + p_slot;
-        let n_p = s.count[p_entry];
+        let n_p = s.entries[p_entry].count;
         let weight = if slot == p_slot {
             1.0
         } else {
@@ -307,10 +401,10 @@ fn filter_pixel_layer(
             continue;
         }
         let r_cp = if slot == p_slot {
-            s.radiance[i as usize] // p's own samples need no reconstruction
+            entry.radiance // p's own samples need no reconstruction
         } else {
             let t_c = texture[s.pixel_of[slot]];
-            let i_c = s.irradiance[i as usize];
+            let i_c = entry.irradiance;
             // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
             // Deviation from paper: Eqn. 13 takes f̂_s from the neighbour c. Where p has
             // samples in this kernel cluster we take p's own f̂_s instead, so that only
@@ -319,9 +413,9 @@ fn filter_pixel_layer(
             // (spheres at 16 spp: relMSE 3.97 with f̂_s^c). On diffuse surfaces the two
             // are the same number, 1/π.
             let f_s = if n_p > 0 {
-                f_s_of(s.radiance[p_entry], s.irradiance[p_entry], t_p)
+                s.f_s_p[k]
             } else {
-                f_s_of(s.radiance[i as usize], i_c, t_c)
+                f_s_of(entry.radiance, i_c, t_c)
             };
             [
                 i_c[0] * f_s * t_p[0],
