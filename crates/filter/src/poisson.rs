@@ -106,6 +106,11 @@ struct Scratch {
     window: usize,
     lo: Vec<f32>,
     hi: Vec<f32>,
+    /// lo·(1 − µ) and hi·(1 + µ): the widened bands of Eqn. 7, in luminance order
+    /// (indexed like `order`), for the search.
+    wide_lo: Vec<f32>,
+    wide_hi: Vec<f32>,
+    mu: f32,
     /// Kernel cluster ids sorted by luminance.
     order: Vec<u8>,
     /// The kernel cluster the previous cluster joined.
@@ -131,6 +136,9 @@ impl Scratch {
             lo: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
             hi: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
             order: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
+            wide_lo: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
+            wide_hi: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
+            mu: 0.5,
             last: usize::MAX,
             entries: vec![Entry::default(); MAX_KERNEL_CLUSTERS * window],
             touched: Vec::with_capacity(4 * window),
@@ -150,6 +158,8 @@ impl Scratch {
         self.lo.clear();
         self.hi.clear();
         self.order.clear();
+        self.wide_lo.clear();
+        self.wide_hi.clear();
         self.last = usize::MAX;
     }
 
@@ -193,19 +203,33 @@ impl Scratch {
 
     fn search_kernel_cluster(&mut self, c: &ClusterStatistics, mu: f32) -> usize {
         // First kernel cluster (in luminance order) whose widened top reaches c.min.
-        let start = self
-            .order
-            .partition_point(|&k| self.hi[k as usize] * (1.0 + mu) < c.min);
+        let start = self.wide_hi.partition_point(|&hi| hi < c.min);
         // Ties in the widened share (a wide neighbour cluster lies inside several widened
         // bands) go to the band it overlaps most without widening.
+        // Eqn. 7's shares have the same denominator |c| for every candidate, so the
+        // intersection lengths compare alike (a one-sample c: inside or not).
+        let (a, b) = (c.min, c.max);
+        let point = b <= a;
         let mut best = (0.0f32, 0.0f32, 0usize);
-        for &k in &self.order[start..] {
-            let k = k as usize;
-            if self.lo[k] * (1.0 - mu) > c.max {
+        for j in start..self.order.len() {
+            let (wide_lo, wide_hi) = (self.wide_lo[j], self.wide_hi[j]);
+            if wide_lo > b {
                 break;
             }
-            let share = overlap((c.min, c.max), (self.lo[k], self.hi[k]), mu);
-            let raw = overlap((c.min, c.max), (self.lo[k], self.hi[k]), 0.0);
+            let k = self.order[j] as usize;
+            let (lo, hi) = (self.lo[k], self.hi[k]);
+            let (share, raw) = if point {
+                (
+                    (a >= wide_lo && a <= wide_hi) as u8 as f32,
+                    (a >= lo && a <= hi) as u8 as f32,
+                )
+            } else {
+                (
+                    (b.min(wide_hi) - a.max(wide_lo)).max(0.0),
+                    (b.min(hi) - a.max(lo)).max(0.0),
+                )
+            };
+            debug_assert_eq!(share > 0.0, overlap((a, b), (lo, hi), mu) > 0.0);
             if (share, raw) > (best.0, best.1) {
                 best = (share, raw, k);
             }
@@ -227,6 +251,8 @@ impl Scratch {
         self.hi.push(hi);
         let at = self.order.partition_point(|&j| self.lo[j as usize] < lo);
         self.order.insert(at, k as u8);
+        self.wide_lo.insert(at, lo * (1.0 - self.mu));
+        self.wide_hi.insert(at, hi * (1.0 + self.mu));
         k
     }
 }
@@ -338,6 +364,7 @@ fn filter_pixel_layer(
 ) -> [f32; 3] {
     let texture = capture.texture_of_layer(layer);
     s.reset();
+    s.mu = mu;
     // Step 1: kernel clusters from p's clusters, then every window pixel's.
     for c in capture
         .clusters_of(layer, p)
@@ -350,6 +377,10 @@ fn filter_pixel_layer(
             s.push_kernel_cluster(c.min, c.max)
         } else {
             s.hi[MAX_KERNEL_CLUSTERS - 1] = c.max;
+            // Only p's clusters exist yet, pushed darkest first: the last is last in order.
+            if let Some(w) = s.wide_hi.last_mut() {
+                *w = c.max * (1.0 + mu);
+            }
             MAX_KERNEL_CLUSTERS - 1
         };
         s.add(k, p_slot, c);
