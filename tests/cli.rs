@@ -389,3 +389,29 @@ fn filter_parameters_out_of_range_are_refused_before_work() {
         stderr(&o)
     );
 }
+
+#[test]
+fn render_takes_an_obj_with_a_camera_json() {
+    let dir = temp_dir();
+    let obj = crate::scenes::plane_under_light(dir.path(), 0.5, 1.0, 1.0, 1.0, 8);
+    let out = dir.path().join("plane.capture");
+    let o = piaf(&[
+        "render",
+        obj.to_str().unwrap(),
+        "--camera",
+        dir.path().join("camera.json").to_str().unwrap(),
+        "--spp",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c = Capture::open(&out).unwrap();
+    c.verify().unwrap();
+    assert_eq!(
+        (c.header().width, c.header().height, c.header().max_depth),
+        (8, 8, 2),
+        "camera.json's size and max_depth"
+    );
+    assert_eq!(c.header().scene.name, "plane");
+}

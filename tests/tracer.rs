@@ -303,3 +303,40 @@ fn nee_with_mis_and_bsdf_sampling_alone_agree_on_spheres() {
         "NEE+MIS − BSDF-only = {mean} ± {se} (image mean {level})"
     );
 }
+
+#[test]
+fn unused_mtl_statements_warn_once_and_missing_files_are_named() {
+    let dir = temp_dir();
+    let obj = scenes::plane_under_light(dir.path(), 0.5, 1.0, 1.0, 1.0, 8);
+    let mtl = dir.path().join("plane.mtl");
+    let text = std::fs::read_to_string(&mtl).unwrap();
+    std::fs::write(&mtl, format!("{text}\nNs 10\nNs 20\nd 1\n")).unwrap();
+    let scene = Scene::from_obj(&obj, &dir.path().join("camera.json")).unwrap();
+    let ns: Vec<_> = scene
+        .warnings
+        .iter()
+        .filter(|w| w.contains("`Ns`"))
+        .collect();
+    assert_eq!(ns.len(), 1, "{:?}", scene.warnings);
+    assert!(ns[0].contains("plane.mtl"));
+    assert!(scene.warnings.iter().any(|w| w.contains("`d`")));
+
+    // A texture that is missing, then one that is not a PNG.
+    std::fs::write(&mtl, format!("{text}\nnewmtl floor\nmap_Kd bricks.png\n")).unwrap();
+    let err = Scene::from_obj(&obj, &dir.path().join("camera.json")).unwrap_err();
+    assert!(err.to_string().contains("bricks.png"), "{err}");
+    std::fs::write(dir.path().join("bricks.png"), b"not a png").unwrap();
+    let err = Scene::from_obj(&obj, &dir.path().join("camera.json")).unwrap_err();
+    assert!(
+        err.to_string().contains("bricks.png") && err.to_string().contains("PNG"),
+        "{err}"
+    );
+
+    // A missing OBJ.
+    let err = Scene::from_obj(
+        &dir.path().join("nope.obj"),
+        &dir.path().join("camera.json"),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("nope.obj"), "{err}");
+}
