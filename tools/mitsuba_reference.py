@@ -67,7 +67,7 @@ def split_obj(obj_path, out_dir):
     base = os.path.splitext(os.path.basename(obj_path))[0]
     for gi, name in enumerate(order):
         # Re-index the vertices this group uses.
-        remap, lines_v, lines_vt, lines_vn, faces = {}, [], [], [], []
+        lines_v, lines_vt, lines_vn, faces = [], [], [], []
         maps = ({}, {}, {})
         lists = (lines_v, lines_vt, lines_vn)
         sources = (v, vt, vn)
@@ -86,8 +86,8 @@ def split_obj(obj_path, out_dir):
                         maps[a][i] = len(lists[a]) + 1
                         lists[a].append(sources[a][i])
                     new.append(str(maps[a][i]))
-                idx.append("/".join(new).rstrip("/") if new[1] == "" and new[2] == "" else
-                           (f"{new[0]}/{new[1]}/{new[2]}" if new[2] else f"{new[0]}/{new[1]}"))
+                # v, v/vt, v//vn or v/vt/vn, as in the input.
+                idx.append("/".join(new).rstrip("/"))
             faces.append(idx)
         path = os.path.join(out_dir, f"{base}-{gi}.obj")
         with open(path, "w") as f:
