@@ -16,6 +16,7 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     let mut tmp = tempfile::Builder::new()
         .prefix(".piaf-")
         .suffix(".partial")
+        .permissions(finished_file_permissions())
         .tempfile_in(dir)
         .with_context(|| format!("creating a temporary file in {}", dir.display()))?;
     tmp.write_all(bytes)
@@ -107,4 +108,23 @@ pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<[f32; 3]>)> {
     let size = image.layer_data.size;
     let (_, pixels) = image.layer_data.channel_data.pixels;
     Ok((size.width() as u32, size.height() as u32, pixels))
+}
+
+/// Temporary files are private (0600) by default; the finished file should read like any
+/// other output (0644). Elsewhere only a read-only bit exists: keep it off.
+fn finished_file_permissions() -> std::fs::Permissions {
+    #[cfg(unix)]
+    let permissions = {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::Permissions::from_mode(0o644)
+    };
+    #[cfg(not(unix))]
+    let permissions = {
+        let mut p = std::fs::metadata(std::env::temp_dir())
+            .map(|m| m.permissions())
+            .expect("the temporary directory exists");
+        p.set_readonly(false);
+        p
+    };
+    permissions
 }

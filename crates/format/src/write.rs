@@ -136,6 +136,7 @@ pub(crate) fn write_atomically(
     let mut tmp = tempfile::Builder::new()
         .prefix(".piaf-capture-")
         .suffix(".partial")
+        .permissions(finished_file_permissions())
         .tempfile_in(dir)
         .map_err(fail)?;
     {
@@ -168,4 +169,23 @@ impl CaptureData {
             .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e)))?;
         write_atomically(path, &self.header, &sections_of(self))
     }
+}
+
+/// Temporary files are private (0600) by default; the finished file should read like any
+/// other output (0644). Elsewhere only a read-only bit exists: keep it off.
+fn finished_file_permissions() -> std::fs::Permissions {
+    #[cfg(unix)]
+    let permissions = {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::Permissions::from_mode(0o644)
+    };
+    #[cfg(not(unix))]
+    let permissions = {
+        let mut p = std::fs::metadata(std::env::temp_dir())
+            .map(|m| m.permissions())
+            .expect("the temporary directory exists");
+        p.set_readonly(false);
+        p
+    };
+    permissions
 }
