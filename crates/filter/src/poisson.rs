@@ -203,7 +203,11 @@ impl Scratch {
 
     fn search_kernel_cluster(&mut self, c: &ClusterStatistics, mu: f32) -> usize {
         // First kernel cluster (in luminance order) whose widened top reaches c.min.
-        let start = self.wide_hi.partition_point(|&hi| hi < c.min);
+        let start = self
+            .wide_hi
+            .iter()
+            .position(|&hi| hi >= c.min)
+            .unwrap_or(self.wide_hi.len());
         // Ties in the widened share (a wide neighbour cluster lies inside several widened
         // bands) go to the band it overlaps most without widening.
         // Eqn. 7's shares have the same denominator |c| for every candidate, so the
