@@ -180,6 +180,7 @@ fn radiance_is_irradiance_times_f_s_times_texture_for_lambertian_samples() {
         rr_depth: 3,
         n_layers: 3,
         estimator: Estimator::NeeMis,
+        light_sampling: piaf_tracer::LightSampling::OneByPower,
     };
     let mut checked = 0;
     for i in 0..400u64 {
@@ -339,4 +340,32 @@ fn unused_mtl_statements_warn_once_and_missing_files_are_named() {
     )
     .unwrap_err();
     assert!(err.to_string().contains("nope.obj"), "{err}");
+}
+
+/// Sampling every light at every vertex and one light by power estimate the same image.
+#[test]
+fn every_light_and_one_light_by_power_agree_on_bars() {
+    let scene = Scene::from_scene_file(&crate::support::repo_root().join("scenes/bars/scene.toml"))
+        .unwrap();
+    let mut s = RenderSettings::defaults_for(&scene);
+    (s.width, s.height, s.spp, s.clusters) = (16, 16, 256, None);
+    let one = render(&scene, &s, &RenderControl::default()).unwrap();
+    s.path.light_sampling = piaf_tracer::LightSampling::EveryLight;
+    s.seed = 5;
+    let every = render(&scene, &s, &RenderControl::default()).unwrap();
+    let diffs: Vec<f64> = one
+        .image
+        .iter()
+        .zip(&every.image)
+        .map(|(&a, &b)| lum(a) - lum(b))
+        .collect();
+    let (mean, se) = mean_and_standard_error(&diffs);
+    assert!(
+        mean.abs() < 4.0 * se,
+        "one by power − every light = {mean} ± {se}"
+    );
+    assert!(
+        every.n_rays > one.n_rays,
+        "every light traces more shadow rays"
+    );
 }

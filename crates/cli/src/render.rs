@@ -25,6 +25,14 @@ pub enum EstimatorArg {
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum LightSamplingArg {
+    /// One sample on every light at every vertex.
+    Every,
+    /// One light per vertex, chosen by power (the default).
+    One,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum GradientArg {
     Absolute,
     Signed,
@@ -75,6 +83,9 @@ pub struct RenderArgs {
     pub no_clusters: bool,
     #[arg(long, value_enum, default_value_t = EstimatorArg::NeeMis)]
     pub estimator: EstimatorArg,
+    /// How next event estimation picks lights.
+    #[arg(long, value_enum, default_value_t = LightSamplingArg::One)]
+    pub light_sampling: LightSamplingArg,
     /// Exposure of the PNG preview.
     #[arg(long, default_value_t = 1.0)]
     pub exposure: f32,
@@ -125,6 +136,10 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     settings.path.estimator = match args.estimator {
         EstimatorArg::NeeMis => Estimator::NeeMis,
         EstimatorArg::Bsdf => Estimator::BsdfOnly,
+    };
+    settings.path.light_sampling = match args.light_sampling {
+        LightSamplingArg::Every => piaf_tracer::LightSampling::EveryLight,
+        LightSamplingArg::One => piaf_tracer::LightSampling::OneByPower,
     };
     settings.clusters = (!args.no_clusters).then_some(ClusterParams {
         max_clusters: args.max_clusters,

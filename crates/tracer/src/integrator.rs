@@ -15,7 +15,7 @@ use glam::Vec3;
 
 use crate::bsdf::{Bsdf, Frame};
 use crate::sampler::SampleStream;
-use crate::scene::{Hit, Scene};
+use crate::scene::{Hit, LightStrategy, Scene};
 
 /// Most layers the tracer can split into.
 pub const MAX_TRACE_LAYERS: usize = 8;
@@ -30,6 +30,19 @@ pub enum Estimator {
     BsdfOnly,
 }
 
+/// How next event estimation chooses lights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LightSampling {
+    /// One sample on every light (the triangles of one emissive material) at every
+    /// vertex, summed. A sample's I then holds the light of all sources, so its luminance
+    /// differs because of shadows, not because of which light was picked. Far less noise
+    /// with several lights (`docs/filter.md`), one shadow ray per light.
+    EveryLight,
+    /// One emitter triangle per vertex, chosen by power (the default): one shadow ray,
+    /// but each sample's luminance depends on the light it picked.
+    OneByPower,
+}
+
 /// Knobs of one path.
 #[derive(Debug, Clone, Copy)]
 pub struct PathSettings {
@@ -40,6 +53,7 @@ pub struct PathSettings {
     /// Layers: vertex v goes to layer min(v, n_layers) − 1.
     pub n_layers: usize,
     pub estimator: Estimator,
+    pub light_sampling: LightSampling,
 }
 
 /// What one path contributes to its pixel.
@@ -119,8 +133,13 @@ pub fn trace_path(
             let w = if prev_delta || !use_nee {
                 1.0
             } else {
-                let pdf_light =
-                    scene.lights.pdf_area[hit.triangle as usize] * hit.t * hit.t / cos_light;
+                let pdf_area = match s.light_sampling {
+                    LightSampling::EveryLight => {
+                        scene.lights.pdf_area_in_group[hit.triangle as usize]
+                    }
+                    LightSampling::OneByPower => scene.lights.pdf_area[hit.triangle as usize],
+                };
+                let pdf_light = pdf_area * hit.t * hit.t / cos_light;
                 power_heuristic(prev_pdf, pdf_light)
             };
             match d {
@@ -156,8 +175,36 @@ pub fn trace_path(
             out.contributes[layer_of(v)] = true;
         }
 
-        if use_nee && !bsdf.is_specular() {
-            if let Some(c) = sample_light(scene, &hit, &bsdf, &frame, wo, rng, &mut out.n_rays) {
+        if use_nee {
+            let (strategies, pdf_area) = match s.light_sampling {
+                LightSampling::EveryLight => {
+                    (&scene.lights.groups[..], &scene.lights.pdf_area_in_group)
+                }
+                LightSampling::OneByPower => (
+                    std::slice::from_ref(&scene.lights.by_power),
+                    &scene.lights.pdf_area,
+                ),
+            };
+            for strategy in strategies {
+                // Three numbers per strategy whether or not a light is sampled, so that the
+                // dimension count per vertex is fixed.
+                let u = (rng.uniform(), rng.uniform(), rng.uniform());
+                if bsdf.is_specular() {
+                    continue;
+                }
+                let Some(c) = sample_light(
+                    scene,
+                    strategy,
+                    pdf_area,
+                    &hit,
+                    &bsdf,
+                    &frame,
+                    wo,
+                    u,
+                    &mut out.n_rays,
+                ) else {
+                    continue;
+                };
                 let layer = layer_of(v);
                 out.radiance[layer] += beta * c.full;
                 if d == Some(v) {
@@ -166,10 +213,6 @@ pub fn trace_path(
                     out.irradiance[layer] += beta_irr * c.full;
                 }
             }
-        } else if use_nee {
-            // Keep the dimension count fixed per vertex whether or not a light is sampled.
-            rng.uniform();
-            rng.uniform2();
         }
 
         let u_lobe = rng.uniform();
@@ -220,24 +263,25 @@ struct LightContribution {
     without_f: Vec3,
 }
 
-/// Next event estimation: a point on an emitter chosen by power, then area.
+/// Next event estimation with one strategy: an emitter triangle chosen by power, then a
+/// point uniformly by area.
+#[allow(clippy::too_many_arguments)]
 fn sample_light(
     scene: &Scene,
+    strategy: &LightStrategy,
+    pdf_area: &[f32],
     hit: &Hit,
     bsdf: &Bsdf,
     frame: &Frame,
     wo: glam::Vec3,
-    rng: &mut SampleStream,
+    (u_pick, u1, u2): (f32, f32, f32),
     n_rays: &mut u32,
 ) -> Option<LightContribution> {
-    let lights = &scene.lights;
-    let u_pick = rng.uniform();
-    let (u1, u2) = rng.uniform2();
-    let k = lights
+    let k = strategy
         .cdf
         .partition_point(|&c| c <= u_pick)
-        .min(lights.cdf.len() - 1);
-    let id = lights.triangles[k] as usize;
+        .min(strategy.cdf.len() - 1);
+    let id = strategy.triangles[k] as usize;
     let tri = &scene.triangles[id];
     let su = u1.sqrt();
     let (b0, b1) = (1.0 - su, u2 * su);
@@ -273,7 +317,7 @@ fn sample_light(
     if shadow_len > 0.0 && scene.occluded(origin, shadow / shadow_len, shadow_len * (1.0 - 1e-5)) {
         return None;
     }
-    let pdf_light = lights.pdf_area[id] * dist2 / cos_light;
+    let pdf_light = pdf_area[id] * dist2 / cos_light;
     let w = power_heuristic(pdf_light, pdf_bsdf);
     let le = scene.materials[tri.material as usize].emission;
     let without_f = le * (wi_local.z * w / pdf_light);

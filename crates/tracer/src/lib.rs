@@ -18,6 +18,6 @@ pub mod texture;
 
 pub use camera::{Camera, CameraSpec};
 pub use clusters::{ClusterParams, GradientDifference};
-pub use integrator::{Estimator, MAX_TRACE_LAYERS, PathSample, PathSettings};
+pub use integrator::{Estimator, LightSampling, MAX_TRACE_LAYERS, PathSample, PathSettings};
 pub use render::{RenderControl, RenderOutput, RenderSettings, SettingsError, render};
 pub use scene::{Scene, SceneError, SceneFile};

@@ -66,7 +66,8 @@ pub struct SettingsError(pub String);
 
 impl RenderSettings {
     /// The scene's camera size and max depth, its default spp (else 16), seed 0, the
-    /// paper's clustering, 3 layers, Russian roulette after 3 bounces, NEE + MIS.
+    /// paper's clustering, 3 layers, Russian roulette after 3 bounces, NEE + MIS with one
+    /// light per vertex chosen by power.
     pub fn defaults_for(scene: &Scene) -> RenderSettings {
         RenderSettings {
             width: scene.camera.width,
@@ -78,6 +79,7 @@ impl RenderSettings {
                 rr_depth: 3,
                 n_layers: 3,
                 estimator: crate::integrator::Estimator::NeeMis,
+                light_sampling: crate::integrator::LightSampling::OneByPower,
             },
             clusters: Some(ClusterParams::paper()),
         }

@@ -105,13 +105,25 @@ pub struct Hit {
     pub triangle: u32,
 }
 
-/// Emissive triangles, sampled by power (luminance of Ke × area).
+/// Emitter triangles to choose from, with their cumulative selection probabilities and
+/// the area pdf of the points this strategy samples on each scene triangle.
 #[derive(Debug, Clone)]
-pub(crate) struct Lights {
+pub(crate) struct LightStrategy {
     pub triangles: Vec<u32>,
     pub cdf: Vec<f32>,
-    /// Area pdf of sampling a point on each scene triangle (0 for non-emitters).
+}
+
+/// The emitters, for the two ways of next event estimation.
+#[derive(Debug, Clone)]
+pub(crate) struct Lights {
+    /// One emitter triangle of the scene by power (luminance of Ke × area).
+    pub by_power: LightStrategy,
+    /// Area pdf of `by_power` on each scene triangle (0 for non-emitters).
     pub pdf_area: Vec<f32>,
+    /// One strategy per light (the triangles of one emissive material), by power within.
+    pub groups: Vec<LightStrategy>,
+    /// Area pdf of its group's strategy on each scene triangle (0 for non-emitters).
+    pub pdf_area_in_group: Vec<f32>,
 }
 
 /// A loaded scene, ready to trace.
@@ -138,7 +150,7 @@ impl std::fmt::Debug for Scene {
         f.debug_struct("Scene")
             .field("name", &self.name)
             .field("triangles", &self.triangles.len())
-            .field("lights", &self.lights.triangles.len())
+            .field("lights", &self.lights.by_power.triangles.len())
             .finish_non_exhaustive()
     }
 }
@@ -421,7 +433,7 @@ impl Scene {
             .collect();
 
         let lights = build_lights(&triangles, &materials);
-        if lights.triangles.is_empty() {
+        if lights.by_power.triangles.is_empty() {
             return Err(scene_error(
                 first,
                 "the scene has no emissive triangles (`Ke` in the MTL): nothing would be lit",
@@ -624,31 +636,50 @@ fn map_material(
 }
 
 fn build_lights(triangles: &[TriangleData], materials: &[Material]) -> Lights {
-    let mut lights = Lights {
-        triangles: Vec::new(),
-        cdf: Vec::new(),
-        pdf_area: vec![0.0; triangles.len()],
-    };
-    let mut total = 0.0f64;
-    let mut powers = Vec::new();
-    for (i, t) in triangles.iter().enumerate() {
+    let power = |t: &TriangleData| {
         let e = materials[t.material as usize].emission;
-        let power =
-            piaf_format::luminance(e.to_array()).max(1e-3 * e.max_element()) as f64 * t.area as f64;
-        if power > 0.0 {
-            lights.triangles.push(i as u32);
-            powers.push(power);
-            total += power;
+        piaf_format::luminance(e.to_array()).max(1e-3 * e.max_element()) as f64 * t.area as f64
+    };
+    // Builds a strategy over `ids` by power; writes each triangle's area pdf to `pdf_area`.
+    let strategy = |ids: Vec<u32>, pdf_area: &mut [f32]| {
+        let total: f64 = ids.iter().map(|&i| power(&triangles[i as usize])).sum();
+        let mut acc = 0.0f64;
+        let mut cdf = Vec::with_capacity(ids.len());
+        for &i in &ids {
+            let p = power(&triangles[i as usize]);
+            acc += p;
+            cdf.push((acc / total) as f32);
+            pdf_area[i as usize] = (p / total) as f32 / triangles[i as usize].area;
         }
+        if let Some(last) = cdf.last_mut() {
+            *last = 1.0;
+        }
+        LightStrategy {
+            triangles: ids,
+            cdf,
+        }
+    };
+    let emitters: Vec<u32> = (0..triangles.len() as u32)
+        .filter(|&i| power(&triangles[i as usize]) > 0.0)
+        .collect();
+    let mut pdf_area = vec![0.0; triangles.len()];
+    let by_power = strategy(emitters.clone(), &mut pdf_area);
+    let mut by_material: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+    for &i in &emitters {
+        by_material
+            .entry(triangles[i as usize].material)
+            .or_default()
+            .push(i);
     }
-    let mut acc = 0.0f64;
-    for (&i, &p) in lights.triangles.iter().zip(&powers) {
-        acc += p;
-        lights.cdf.push((acc / total) as f32);
-        lights.pdf_area[i as usize] = (p / total) as f32 / triangles[i as usize].area;
+    let mut pdf_area_in_group = vec![0.0; triangles.len()];
+    let groups = by_material
+        .into_values()
+        .map(|ids| strategy(ids, &mut pdf_area_in_group))
+        .collect();
+    Lights {
+        by_power,
+        pdf_area,
+        groups,
+        pdf_area_in_group,
     }
-    if let Some(last) = lights.cdf.last_mut() {
-        *last = 1.0;
-    }
-    lights
 }
