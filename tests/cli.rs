@@ -415,3 +415,40 @@ fn render_takes_an_obj_with_a_camera_json() {
     );
     assert_eq!(c.header().scene.name, "plane");
 }
+
+#[test]
+fn filtering_a_damaged_capture_is_refused_with_the_reason() {
+    let dir = temp_dir();
+    let path = dir.path().join("d.capture");
+    let mut bytes = random_capture(8, 8, 3, 8, 4, 3).to_bytes().unwrap();
+    // A byte inside the CLUSTERS section (entry 1 of the table): only its CRC shows it.
+    let table = u64::from_le_bytes(bytes[40..48].try_into().unwrap()) as usize;
+    let offset =
+        u64::from_le_bytes(bytes[table + 48 + 24..table + 48 + 32].try_into().unwrap()) as usize;
+    bytes[offset + 5] ^= 0xff;
+    std::fs::write(&path, &bytes).unwrap();
+    let out = dir.path().join("o.exr");
+    for args in [
+        vec![
+            "filter",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        vec![
+            "reject",
+            path.to_str().unwrap(),
+            "--out",
+            dir.path().join("n.capture").to_str().unwrap(),
+        ],
+    ] {
+        let o = piaf(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}");
+        assert!(
+            stderr(&o).contains("verifying") && stderr(&o).contains("\"CLUSTERS\" checksum"),
+            "{}",
+            stderr(&o)
+        );
+    }
+    assert!(!out.exists() && !dir.path().join("n.capture").exists());
+}

@@ -62,6 +62,15 @@ pub struct FilterArgs {
     pub exposure: f32,
 }
 
+/// Opens a capture copy-on-write and verifies every checksum and invariant first: a
+/// damaged capture gets a clear error instead of a filtered image of garbage. Verifying
+/// reads the file once, a small cost next to filtering it.
+fn open_verified(path: &std::path::Path) -> Result<Capture> {
+    let capture = Capture::open_copy_on_write(path).context("opening the capture")?;
+    capture.verify().context("verifying the capture")?;
+    Ok(capture)
+}
+
 fn rejection_params(density: u32, mu: f32, sigma: u32) -> Result<RejectionParams> {
     let p = RejectionParams {
         density,
@@ -100,7 +109,7 @@ pub fn run_filter(a: &FilterArgs) -> Result<()> {
     if a.out.extension().is_none_or(|e| e != "exr") {
         bail!("--out {} must name an .exr file", a.out.display());
     }
-    let mut capture = Capture::open_copy_on_write(&a.capture).context("opening the capture")?;
+    let mut capture = open_verified(&a.capture)?;
     let start = Instant::now();
     match (&rejection, a.method) {
         (Some(r), MethodArg::Poisson) => {
@@ -166,7 +175,7 @@ pub fn run_reject(a: &RejectArgs) -> Result<()> {
     } else {
         a.out.clone().expect("clap requires --out or --in-place")
     };
-    let mut capture = Capture::open_copy_on_write(&a.capture).context("opening the capture")?;
+    let mut capture = open_verified(&a.capture)?;
     let start = Instant::now();
     let report = piaf_rejection::reject(&mut capture, &params)?;
     let mut header = capture.header().clone();
@@ -232,7 +241,7 @@ pub fn run_sweep(a: &SweepArgs) -> Result<()> {
         bail!("nothing to sweep: give --density and --sigma values");
     }
     check_exposure(a.exposure)?;
-    let mut capture = Capture::open_copy_on_write(&a.capture).context("opening the capture")?;
+    let mut capture = open_verified(&a.capture)?;
     let (w, h) = (capture.header().width, capture.header().height);
     let reference = match &a.reference {
         Some(path) => {
