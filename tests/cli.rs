@@ -422,9 +422,8 @@ fn filtering_a_damaged_capture_is_refused_with_the_reason() {
     let path = dir.path().join("d.capture");
     let mut bytes = random_capture(8, 8, 3, 8, 4, 3).to_bytes().unwrap();
     // A byte inside the CLUSTERS section (entry 1 of the table): only its CRC shows it.
-    let table = u64::from_le_bytes(bytes[40..48].try_into().unwrap()) as usize;
-    let offset =
-        u64::from_le_bytes(bytes[table + 48 + 24..table + 48 + 32].try_into().unwrap()) as usize;
+    let at = crate::support::table_field(&bytes, 1, 24);
+    let offset = u64::from_le_bytes(bytes[at..at + 8].try_into().unwrap()) as usize;
     bytes[offset + 5] ^= 0xff;
     std::fs::write(&path, &bytes).unwrap();
     let out = dir.path().join("o.exr");
