@@ -13,7 +13,7 @@
 //!
 //! The image is the sum of the filtered layers plus the emission buffer.
 
-use piaf_format::{Capture, ClusterStatistics, luminance, overlap};
+use piaf_format::{Capture, ClusterStatistics, LayerClusters, luminance, overlap};
 use rayon::prelude::*;
 
 use crate::geometry::Geometry;
@@ -93,7 +93,7 @@ impl PoissonFilter {
     }
 }
 
-/// What one window pixel contributed to one kernel cluster: R̂, Î and N.
+/// What one pixel gives one kernel cluster: sums of R̂ and Î, and the count N.
 #[derive(Debug, Clone, Copy, Default)]
 struct Entry {
     radiance: [f32; 3],
@@ -101,83 +101,96 @@ struct Entry {
     count: u32,
 }
 
-/// Per-thread working memory, allocated once per row chunk, never per pixel.
-struct Scratch {
-    window: usize,
-    lo: Vec<f32>,
-    hi: Vec<f32>,
-    /// lo·(1 − µ) and hi·(1 + µ): the widened bands of Eqn. 7, in luminance order
-    /// (indexed like `order`), for the search.
-    wide_lo: Vec<f32>,
-    wide_hi: Vec<f32>,
-    mu: f32,
-    /// Kernel cluster ids sorted by luminance.
-    order: Vec<u8>,
-    /// The kernel cluster the previous cluster joined.
-    last: usize,
-    /// Per (kernel cluster, window slot): what that pixel gave the kernel cluster.
-    entries: Vec<Entry>,
-    /// The entries in use: (kernel cluster, window slot), stored apart so that the
-    /// weight loop needs no division.
-    touched: Vec<(u16, u16)>,
-    geometry: Vec<f32>,
-    /// p's own f̂_s per kernel cluster.
-    f_s_p: Vec<f32>,
-    /// Which window slots hold an image pixel, and which pixel.
-    pixel_of: Vec<usize>,
-    in_image: Vec<bool>,
+impl Entry {
+    fn add(&mut self, c: &ClusterStatistics) {
+        for ch in 0..3 {
+            self.radiance[ch] += c.radiance[ch];
+            self.irradiance[ch] += c.irradiance[ch];
+        }
+        self.count += c.n_samples();
+    }
 }
 
-impl Scratch {
-    fn new(window_px: usize) -> Self {
-        let window = window_px * window_px;
+/// The kernel clusters of one target pixel layer (Algorithm 2, step 1): disjoint
+/// luminance bands, searched in luminance order, identified by creation order (p's own
+/// clusters first), with what p itself has in each.
+///
+/// Fixed-size arrays, padded past `len` with bands at +∞, so that the search counts
+/// comparisons over whole arrays without branches (measured 5 % faster than a scan).
+struct KernelClusters {
+    mu: f32,
+    len: usize,
+    /// Bands by id: [lo, hi] as created (bands do not grow as clusters join).
+    lo: [f32; MAX_KERNEL_CLUSTERS],
+    hi: [f32; MAX_KERNEL_CLUSTERS],
+    /// By position in luminance order: the id, and lo·(1 − µ), hi·(1 + µ), the widened
+    /// band of Eqn. 7.
+    order: [u8; MAX_KERNEL_CLUSTERS],
+    wide_lo: [f32; MAX_KERNEL_CLUSTERS],
+    wide_hi: [f32; MAX_KERNEL_CLUSTERS],
+    /// By id: p's count N_p and p's own f̂_s (0 where p has no samples).
+    n_p: [u32; MAX_KERNEL_CLUSTERS],
+    f_s_p: [f32; MAX_KERNEL_CLUSTERS],
+}
+
+impl KernelClusters {
+    fn new(mu: f32) -> Self {
         Self {
-            window,
-            lo: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
-            hi: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
-            order: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
-            wide_lo: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
-            wide_hi: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
-            mu: 0.5,
-            last: usize::MAX,
-            entries: vec![Entry::default(); MAX_KERNEL_CLUSTERS * window],
-            touched: Vec::with_capacity(4 * window),
-            geometry: vec![0.0; window],
-            f_s_p: vec![0.0; MAX_KERNEL_CLUSTERS],
-            pixel_of: vec![0; window],
-            in_image: vec![false; window],
+            mu,
+            len: 0,
+            lo: [0.0; MAX_KERNEL_CLUSTERS],
+            hi: [0.0; MAX_KERNEL_CLUSTERS],
+            order: [0; MAX_KERNEL_CLUSTERS],
+            wide_lo: [f32::INFINITY; MAX_KERNEL_CLUSTERS],
+            wide_hi: [f32::INFINITY; MAX_KERNEL_CLUSTERS],
+            n_p: [0; MAX_KERNEL_CLUSTERS],
+            f_s_p: [0.0; MAX_KERNEL_CLUSTERS],
         }
     }
 
-    fn reset(&mut self) {
-        for &(k, slot) in &self.touched {
-            let i = k as usize * self.window + slot as usize;
-            self.entries[i] = Entry::default();
-        }
-        self.touched.clear();
-        self.lo.clear();
-        self.hi.clear();
-        self.order.clear();
-        self.wide_lo.clear();
-        self.wide_hi.clear();
-        self.last = usize::MAX;
+    fn clear(&mut self) {
+        self.wide_lo[..self.len].fill(f32::INFINITY);
+        self.wide_hi[..self.len].fill(f32::INFINITY);
+        self.len = 0;
     }
 
-    fn add(&mut self, k: usize, slot: usize, c: &ClusterStatistics) {
-        let i = k * self.window + slot;
-        let e = &mut self.entries[i];
-        if e.count == 0 {
-            self.touched.push((k as u16, slot as u16));
-        }
-        for ch in 0..3 {
-            e.radiance[ch] += c.radiance[ch];
-            e.irradiance[ch] += c.irradiance[ch];
-        }
-        e.count += c.n_samples();
+    fn len(&self) -> usize {
+        self.len
     }
 
-    /// The kernel cluster `c` joins: the one it overlaps most (Eqn. 7), else a new one
-    /// (or, when there are too many, the nearest).
+    /// A new kernel cluster over [lo, hi], kept in luminance order.
+    fn push(&mut self, lo: f32, hi: f32) -> usize {
+        let k = self.len;
+        self.lo[k] = lo;
+        self.hi[k] = hi;
+        self.n_p[k] = 0;
+        self.f_s_p[k] = 0.0;
+        // Bands are disjoint, so the new one goes after every band whose widened top is
+        // below its own.
+        let at = self.wide_lo[..k]
+            .iter()
+            .take_while(|&&l| l < lo * (1.0 - self.mu))
+            .count();
+        self.order.copy_within(at..k, at + 1);
+        self.wide_lo.copy_within(at..k, at + 1);
+        self.wide_hi.copy_within(at..k, at + 1);
+        self.order[at] = k as u8;
+        self.wide_lo[at] = lo * (1.0 - self.mu);
+        self.wide_hi[at] = hi * (1.0 + self.mu);
+        self.len = k + 1;
+        k
+    }
+
+    /// Widens the brightest band up to `hi` (p's clusters past the cap).
+    fn extend_last(&mut self, hi: f32) {
+        let last = self.len - 1;
+        self.hi[last] = hi;
+        // Only p's clusters exist yet, pushed darkest first: the last is last in order.
+        self.wide_hi[last] = hi * (1.0 + self.mu);
+    }
+
+    /// The kernel cluster `c` of a window pixel joins: the one it overlaps most
+    /// (Eqn. 7), else a new one (or, when there are too many, the nearest).
     ///
     /// Deviation from paper: Algorithm 2 takes the first kernel cluster that overlaps at
     /// all. A neighbour's wide cluster then often joined p's narrowest band (p's first,
@@ -185,55 +198,42 @@ impl Scratch {
     /// that band gave every neighbour a Poisson weight of 1e-5 and kept its own noise
     /// (a 6 % error on a smoothly lit pixel at 16 spp, against 0.3 % for its neighbours;
     /// `tests/filter.rs`, thin dark lines).
-    ///
-    /// Kernel clusters never overlap one another (a cluster that overlaps none starts a
-    /// new one), so `order` keeps them sorted by luminance and only the few whose widened
-    /// intervals can reach `c` are examined.
-    fn kernel_cluster_for(&mut self, c: &ClusterStatistics, mu: f32) -> usize {
-        // Fast path: a cluster inside the last one's band has found the best possible
-        // match (both shares are 1, and bands are disjoint).
-        let last = self.last;
-        if last < self.lo.len() && self.lo[last] <= c.min && c.max <= self.hi[last] {
-            return last;
-        }
-        let k = self.search_kernel_cluster(c, mu);
-        self.last = k;
-        k
-    }
-
-    fn search_kernel_cluster(&mut self, c: &ClusterStatistics, mu: f32) -> usize {
-        // First kernel cluster (in luminance order) whose widened top reaches c.min.
-        let start = self
-            .wide_hi
-            .iter()
-            .position(|&hi| hi >= c.min)
-            .unwrap_or(self.wide_hi.len());
+    fn join(&mut self, c: &ClusterStatistics) -> usize {
+        let (a, b) = (c.min, c.max);
+        // Kernel clusters never overlap one another (a cluster that overlaps none starts
+        // a new one), so the widened bands that meet [a, b] are consecutive in luminance
+        // order: after every band whose widened top is below a, up to the last whose
+        // widened bottom is at or below b. At 16 spp on `spheres`, 65 % of window
+        // clusters meet one band, 29 % two, 3 % none.
+        let start = count_where(&self.wide_hi, |h| h < a);
+        let end = count_where(&self.wide_lo, |l| l <= b);
         // Ties in the widened share (a wide neighbour cluster lies inside several widened
         // bands) go to the band it overlaps most without widening.
         // Eqn. 7's shares have the same denominator |c| for every candidate, so the
         // intersection lengths compare alike (a one-sample c: inside or not).
-        let (a, b) = (c.min, c.max);
         let point = b <= a;
-        let mut best = (0.0f32, 0.0f32, 0usize);
-        for j in start..self.order.len() {
-            let (wide_lo, wide_hi) = (self.wide_lo[j], self.wide_hi[j]);
-            if wide_lo > b {
-                break;
+        if end == start + 1 {
+            // One candidate (65 % of window clusters): it wins if it overlaps at all.
+            let (wide_lo, wide_hi) = (self.wide_lo[start], self.wide_hi[start]);
+            if point || b.min(wide_hi) > a.max(wide_lo) {
+                return self.order[start] as usize;
             }
+        }
+        let mut best = (0.0f32, 0.0f32, 0usize);
+        for j in start..end {
+            let (wide_lo, wide_hi) = (self.wide_lo[j], self.wide_hi[j]);
             let k = self.order[j] as usize;
             let (lo, hi) = (self.lo[k], self.hi[k]);
             let (share, raw) = if point {
-                (
-                    (a >= wide_lo && a <= wide_hi) as u8 as f32,
-                    (a >= lo && a <= hi) as u8 as f32,
-                )
+                // Inside the widened band by construction of start..end.
+                (1.0, (a >= lo && a <= hi) as u8 as f32)
             } else {
                 (
                     (b.min(wide_hi) - a.max(wide_lo)).max(0.0),
                     (b.min(hi) - a.max(lo)).max(0.0),
                 )
             };
-            debug_assert_eq!(share > 0.0, overlap((a, b), (lo, hi), mu) > 0.0);
+            debug_assert_eq!(share > 0.0, overlap((a, b), (lo, hi), self.mu) > 0.0);
             if (share, raw) > (best.0, best.1) {
                 best = (share, raw, k);
             }
@@ -241,23 +241,42 @@ impl Scratch {
         if best.0 > 0.0 {
             return best.2;
         }
-        if self.lo.len() < MAX_KERNEL_CLUSTERS {
-            return self.push_kernel_cluster(c.min, c.max);
+        if self.len < MAX_KERNEL_CLUSTERS {
+            return self.push(a, b);
         }
-        let gap = |k: usize| (c.min - self.hi[k]).max(self.lo[k] - c.max).max(0.0);
-        (0..self.lo.len()).fold(0, |best, k| if gap(k) < gap(best) { k } else { best })
+        let gap = |k: usize| (a - self.hi[k]).max(self.lo[k] - b).max(0.0);
+        (0..self.len).fold(0, |best, k| if gap(k) < gap(best) { k } else { best })
     }
+}
 
-    /// A new kernel cluster over [lo, hi], kept in luminance order.
-    fn push_kernel_cluster(&mut self, lo: f32, hi: f32) -> usize {
-        let k = self.lo.len();
-        self.lo.push(lo);
-        self.hi.push(hi);
-        let at = self.order.partition_point(|&j| self.lo[j as usize] < lo);
-        self.order.insert(at, k as u8);
-        self.wide_lo.insert(at, lo * (1.0 - self.mu));
-        self.wide_hi.insert(at, hi * (1.0 + self.mu));
-        k
+/// How many of `values` satisfy `pred`, counted over the whole array without branches.
+#[inline(always)]
+fn count_where(values: &[f32; MAX_KERNEL_CLUSTERS], pred: impl Fn(f32) -> bool) -> usize {
+    values.iter().map(|&v| pred(v) as u32).sum::<u32>() as usize
+}
+
+/// Per-thread working memory, allocated once per row chunk, never per pixel.
+struct Scratch {
+    kernel: KernelClusters,
+    /// What the current window pixel gives each kernel cluster (by id), and which ids
+    /// it has touched.
+    sums: [Entry; MAX_KERNEL_CLUSTERS],
+    touched: Vec<u8>,
+    /// Per window slot: W_g · W_n (0 outside the image), and the pixel it holds.
+    geometry: Vec<f32>,
+    pixel_of: Vec<usize>,
+}
+
+impl Scratch {
+    fn new(window_px: usize, mu: f32) -> Self {
+        let window = window_px * window_px;
+        Self {
+            kernel: KernelClusters::new(mu),
+            sums: [Entry::default(); MAX_KERNEL_CLUSTERS],
+            touched: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
+            geometry: vec![0.0; window],
+            pixel_of: vec![0; window],
+        }
     }
 }
 
@@ -281,6 +300,12 @@ pub fn poisson_filter_layer(
     run(capture, params, layer..layer + 1, false)
 }
 
+/// One layer's inputs to the filter.
+struct Layer<'a> {
+    clusters: LayerClusters<'a>,
+    texture: &'a [[f32; 3]],
+}
+
 fn run(
     capture: &Capture,
     params: &FilterParams,
@@ -298,11 +323,19 @@ fn run(
         depth: capture.depth(),
         params: params.geometry,
     };
+    let layers: Vec<Layer> = layers
+        .map(|l| Layer {
+            clusters: capture.layer_clusters(l),
+            texture: capture.texture_of_layer(l),
+        })
+        .collect();
+    let (emission, sample_count) = (capture.emission(), capture.sample_count());
     let win = params.window_px as usize;
     let half = (win / 2) as i32;
+    let p_slot = (win / 2) * win + win / 2;
     let mut image = vec![[0.0f32; 3]; w * ht];
     image.par_chunks_mut(w).enumerate().for_each_init(
-        || Scratch::new(win),
+        || Scratch::new(win, params.mu),
         |s, (y, row)| {
             for (x, out) in row.iter_mut().enumerate() {
                 let p = y * w + x;
@@ -312,7 +345,7 @@ fn run(
                         let slot = ((dy + half) as usize) * win + (dx + half) as usize;
                         let (qx, qy) = (x as i32 + dx, y as i32 + dy);
                         let inside = qx >= 0 && qy >= 0 && (qx as usize) < w && (qy as usize) < ht;
-                        s.in_image[slot] = inside;
+                        s.geometry[slot] = 0.0;
                         if inside {
                             let q = qy as usize * w + qx as usize;
                             s.pixel_of[slot] = q;
@@ -320,21 +353,10 @@ fn run(
                         }
                     }
                 }
-                let mut sum = if with_emission {
-                    capture.emission()[p]
-                } else {
-                    [0.0; 3]
-                };
-                for layer in layers.clone() {
-                    let v = filter_pixel_layer(
-                        capture,
-                        layer,
-                        p,
-                        (win / 2) * win + win / 2,
-                        s,
-                        &poisson,
-                        params.mu,
-                    );
+                let mut sum = if with_emission { emission[p] } else { [0.0; 3] };
+                for layer in &layers {
+                    let v = filter_pixel_layer(layer, p, p_slot, s, &poisson)
+                        .unwrap_or_else(|| path_traced(layer, p, sample_count[p]));
                     for ch in 0..3 {
                         sum[ch] += v[ch];
                     }
@@ -357,89 +379,80 @@ fn f_s_of(r: [f32; 3], i: [f32; 3], t: [f32; 3]) -> f32 {
     }
 }
 
+/// The path-traced value of pixel `p` in `layer`.
+fn path_traced(layer: &Layer, p: usize, spp: u32) -> [f32; 3] {
+    let spp = spp.max(1) as f32;
+    let mut raw = [0.0f32; 3];
+    for c in layer.clusters.of(p) {
+        for (acc, r) in raw.iter_mut().zip(c.radiance) {
+            *acc += r / spp;
+        }
+    }
+    raw
+}
+
+/// The filtered radiance of pixel `p` in one layer, in one pass over the window: p's
+/// clusters make the first kernel clusters, so N_p and p's f̂_s are known before any
+/// neighbour is weighed. `None` where nothing usable remains (every cluster an outlier,
+/// every neighbour black).
 fn filter_pixel_layer(
-    capture: &Capture,
-    layer: usize,
+    layer: &Layer,
     p: usize,
     p_slot: usize,
     s: &mut Scratch,
     poisson: &PoissonFilter,
-    mu: f32,
-) -> [f32; 3] {
-    let texture = capture.texture_of_layer(layer);
-    s.reset();
-    s.mu = mu;
-    // Step 1: kernel clusters from p's clusters, then every window pixel's.
-    for c in capture
-        .clusters_of(layer, p)
-        .iter()
-        .filter(|c| !c.is_outlier())
-    {
-        // p's clusters are sorted and disjoint; past the cap (max_clusters may be up to
-        // 255) the brightest share the last kernel cluster.
-        let k = if s.lo.len() < MAX_KERNEL_CLUSTERS {
-            s.push_kernel_cluster(c.min, c.max)
+) -> Option<[f32; 3]> {
+    let kernel = &mut s.kernel;
+    kernel.clear();
+    let (mut num, mut den) = ([0.0f64; 3], 0.0f64);
+    // Step 1, p's part: a kernel cluster per cluster of p. p's clusters are sorted and
+    // disjoint; past the cap (max_clusters may be up to 255) the brightest share the
+    // last kernel cluster.
+    let t_p = layer.texture[p];
+    let own = &mut s.sums;
+    for c in layer.clusters.of(p).iter().filter(|c| !c.is_outlier()) {
+        let k = if kernel.len() < MAX_KERNEL_CLUSTERS {
+            kernel.push(c.min, c.max)
         } else {
-            s.hi[MAX_KERNEL_CLUSTERS - 1] = c.max;
-            // Only p's clusters exist yet, pushed darkest first: the last is last in order.
-            if let Some(w) = s.wide_hi.last_mut() {
-                *w = c.max * (1.0 + mu);
-            }
+            kernel.extend_last(c.max);
             MAX_KERNEL_CLUSTERS - 1
         };
-        s.add(k, p_slot, c);
+        own[k].add(c);
+        // p's own samples, weight 1, need no reconstruction.
+        for (n, r) in num.iter_mut().zip(c.radiance) {
+            *n += r as f64;
+        }
+        den += c.n_samples() as f64;
     }
-    for slot in 0..s.window {
-        if slot == p_slot || !s.in_image[slot] || s.geometry[slot] <= 0.0 {
+    for (k, e) in own.iter_mut().take(kernel.len()).enumerate() {
+        kernel.n_p[k] = e.count;
+        kernel.f_s_p[k] = f_s_of(e.radiance, e.irradiance, t_p);
+        *e = Entry::default();
+    }
+    // Step 1, the window's part, and steps 2–4 as each window pixel is done.
+    for (slot, (&g, &q)) in s.geometry.iter().zip(&s.pixel_of).enumerate() {
+        if slot == p_slot || g <= 0.0 {
             continue;
         }
-        let q = s.pixel_of[slot];
         // A black texel has no information about illumination: no weight.
-        if luminance(texture[q]) <= BLACK {
+        let t_c = layer.texture[q];
+        if luminance(t_c) <= BLACK {
             continue;
         }
-        for c in capture
-            .clusters_of(layer, q)
-            .iter()
-            .filter(|c| !c.is_outlier())
-        {
-            let k = s.kernel_cluster_for(c, mu);
-            s.add(k, slot, c);
+        for c in layer.clusters.of(q).iter().filter(|c| !c.is_outlier()) {
+            let k = kernel.join(c);
+            if s.sums[k].count == 0 {
+                s.touched.push(k as u8);
+            }
+            s.sums[k].add(c);
         }
-    }
-    // Steps 2–4: weights, reconstruction with p's texture, normalisation over samples.
-    let t_p = texture[p];
-    // p's own f̂_s in each kernel cluster, computed once (NaN where p has no samples).
-    for k in 0..s.lo.len() {
-        let e = k * s.window + p_slot;
-        let e = &s.entries[e];
-        s.f_s_p[k] = if e.count > 0 {
-            f_s_of(e.radiance, e.irradiance, t_p)
-        } else {
-            f32::NAN
-        };
-    }
-    let (mut num, mut den) = ([0.0f64; 3], 0.0f64);
-    for &(k, slot) in &s.touched {
-        let (k, slot) = (k as usize, slot as usize);
-        let i = k * s.window + slot;
-        let entry = s.entries[i];
-        let n_c = entry.count;
-        let p_entry = k * s.window + p_slot;
-        let n_p = s.entries[p_entry].count;
-        let weight = if slot == p_slot {
-            1.0
-        } else {
-            s.geometry[slot] * poisson.weight(n_p, n_c)
-        }; // Eqn. 9
-        if weight <= 0.0 {
-            continue;
-        }
-        let r_cp = if slot == p_slot {
-            entry.radiance // p's own samples need no reconstruction
-        } else {
-            let t_c = texture[s.pixel_of[slot]];
-            let i_c = entry.irradiance;
+        for &k in &s.touched {
+            let entry = std::mem::take(&mut s.sums[k as usize]);
+            let n_p = kernel.n_p[k as usize];
+            let weight = g * poisson.weight(n_p, entry.count); // Eqn. 9
+            if weight <= 0.0 {
+                continue;
+            }
             // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
             // Deviation from paper: Eqn. 13 takes f̂_s from the neighbour c. Where p has
             // samples in this kernel cluster we take p's own f̂_s instead, so that only
@@ -448,39 +461,27 @@ fn filter_pixel_layer(
             // (spheres at 16 spp: relMSE 3.97 with f̂_s^c). On diffuse surfaces the two
             // are the same number, 1/π.
             let f_s = if n_p > 0 {
-                s.f_s_p[k]
+                kernel.f_s_p[k as usize]
             } else {
-                f_s_of(entry.radiance, i_c, t_c)
+                f_s_of(entry.radiance, entry.irradiance, t_c)
             };
-            [
-                i_c[0] * f_s * t_p[0],
-                i_c[1] * f_s * t_p[1],
-                i_c[2] * f_s * t_p[2],
-            ] // Eqn. 13
-        };
-        for ch in 0..3 {
-            num[ch] += weight as f64 * r_cp[ch] as f64;
+            let i_c = entry.irradiance;
+            for ch in 0..3 {
+                let r_cp = i_c[ch] * f_s * t_p[ch]; // Eqn. 13
+                num[ch] += weight as f64 * r_cp as f64;
+            }
+            den += weight as f64 * entry.count as f64;
         }
-        den += weight as f64 * n_c as f64;
+        s.touched.clear();
     }
-    if den > 0.0 {
+    // Step 4: Σ W·R̂_cp / Σ W·N_c, a weighted mean over samples (ALGORITHM.md §4.5).
+    (den > 0.0).then(|| {
         [
             (num[0] / den) as f32,
             (num[1] / den) as f32,
             (num[2] / den) as f32,
         ]
-    } else {
-        // Nothing usable (every cluster an outlier, every neighbour black): keep the
-        // path-traced layer.
-        let spp = capture.sample_count()[p].max(1) as f32;
-        let mut raw = [0.0f32; 3];
-        for c in capture.clusters_of(layer, p) {
-            for (acc, r) in raw.iter_mut().zip(c.radiance) {
-                *acc += r / spp;
-            }
-        }
-        raw
-    }
+    })
 }
 
 #[cfg(test)]

@@ -212,6 +212,16 @@ impl Capture {
         start..end
     }
 
+    /// The clusters of one layer, for loops that look up many pixels: the slices are
+    /// taken once instead of at every lookup.
+    pub fn layer_clusters(&self, layer: usize) -> LayerClusters<'_> {
+        let n = self.header.n_pixels();
+        LayerClusters {
+            clusters: self.clusters(),
+            index: &self.cluster_index()[layer * n..=(layer + 1) * n],
+        }
+    }
+
     /// The clusters of pixel `pixel_idx` in `layer`, darkest first.
     pub fn clusters_of(&self, layer: usize, pixel_idx: usize) -> &[ClusterStatistics] {
         &self.clusters()[self.cluster_range(layer, pixel_idx)]
@@ -608,5 +618,25 @@ mod tests {
         assert!(check_cluster_index(&[0, 3, 2, 5], 5, 8).is_err());
         assert!(check_cluster_index(&[0, 9], 9, 8).is_err());
         assert!(check_cluster_index(&[], 0, 8).is_err());
+    }
+}
+
+/// The clusters of one layer of a capture ([`Capture::layer_clusters`]).
+#[derive(Debug, Clone, Copy)]
+pub struct LayerClusters<'a> {
+    clusters: &'a [ClusterStatistics],
+    /// This layer's n_pixels + 1 CSR offsets into `clusters`.
+    index: &'a [u32],
+}
+
+impl<'a> LayerClusters<'a> {
+    /// The clusters of pixel `pixel_idx`, darkest first; clamped like
+    /// [`Capture::cluster_range`], so a damaged index never reads out of bounds.
+    #[inline]
+    pub fn of(&self, pixel_idx: usize) -> &'a [ClusterStatistics] {
+        let n = self.clusters.len();
+        let start = (self.index[pixel_idx] as usize).min(n);
+        let end = (self.index[pixel_idx + 1] as usize).clamp(start, n);
+        &self.clusters[start..end]
     }
 }

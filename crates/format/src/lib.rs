@@ -17,7 +17,7 @@ mod stats;
 mod verify;
 mod write;
 
-pub use capture::{Capture, OpenMode};
+pub use capture::{Capture, LayerClusters, OpenMode};
 pub use cluster::{ClusterStatistics, CountOverflow, luminance, overlap};
 pub use data::{CaptureBuilder, CaptureData, ExtraSection};
 pub use error::{CaptureError, Problem};
