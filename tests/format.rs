@@ -8,6 +8,9 @@ use proptest::prelude::*;
 use crate::support::{fix_checksums, repo_root, table_field, temp_dir};
 
 const SPEC: &str = "formats/capture.md";
+/// What the writer of this version produces (format 1.1).
+const GOLDEN: &str = "tests/data/tiny-v1.1.capture";
+/// Released earlier; must keep loading.
 const GOLDEN_V1_0: &str = "tests/data/tiny-v1.0.capture";
 const HEX_BEGIN: &str =
     "<!-- BEGIN tiny-capture hex dump (generated: UPDATE_GOLDEN=1 cargo test) -->";
@@ -53,7 +56,7 @@ fn spec_block(spec: &str) -> (usize, usize) {
 fn spec_hex_dump_and_golden_file_are_what_the_code_writes() {
     let bytes = tiny_capture().to_bytes().unwrap();
     let spec_path = repo_root().join(SPEC);
-    let golden_path = repo_root().join(GOLDEN_V1_0);
+    let golden_path = repo_root().join(GOLDEN);
     if std::env::var_os("UPDATE_GOLDEN").is_some() {
         let spec = std::fs::read_to_string(&spec_path).unwrap();
         let (b, e) = spec_block(&spec);
@@ -71,19 +74,23 @@ fn spec_hex_dump_and_golden_file_are_what_the_code_writes() {
     assert_eq!(
         std::fs::read(&golden_path).unwrap(),
         bytes,
-        "{GOLDEN_V1_0} differs from the writer"
+        "{GOLDEN} differs from the writer"
     );
 }
 
 /// Captures of every released format version keep loading, and mean what they meant.
 #[test]
 fn golden_captures_of_every_version_load_and_verify() {
-    let c = Capture::open(&repo_root().join(GOLDEN_V1_0)).unwrap();
-    c.verify().unwrap();
-    assert_eq!(c.to_data(), tiny_capture());
-    assert_eq!((c.header().width, c.header().height), (2, 1));
-    assert_eq!(c.clusters_of(0, 0).len(), 2);
-    assert_eq!(c.clusters_of(0, 1)[0].n_samples(), 2);
+    for (golden, minor) in [(GOLDEN_V1_0, 0), (GOLDEN, 1)] {
+        let c = Capture::open(&repo_root().join(golden)).unwrap();
+        c.verify().unwrap();
+        assert_eq!(c.prelude().minor, minor, "{golden}");
+        // 1.1 only added the optional SUMS section: both mean the same capture.
+        assert_eq!(c.to_data(), tiny_capture(), "{golden}");
+        assert_eq!((c.header().width, c.header().height), (2, 1));
+        assert_eq!(c.clusters_of(0, 0).len(), 2);
+        assert_eq!(c.clusters_of(0, 1)[0].n_samples(), 2);
+    }
 }
 
 #[test]
@@ -135,12 +142,12 @@ fn wrong_magic_and_newer_major_are_named() {
     assert!(
         matches!(
             err.problem,
-            Problem::UnsupportedVersion { major: 2, minor: 0 }
+            Problem::UnsupportedVersion { major: 2, minor: 1 }
         ),
         "{err}"
     );
     assert!(!err.is_damaged());
-    assert!(err.to_string().contains("2.0 is not supported"), "{err}");
+    assert!(err.to_string().contains("2.1 is not supported"), "{err}");
 }
 
 #[test]
@@ -153,10 +160,10 @@ fn a_newer_minor_with_unknown_sections_still_opens() {
         bytes: vec![1, 2, 3, 4, 5, 6],
     });
     let mut b = data.to_bytes().unwrap();
-    b[10..12].copy_from_slice(&1u16.to_le_bytes());
+    b[10..12].copy_from_slice(&(piaf_format::VERSION_MINOR + 1).to_le_bytes());
     fix_checksums(&mut b);
     let c = Capture::from_bytes(&b).unwrap();
-    assert_eq!(c.prelude().minor, 1);
+    assert_eq!(c.prelude().minor, piaf_format::VERSION_MINOR + 1);
     c.verify().unwrap();
     assert_eq!(c.sections().len(), 9);
     assert_eq!(c.to_data(), data, "unknown sections are kept byte for byte");
@@ -415,7 +422,7 @@ fn trailing_header_bytes_are_allowed_only_from_a_newer_minor() {
         matches!(err.problem, Problem::HeaderTrailingBytes { extra: 4, .. }),
         "{err}"
     );
-    b[10..12].copy_from_slice(&1u16.to_le_bytes());
+    b[10..12].copy_from_slice(&(piaf_format::VERSION_MINOR + 1).to_le_bytes());
     fix_checksums(&mut b);
     let c = Capture::from_bytes(&b).unwrap();
     assert_eq!(c.header(), &tiny_capture().header);

@@ -5,6 +5,7 @@
 mod cli;
 mod filter;
 mod format;
+mod longrun;
 mod mitsuba;
 mod scenes;
 mod support;

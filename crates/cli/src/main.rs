@@ -8,6 +8,7 @@
 mod compare;
 mod filter;
 mod inspect;
+mod merge;
 mod output;
 mod render;
 
@@ -28,6 +29,8 @@ struct Cli {
 enum Command {
     /// Render a scene: write its capture, the path-traced image (EXR) and a PNG preview.
     Render(render::RenderArgs),
+    /// Merge captures of one scene rendered with different seeds into one capture.
+    Merge(merge::MergeArgs),
     /// Remove noise and filter a capture into an image (the capture file is never modified).
     Filter(filter::FilterArgs),
     /// Run noise removal and write a new capture with the outlier bits set.
@@ -65,6 +68,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Render(args) => render::run(&args),
+        Command::Merge(args) => merge::run(&args),
         Command::Filter(args) => filter::run_filter(&args),
         Command::Reject(args) => filter::run_reject(&args),
         Command::Sweep(args) => filter::run_sweep(&args),

@@ -6,12 +6,15 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
+use piaf_format::Capture;
 use piaf_tracer::{
-    ClusterParams, Estimator, GradientDifference, RenderControl, RenderSettings, Scene, render,
+    Checkpoint, ClusterParams, Estimator, GradientDifference, RenderControl, RenderSettings,
+    RenderState, Scene, render_from,
 };
 
 use crate::output;
@@ -41,17 +44,32 @@ pub enum GradientArg {
 #[derive(Debug, Args)]
 pub struct RenderArgs {
     /// A bundled scene name (`cornell`, `spheres`, `bars`, `water`), a scene.toml or its
-    /// directory, or an OBJ file (then --camera is required).
-    pub scene: String,
+    /// directory, or an OBJ file (then --camera is required). With --resume, defaults to
+    /// the bundled scene the capture names.
+    #[arg(required_unless_present = "resume")]
+    pub scene: Option<String>,
     /// camera.json for an OBJ scene.
     #[arg(long)]
     pub camera: Option<PathBuf>,
-    /// The capture to write; the image goes beside it as .exr and .png.
-    #[arg(long, short)]
-    pub out: PathBuf,
-    /// Samples per pixel (default: the scene's, else 16).
+    /// The capture to write; the image goes beside it as .exr and .png. With --resume,
+    /// defaults to the resumed capture (replaced atomically).
+    #[arg(long, short, required_unless_present = "resume")]
+    pub out: Option<PathBuf>,
+    /// Samples per pixel (default: the scene's, else 16). With --resume: the total to
+    /// reach, counting the samples already in the capture.
     #[arg(long)]
     pub spp: Option<u32>,
+    /// Continue a capture written by `piaf render` (every setting comes from it) up to
+    /// --spp samples per pixel: the result is bit for bit an uninterrupted render's.
+    #[arg(long, conflicts_with_all = [
+        "seed", "width", "height", "max_depth", "mu", "phi", "max_clusters", "batch",
+        "gradient", "no_clusters", "estimator", "light_sampling",
+    ])]
+    pub resume: Option<PathBuf>,
+    /// Write the capture to --out every so often while rendering, atomically, so that a
+    /// killed render can be resumed (e.g. 60s, 10m, 1h).
+    #[arg(long, value_parser = humantime::parse_duration, conflicts_with = "no_clusters")]
+    pub checkpoint_every: Option<Duration>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Override the scene's image width.
@@ -120,9 +138,18 @@ pub fn load_scene(scene: &str, camera: Option<&Path>) -> Result<Scene> {
     Ok(loaded)
 }
 
-pub fn run(args: &RenderArgs) -> Result<()> {
-    let scene = load_scene(&args.scene, args.camera.as_deref())
-        .with_context(|| format!("loading scene {}", args.scene))?;
+/// A render to start: the scene, its settings, where it starts from, the capture path.
+struct Job {
+    scene: Scene,
+    settings: RenderSettings,
+    state: RenderState,
+    out: PathBuf,
+}
+
+/// A new render from the command line's settings.
+fn new_job(args: &RenderArgs, scene_arg: &str, out: &Path) -> Result<Job> {
+    let scene = load_scene(scene_arg, args.camera.as_deref())
+        .with_context(|| format!("loading scene {scene_arg}"))?;
     let mut settings = RenderSettings::defaults_for(&scene);
     if let Some(spp) = args.spp {
         settings.spp = spp;
@@ -152,16 +179,90 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         },
     });
     settings.check()?;
+    let state = RenderState::new(&settings);
+    Ok(Job {
+        scene,
+        settings,
+        state,
+        out: out.to_path_buf(),
+    })
+}
+
+/// A render continued from `capture_path`, with every setting from its header.
+fn resume_job(args: &RenderArgs, capture_path: &Path) -> Result<Job> {
+    let capture = Capture::open(capture_path)?;
+    capture
+        .verify()
+        .with_context(|| format!("{} cannot be resumed", capture_path.display()))?;
+    let (mut settings, state) = RenderState::from_capture(&capture)
+        .with_context(|| format!("{} cannot be resumed", capture_path.display()))?;
+    let h = capture.header();
+    let scene_arg = args.scene.clone().unwrap_or_else(|| h.scene.name.clone());
+    let scene = load_scene(&scene_arg, args.camera.as_deref()).with_context(|| {
+        format!(
+            "loading scene {scene_arg} to resume {}",
+            capture_path.display()
+        )
+    })?;
+    if scene.content_hash != h.scene.content_hash {
+        bail!(
+            "scene {scene_arg} has changed since {} was rendered (content hash {} now, {} then): resuming would mix two scenes",
+            capture_path.display(),
+            scene.content_hash,
+            h.scene.content_hash
+        );
+    }
+    let c = &scene.camera;
+    let then = &h.camera;
+    if (c.eye, c.target, c.up, c.fov_y_deg) != (then.eye, then.target, then.up, then.fov_y_deg) {
+        bail!(
+            "the camera of scene {scene_arg} differs from the one {} was rendered with",
+            capture_path.display()
+        );
+    }
+    let done = state.spp_done();
+    let Some(target) = args.spp else {
+        bail!(
+            "--resume needs --spp N, the samples per pixel to reach ({} has {done})",
+            capture_path.display()
+        );
+    };
+    if target <= done {
+        bail!(
+            "{} already has {done} samples per pixel; ask for more than that with --spp",
+            capture_path.display()
+        );
+    }
+    settings.spp = target;
+    settings.check()?;
+    Ok(Job {
+        scene,
+        settings,
+        state,
+        out: args
+            .out
+            .clone()
+            .unwrap_or_else(|| capture_path.to_path_buf()),
+    })
+}
+
+pub fn run(args: &RenderArgs) -> Result<()> {
+    let Job {
+        scene,
+        settings,
+        state,
+        out,
+    } = match (&args.resume, &args.scene, &args.out) {
+        (Some(path), _, _) => resume_job(args, path)?,
+        (None, Some(scene), Some(out)) => new_job(args, scene, out)?,
+        _ => bail!("give a SCENE and --out, or --resume CAPTURE"),
+    };
     if !(args.exposure.is_finite() && args.exposure > 0.0) {
         bail!("--exposure {} must be a positive number", args.exposure);
     }
-    let exr_path = args.out.with_extension("exr");
-    let png_path = args.out.with_extension("png");
-    if args
-        .out
-        .extension()
-        .is_some_and(|e| e == "exr" || e == "png")
-    {
+    let exr_path = out.with_extension("exr");
+    let png_path = out.with_extension("png");
+    if out.extension().is_some_and(|e| e == "exr" || e == "png") {
         bail!(
             "--out names the capture (e.g. scene.capture); the .exr and .png are written beside it"
         );
@@ -194,28 +295,51 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         bar.set_position(done as u64 * pixels);
         bar.set_message(format!("{done}/{total} spp"));
     };
+    let start_spp = state.spp_done();
+    bar.set_position(start_spp as u64 * pixels);
     eprintln!(
-        "piaf: rendering {} ({} triangles) at {} × {}, {} spp, seed {}, {} threads",
+        "piaf: rendering {} ({} triangles) at {} × {}, {} spp{}, seed {}, {} threads",
         scene.name,
         scene.n_triangles(),
         settings.width,
         settings.height,
         settings.spp,
+        if start_spp > 0 {
+            format!(" (resuming from {start_spp})")
+        } else {
+            String::new()
+        },
         settings.seed,
         rayon::current_num_threads()
     );
+    // A checkpoint that cannot be written is reported and the render goes on: the
+    // previous checkpoint stays intact under its name, and the final write reports again.
+    let write_checkpoint = |capture: &piaf_format::CaptureData| match capture.write_atomic(&out) {
+        Ok(()) => bar.println(format!(
+            "piaf: checkpoint: {} spp written to {}",
+            capture.header.samples_per_pixel,
+            out.display()
+        )),
+        Err(e) => bar.println(format!("piaf: warning: checkpoint not written: {e}")),
+    };
     let control = RenderControl {
         cancel: Some(&cancel),
         progress: Some(&progress),
+        checkpoint: args.checkpoint_every.map(|every| Checkpoint {
+            every,
+            write: &write_checkpoint,
+        }),
     };
-    let out = render(&scene, &settings, &control)?;
+    let rendered = render_from(&scene, &settings, state, &control)?;
     bar.finish_and_clear();
-    if out.spp_done == 0 {
+    if rendered.spp_done == start_spp {
         bail!("interrupted before the first batch finished; nothing written");
     }
+    let out_capture = out;
+    let out = rendered;
     if let Some(capture) = &out.capture {
         capture
-            .write_atomic(&args.out)
+            .write_atomic(&out_capture)
             .context("writing the capture")?;
     }
     output::write_exr(&exr_path, out.width, out.height, &out.image)?;
@@ -236,7 +360,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     if out.capture.is_some() {
         eprintln!(
             "piaf: wrote {}, {}, {}",
-            args.out.display(),
+            out_capture.display(),
             exr_path.display(),
             png_path.display()
         );

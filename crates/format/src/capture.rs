@@ -179,6 +179,16 @@ impl Capture {
             .expect("validated at open: sections are 64-byte aligned whole elements")
     }
 
+    /// The bytes of the first section tagged `tag` that this build has no typed view of
+    /// (such as the optional `SUMS`), if there is one.
+    pub fn extra_section(&self, tag: [u8; 8]) -> Option<&[u8]> {
+        let e = self
+            .sections
+            .iter()
+            .find(|e| e.tag == tag && e.kind().is_none())?;
+        Some(&self.backing.bytes()[e.offset as usize..(e.offset + e.length) as usize])
+    }
+
     /// CSR offsets into [`Capture::clusters`], `n_layers × n_pixels + 1` entries.
     pub fn cluster_index(&self) -> &[u32] {
         self.view(SectionKind::ClusterIndex)

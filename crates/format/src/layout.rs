@@ -12,7 +12,7 @@ pub const MAGIC: [u8; 8] = *b"PIAFCAP\0";
 /// Readers refuse a newer major version.
 pub const VERSION_MAJOR: u16 = 1;
 /// Readers accept any minor version of their major.
-pub const VERSION_MINOR: u16 = 0;
+pub const VERSION_MINOR: u16 = 1;
 /// Size of the prelude; the header starts right after it.
 pub const PRELUDE_LEN: usize = 64;
 /// Size of one section-table entry.
@@ -148,6 +148,8 @@ pub enum ElementType {
     F32 = 2,
     F32x3 = 3,
     ClusterStatistics = 4,
+    /// Since 1.1, for the optional `SUMS` section.
+    F64 = 5,
 }
 
 impl ElementType {
@@ -158,13 +160,18 @@ impl ElementType {
     pub fn size(self) -> u32 {
         match self {
             ElementType::U32 | ElementType::F32 => 4,
+            ElementType::F64 => 8,
             ElementType::F32x3 => 12,
             ElementType::ClusterStatistics => 36,
         }
     }
 }
 
-/// The sections of format 1.0, in the order writers store them.
+/// Tag of the optional `SUMS` section (since 1.1): the tracer's exact per-pixel sums, so
+/// that a render can be resumed or merged bit for bit. Readers that do neither ignore it.
+pub const SUMS_TAG: [u8; 8] = *b"SUMS\0\0\0\0";
+
+/// The required sections of format 1.x, in the order writers store them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum SectionKind {
     /// CSR offsets into `CLUSTERS`, one per pixel layer plus one.

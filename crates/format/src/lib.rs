@@ -27,7 +27,7 @@ pub use header::{
     MAX_DIMENSION, MAX_HEADER_BYTES, MAX_LAYERS, SceneIdentity, StageTiming, paper_layers,
 };
 pub use layout::{
-    ElementType, MAGIC, PRELUDE_LEN, Prelude, SECTION_ALIGN, SECTION_ENTRY_LEN, SectionEntry,
-    SectionKind, VERSION_MAJOR, VERSION_MINOR,
+    ElementType, MAGIC, PRELUDE_LEN, Prelude, SECTION_ALIGN, SECTION_ENTRY_LEN, SUMS_TAG,
+    SectionEntry, SectionKind, VERSION_MAJOR, VERSION_MINOR,
 };
 pub use stats::{CaptureStatistics, LayerStatistics};

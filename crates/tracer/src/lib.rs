@@ -11,7 +11,9 @@ pub mod bsdf;
 pub mod camera;
 pub mod clusters;
 pub mod integrator;
+mod merge;
 mod render;
+mod resume;
 pub mod sampler;
 pub mod scene;
 pub mod texture;
@@ -19,5 +21,10 @@ pub mod texture;
 pub use camera::{Camera, CameraSpec};
 pub use clusters::{ClusterParams, GradientDifference};
 pub use integrator::{Estimator, LightSampling, MAX_TRACE_LAYERS, PathSample, PathSettings};
-pub use render::{RenderControl, RenderOutput, RenderSettings, SettingsError, render};
+pub use merge::{MergeError, merge_captures};
+pub use render::{
+    Checkpoint, RenderControl, RenderOutput, RenderSettings, RenderState, SettingsError, render,
+    render_from,
+};
+pub use resume::{ResumeError, settings_from_header, sums_per_pixel};
 pub use scene::{Scene, SceneError, SceneFile};

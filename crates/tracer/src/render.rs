@@ -8,7 +8,7 @@
 //! a valid capture of the passes it finished.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use glam::Vec3;
 use piaf_format::{
@@ -36,12 +36,23 @@ pub struct RenderSettings {
     pub clusters: Option<ClusterParams>,
 }
 
-/// Optional hooks: a cancel flag checked between passes, and progress after each pass.
+/// Optional hooks: a cancel flag checked between passes, progress after each pass, and
+/// checkpoints.
 #[derive(Default)]
 pub struct RenderControl<'a> {
     pub cancel: Option<&'a AtomicBool>,
     /// Called with (samples per pixel done, samples per pixel asked for).
     pub progress: Option<&'a (dyn Fn(u32, u32) + Sync)>,
+    /// Called with the capture of the passes done, at the end of the first pass that
+    /// ends at least `every` after the previous checkpoint (or the start), except the
+    /// last pass. Only with clustering on.
+    pub checkpoint: Option<Checkpoint<'a>>,
+}
+
+/// See [`RenderControl::checkpoint`].
+pub struct Checkpoint<'a> {
+    pub every: Duration,
+    pub write: &'a dyn Fn(&CaptureData),
 }
 
 /// The result of a render.
@@ -133,18 +144,58 @@ impl RenderSettings {
     }
 }
 
-/// Per-pixel sums over the samples taken.
-#[derive(Debug, Clone, Copy, Default)]
-struct PixelSums {
-    radiance: [f64; 3],
-    emission: [f64; 3],
-    depth: f64,
-    normal: [f64; 3],
-    n_hits: u32,
-    texture: [[f64; 3]; MAX_TRACE_LAYERS],
-    n_texture: [u32; MAX_TRACE_LAYERS],
-    n_samples: u32,
-    n_rays: u64,
+/// Per-pixel sums over the samples taken (stored exactly in the capture's `SUMS`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct PixelSums {
+    pub radiance: [f64; 3],
+    pub emission: [f64; 3],
+    pub depth: f64,
+    pub normal: [f64; 3],
+    pub n_hits: u32,
+    pub texture: [[f64; 3]; MAX_TRACE_LAYERS],
+    pub n_texture: [u32; MAX_TRACE_LAYERS],
+    pub n_samples: u32,
+    pub n_rays: u64,
+}
+
+/// A render after a whole number of passes: every pixel's sums and clusters. A new render
+/// starts from [`RenderState::new`]; a resumed one from the capture it wrote
+/// (`RenderState::from_capture`), and continues bit for bit as if never stopped.
+#[derive(Debug, Clone)]
+pub struct RenderState {
+    pub(crate) sums: Vec<PixelSums>,
+    /// Clusters in use per pixel layer (pixel-major: pixel × n_layers + layer).
+    pub(crate) lens: Vec<u16>,
+    /// `cap` cluster slots per pixel layer, same order as `lens`.
+    pub(crate) arena: Vec<ClusterStatistics>,
+    pub(crate) cap: usize,
+    /// Samples per pixel done.
+    pub(crate) done: u32,
+    /// Tracing time of the runs before this one.
+    pub(crate) earlier_seconds: f64,
+}
+
+impl RenderState {
+    /// Nothing traced yet. `settings` must have passed [`RenderSettings::check`].
+    pub fn new(settings: &RenderSettings) -> Self {
+        let n_pixels = settings.width as usize * settings.height as usize;
+        let n_layers = settings.path.n_layers;
+        // Without clustering one unused slot per pixel layer keeps the row chunks aligned.
+        let cap = settings.clusters.map_or(1, |c| c.capacity());
+        Self {
+            sums: vec![PixelSums::default(); n_pixels],
+            lens: vec![0; n_pixels * n_layers],
+            arena: vec![ClusterStatistics::default(); n_pixels * n_layers * cap],
+            cap,
+            done: 0,
+            earlier_seconds: 0.0,
+        }
+    }
+
+    /// Samples per pixel done.
+    pub fn spp_done(&self) -> u32 {
+        self.done
+    }
 }
 
 fn add3(acc: &mut [f64; 3], v: Vec3) {
@@ -172,21 +223,43 @@ pub fn render(
     control: &RenderControl<'_>,
 ) -> Result<RenderOutput, SettingsError> {
     settings.check()?;
-    let mut spec = scene.camera.clone();
-    spec.width = settings.width;
-    spec.height = settings.height;
+    render_from(scene, settings, RenderState::new(settings), control)
+}
+
+/// Continues `state` up to `settings.spp` samples per pixel. The result is the same,
+/// bit for bit, as one uninterrupted render with the same settings.
+pub fn render_from(
+    scene: &Scene,
+    settings: &RenderSettings,
+    state: RenderState,
+    control: &RenderControl<'_>,
+) -> Result<RenderOutput, SettingsError> {
+    settings.check()?;
+    let spec = camera_spec(scene, settings);
     let camera = Camera::new(&spec).map_err(SettingsError)?;
     let (w, h) = (settings.width as usize, settings.height as usize);
     let n_layers = settings.path.n_layers;
     let batch = settings.clusters.map_or(4, |c| c.batch) as u32;
-    // Without clustering one unused slot per pixel layer keeps the row chunks aligned.
-    let cap = settings.clusters.map_or(1, |c| c.capacity());
-
-    let mut sums = vec![PixelSums::default(); w * h];
-    let mut lens = vec![0u16; w * h * n_layers];
-    let mut arena = vec![ClusterStatistics::default(); w * h * n_layers * cap];
+    let RenderState {
+        mut sums,
+        mut lens,
+        mut arena,
+        cap,
+        mut done,
+        earlier_seconds,
+    } = state;
+    if sums.len() != w * h || lens.len() != w * h * n_layers || arena.len() != lens.len() * cap {
+        return Err(SettingsError(
+            "the render state does not match the image size and layers".into(),
+        ));
+    }
+    if done % batch != 0 && done < settings.spp {
+        return Err(SettingsError(format!(
+            "{done} spp done is not a whole number of batches of {batch}: it cannot be continued exactly"
+        )));
+    }
     let start = Instant::now();
-    let mut done = 0u32;
+    let mut last_checkpoint = start;
     let mut cancelled = false;
 
     while done < settings.spp {
@@ -257,15 +330,64 @@ pub fn render(
         if let Some(progress) = control.progress {
             progress(done, settings.spp);
         }
+        if let Some(checkpoint) = &control.checkpoint
+            && settings.clusters.is_some()
+            && done < settings.spp
+            && last_checkpoint.elapsed() >= checkpoint.every
+        {
+            let seconds = earlier_seconds + start.elapsed().as_secs_f64();
+            let header = capture_header(scene, settings, done, seconds, &sums);
+            (checkpoint.write)(&build_capture(header, &sums, &lens, &arena, cap));
+            last_checkpoint = Instant::now();
+        }
     }
-    let trace_seconds = start.elapsed().as_secs_f64();
+    let trace_seconds = earlier_seconds + start.elapsed().as_secs_f64();
     let n_rays: u64 = sums.iter().map(|s| s.n_rays).sum();
     let image: Vec<[f32; 3]> = sums
         .iter()
         .map(|s| mean3(s.radiance, s.n_samples))
         .collect();
 
-    let capture = settings.clusters.map(|c| {
+    let capture = settings.clusters.map(|_| {
+        let header = capture_header(scene, settings, done, trace_seconds, &sums);
+        build_capture(header, &sums, &lens, &arena, cap)
+    });
+    Ok(RenderOutput {
+        capture,
+        image,
+        width: settings.width,
+        height: settings.height,
+        spp_done: done,
+        n_rays,
+        trace_seconds,
+        cancelled,
+    })
+}
+
+/// The scene's camera at the settings' image size.
+fn camera_spec(scene: &Scene, settings: &RenderSettings) -> crate::CameraSpec {
+    let mut spec = scene.camera.clone();
+    spec.width = settings.width;
+    spec.height = settings.height;
+    spec
+}
+
+/// The header of a capture of `done` samples per pixel: every setting a resumed render
+/// needs to continue exactly (`crate::resume::settings_from_header` reads them back).
+fn capture_header(
+    scene: &Scene,
+    settings: &RenderSettings,
+    done: u32,
+    trace_seconds: f64,
+    sums: &[PixelSums],
+) -> CaptureHeader {
+    let c = settings
+        .clusters
+        .expect("captures are built only with clustering on");
+    let spec = camera_spec(scene, settings);
+    let n_layers = settings.path.n_layers;
+    let n_rays: u64 = sums.iter().map(|s| s.n_rays).sum();
+    {
         let mut header = CaptureHeader::with_paper_defaults(settings.width, settings.height);
         header.layers = layer_descriptions(n_layers);
         header.max_clusters = c.max_clusters as u32;
@@ -298,22 +420,16 @@ pub fn render(
             "merge gradient difference".into(),
             format!("{:?}", c.gradient),
         );
+        header.metadata.insert(
+            "light sampling".into(),
+            format!("{:?}", settings.path.light_sampling),
+        );
         header.metadata.insert("rays".into(), n_rays.to_string());
         header
             .metadata
             .insert("threads".into(), rayon::current_num_threads().to_string());
-        build_capture(header, &sums, &lens, &arena, cap)
-    });
-    Ok(RenderOutput {
-        capture,
-        image,
-        width: settings.width,
-        height: settings.height,
-        spp_done: done,
-        n_rays,
-        trace_seconds,
-        cancelled,
-    })
+        header
+    }
 }
 
 /// The layers of the tracer: v = 1, …, v = n−1, then v ≥ n merged (the paper: n = 3).
@@ -337,7 +453,7 @@ fn layer_descriptions(n_layers: usize) -> Vec<LayerDescription> {
         .collect()
 }
 
-fn build_capture(
+pub(crate) fn build_capture(
     header: CaptureHeader,
     sums: &[PixelSums],
     lens: &[u16],
@@ -390,7 +506,7 @@ fn build_capture(
             .map(|s| mean3(s.radiance, s.n_samples))
             .collect(),
         sample_count: sums.iter().map(|s| s.n_samples).collect(),
-        extra_sections: Vec::new(),
+        extra_sections: vec![crate::resume::sums_section(sums, n_layers)],
     };
     debug_assert!(
         data.check_consistent().is_ok(),

@@ -1,0 +1,254 @@
+//! Merging captures of one scene rendered with different seeds, so that a render can be
+//! split across processes or machines and joined.
+//!
+//! The exact per-pixel sums (`SUMS`) add. The clusters of a pixel layer merge the way
+//! samples join clusters (§4.1): each cluster of the next capture joins the clusters it
+//! overlaps or lies within µ of (they become one), or is inserted in luminance order;
+//! then adjacent pairs merge by the score of Eqn. 6 down to `max_clusters`, as after a
+//! batch of samples.
+
+use piaf_format::{Capture, CaptureData, ClusterStatistics, SUMS_TAG, StageTiming};
+
+use crate::clusters::merge_to;
+use crate::render::{PixelSums, build_capture};
+use crate::resume::{ResumeError, decode_sums, settings_from_header};
+
+/// Why captures cannot be merged.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MergeError {
+    #[error("merging needs at least two captures")]
+    TooFew,
+    #[error("capture {index} (counting from 1) cannot be merged: {source}")]
+    Capture {
+        index: usize,
+        #[source]
+        source: ResumeError,
+    },
+    #[error(
+        "capture {index} (counting from 1) is not a render of the same scene and settings as the first: {what}"
+    )]
+    Mismatch { index: usize, what: String },
+    #[error("seed {0} appears in more than one capture: their samples are the same samples")]
+    SameSeed(u64),
+    #[error("the merged capture would have {0} samples per pixel, more than 2^31 − 1")]
+    TooManySamples(u64),
+}
+
+/// The seeds a capture holds: its own, or those it was merged from.
+fn seeds_of(capture: &Capture) -> Vec<u64> {
+    let h = capture.header();
+    match h.metadata.get("merged seeds") {
+        Some(list) => list
+            .split(',')
+            .filter_map(|s| s.trim().parse().ok())
+            .collect(),
+        None => vec![h.seed],
+    }
+}
+
+/// What must agree for two captures to be renders of one image.
+fn identity(capture: &Capture) -> Result<Vec<(&'static str, String)>, ResumeError> {
+    if capture.extra_section(SUMS_TAG).is_none() {
+        return Err(ResumeError::NoSums);
+    }
+    let h = capture.header();
+    let mut settings = settings_from_header(h)?;
+    settings.spp = 0;
+    settings.seed = 0;
+    Ok(vec![
+        (
+            "scene",
+            format!("{} {}", h.scene.name, h.scene.content_hash),
+        ),
+        ("camera", format!("{:?}", h.camera)),
+        ("image size", format!("{} × {}", h.width, h.height)),
+        ("layers", format!("{:?}", h.layers)),
+        ("settings", format!("{:?}", settings)),
+    ])
+}
+
+/// Merges `captures` (verified ones) into one capture of all their samples.
+pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> {
+    if captures.len() < 2 {
+        return Err(MergeError::TooFew);
+    }
+    let first = captures[0];
+    let reference = identity(first).map_err(|source| MergeError::Capture { index: 1, source })?;
+    let mut seeds = Vec::new();
+    for (i, c) in captures.iter().enumerate() {
+        let index = i + 1;
+        let id = identity(c).map_err(|source| MergeError::Capture { index, source })?;
+        if let Some(((what, a), (_, b))) = reference.iter().zip(&id).find(|(a, b)| a != b) {
+            return Err(MergeError::Mismatch {
+                index,
+                what: format!("{what}: {a} against {b}"),
+            });
+        }
+        for seed in seeds_of(c) {
+            if seeds.contains(&seed) {
+                return Err(MergeError::SameSeed(seed));
+            }
+            seeds.push(seed);
+        }
+    }
+    let total: u64 = captures
+        .iter()
+        .map(|c| c.header().samples_per_pixel as u64)
+        .sum();
+    if total > ClusterStatistics::MAX_SAMPLES as u64 {
+        return Err(MergeError::TooManySamples(total));
+    }
+
+    let h = first.header();
+    let (n_pixels, n_layers) = (h.n_pixels(), h.n_layers());
+    let mu = h.mu;
+    let max_clusters = h.max_clusters as usize;
+    let gradient = settings_from_header(h)
+        .ok()
+        .and_then(|s| s.clusters)
+        .map(|c| c.gradient)
+        .expect("checked by identity()");
+    let mut sums = vec![PixelSums::default(); n_pixels];
+    for (i, c) in captures.iter().enumerate() {
+        let bytes = c.extra_section(SUMS_TAG).ok_or(MergeError::Capture {
+            index: i + 1,
+            source: ResumeError::NoSums,
+        })?;
+        let more =
+            decode_sums(bytes, n_pixels, n_layers).map_err(|source| MergeError::Capture {
+                index: i + 1,
+                source,
+            })?;
+        for (s, m) in sums.iter_mut().zip(&more) {
+            add_sums(s, m, n_layers);
+        }
+    }
+
+    // Room for every capture's clusters of a pixel layer before merging down.
+    let cap = max_clusters * captures.len();
+    let mut lens = vec![0u16; n_pixels * n_layers];
+    let mut arena = vec![ClusterStatistics::default(); n_pixels * n_layers * cap];
+    for layer in 0..n_layers {
+        let views: Vec<_> = captures.iter().map(|c| c.layer_clusters(layer)).collect();
+        for p in 0..n_pixels {
+            let slot = p * n_layers + layer;
+            let items = &mut arena[slot * cap..(slot + 1) * cap];
+            let mut len = 0;
+            for view in &views {
+                for c in view.of(p) {
+                    let mut c = *c;
+                    c.set_outlier(false);
+                    absorb(items, &mut len, c, mu);
+                }
+            }
+            merge_to(items, &mut len, max_clusters, h.phi, gradient);
+            lens[slot] = len as u16;
+        }
+    }
+
+    let mut header = h.clone();
+    header.samples_per_pixel = total as u32;
+    header.timings = vec![StageTiming {
+        stage: "trace".into(),
+        seconds: captures
+            .iter()
+            .flat_map(|c| &c.header().timings)
+            .filter(|t| t.stage == "trace")
+            .map(|t| t.seconds)
+            .sum(),
+    }];
+    let seed_list: Vec<String> = seeds.iter().map(u64::to_string).collect();
+    header
+        .metadata
+        .insert("merged seeds".into(), seed_list.join(", "));
+    let rays: u64 = sums.iter().map(|s| s.n_rays).sum();
+    header.metadata.insert("rays".into(), rays.to_string());
+    Ok(build_capture(header, &sums, &lens, &arena, cap))
+}
+
+fn add_sums(s: &mut PixelSums, m: &PixelSums, n_layers: usize) {
+    for ch in 0..3 {
+        s.radiance[ch] += m.radiance[ch];
+        s.emission[ch] += m.emission[ch];
+        s.normal[ch] += m.normal[ch];
+    }
+    s.depth += m.depth;
+    s.n_hits += m.n_hits;
+    s.n_samples += m.n_samples;
+    s.n_rays += m.n_rays;
+    for layer in 0..n_layers {
+        for ch in 0..3 {
+            s.texture[layer][ch] += m.texture[layer][ch];
+        }
+        s.n_texture[layer] += m.n_texture[layer];
+    }
+}
+
+/// Adds cluster `c` to the sorted, disjoint clusters `items[..*len]` as a sample joins
+/// them (`clusters::add_sample`): every cluster whose interval meets c's, or lies within
+/// µ·L of it (L the luminance at the gap's upper end), becomes one with c; if there is
+/// none, c is inserted in order. `items` must have room for one more.
+fn absorb(items: &mut [ClusterStatistics], len: &mut usize, c: ClusterStatistics, mu: f32) {
+    let n = *len;
+    let near = |x: &ClusterStatistics| {
+        let gap = (x.min - c.max).max(c.min - x.max);
+        gap <= 0.0 || gap <= mu * x.min.max(c.min)
+    };
+    // The clusters that join are consecutive: the intervals are sorted and disjoint.
+    let first = items[..n].iter().position(near);
+    let Some(first) = first else {
+        let at = items[..n].partition_point(|x| x.max < c.min);
+        items.copy_within(at..n, at + 1);
+        items[at] = c;
+        *len = n + 1;
+        return;
+    };
+    let last = first + items[first..n].iter().take_while(|x| near(x)).count() - 1;
+    let mut joined = c;
+    for x in &items[first..=last] {
+        joined
+            .merge(x)
+            .expect("the merged sample count was checked against 2^31 − 1");
+    }
+    items[first] = joined;
+    items.copy_within(last + 1..n, first + 1);
+    *len = n - (last - first);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cluster(lo: f32, hi: f32, n: u32) -> ClusterStatistics {
+        let mut c = ClusterStatistics::from_sample([lo; 3], [lo; 3]);
+        c.min = lo;
+        c.max = hi;
+        for _ in 1..n {
+            c.add_sample([hi; 3], [hi; 3], hi).unwrap();
+        }
+        c
+    }
+
+    #[test]
+    fn absorb_joins_overlapping_and_near_clusters_and_inserts_far_ones_in_order() {
+        let mut items = vec![ClusterStatistics::default(); 8];
+        let mut len = 0;
+        absorb(&mut items, &mut len, cluster(1.0, 2.0, 3), 0.5);
+        absorb(&mut items, &mut len, cluster(10.0, 12.0, 2), 0.5);
+        absorb(&mut items, &mut len, cluster(0.0, 0.0, 4), 0.5);
+        assert_eq!(len, 3);
+        assert_eq!(
+            items[..len].iter().map(|c| c.min).collect::<Vec<_>>(),
+            [0.0, 1.0, 10.0]
+        );
+        // Bridges the first two: [1.5, 8] meets [1, 2] and lies within 0.5 · 10 of [10, 12].
+        absorb(&mut items, &mut len, cluster(1.5, 8.0, 5), 0.5);
+        assert_eq!(len, 2);
+        assert_eq!(
+            (items[1].min, items[1].max, items[1].n_samples()),
+            (1.0, 12.0, 10)
+        );
+        let total: u32 = items[..len].iter().map(|c| c.n_samples()).sum();
+        assert_eq!(total, 14);
+    }
+}

@@ -1,0 +1,218 @@
+//! Continuing a render from the capture it wrote (`formats/capture.md`, section `SUMS`).
+//!
+//! A capture's clusters are exactly the tracer's cluster state after a pass (they are
+//! stored as the tracer holds them), but its images are f32 means. The optional `SUMS`
+//! section keeps the tracer's f64 per-pixel sums, so that a resumed render continues
+//! bit for bit: same sums, same clusters, same sample streams (`SampleStream(seed, pixel,
+//! sample)`), same merge points (every `batch` samples).
+
+use piaf_format::{Capture, CaptureHeader, ClusterStatistics, ExtraSection, SUMS_TAG};
+
+use crate::clusters::{ClusterParams, GradientDifference};
+use crate::integrator::{Estimator, LightSampling, MAX_TRACE_LAYERS, PathSettings};
+use crate::render::{PixelSums, RenderSettings, RenderState};
+
+/// Why a capture cannot be continued (or merged) exactly.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ResumeError {
+    #[error(
+        "it has no SUMS section (written by piaf before format 1.1, or by another program): its exact sums are unknown"
+    )]
+    NoSums,
+    #[error("its SUMS section is damaged: {0}")]
+    BadSums(String),
+    #[error("its header does not say how it was traced: {0}")]
+    Settings(String),
+    #[error("it merges the renders of seeds {0}; only a single render can be continued")]
+    Merged(String),
+}
+
+/// f64 values per pixel in `SUMS` for `n_layers` layers.
+pub fn sums_per_pixel(n_layers: usize) -> usize {
+    13 + 4 * n_layers
+}
+
+/// The `SUMS` section of `sums` (formats/capture.md): per pixel, in this order,
+/// radiance (3), emission (3), depth, normal (3), hits, samples, rays, then per layer
+/// texture (3) and the count of samples that contributed to it; all f64 (the counts
+/// are integers, exact in f64).
+pub(crate) fn sums_section(sums: &[PixelSums], n_layers: usize) -> ExtraSection {
+    let mut values = Vec::with_capacity(sums.len() * sums_per_pixel(n_layers));
+    for s in sums {
+        values.extend_from_slice(&s.radiance);
+        values.extend_from_slice(&s.emission);
+        values.push(s.depth);
+        values.extend_from_slice(&s.normal);
+        values.push(s.n_hits as f64);
+        values.push(s.n_samples as f64);
+        values.push(s.n_rays as f64);
+        for layer in 0..n_layers {
+            values.extend_from_slice(&s.texture[layer]);
+            values.push(s.n_texture[layer] as f64);
+        }
+    }
+    ExtraSection {
+        tag: SUMS_TAG,
+        element_type: piaf_format::ElementType::F64.code(),
+        element_size: 8,
+        bytes: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+    }
+}
+
+/// Reads `SUMS` back; every count must be a whole number that fits its field.
+pub(crate) fn decode_sums(
+    bytes: &[u8],
+    n_pixels: usize,
+    n_layers: usize,
+) -> Result<Vec<PixelSums>, ResumeError> {
+    let k = sums_per_pixel(n_layers);
+    if n_layers > MAX_TRACE_LAYERS || bytes.len() != n_pixels * k * 8 {
+        return Err(ResumeError::BadSums(format!(
+            "{} bytes, expected {} ({n_pixels} pixels × {k} f64)",
+            bytes.len(),
+            n_pixels * k * 8
+        )));
+    }
+    let values: Vec<f64> = bytes
+        .chunks_exact(8)
+        .map(|b| f64::from_le_bytes(b.try_into().expect("chunks of 8")))
+        .collect();
+    let count = |v: f64, max: f64| -> Result<f64, ResumeError> {
+        if v.fract() == 0.0 && (0.0..=max).contains(&v) {
+            Ok(v)
+        } else {
+            Err(ResumeError::BadSums(format!("a count of {v}")))
+        }
+    };
+    let mut sums = Vec::with_capacity(n_pixels);
+    for v in values.chunks_exact(k) {
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(ResumeError::BadSums("a value is not finite".into()));
+        }
+        let mut s = PixelSums {
+            radiance: [v[0], v[1], v[2]],
+            emission: [v[3], v[4], v[5]],
+            depth: v[6],
+            normal: [v[7], v[8], v[9]],
+            n_hits: count(v[10], u32::MAX as f64)? as u32,
+            n_samples: count(v[11], ClusterStatistics::MAX_SAMPLES as f64)? as u32,
+            n_rays: count(v[12], 2f64.powi(53))? as u64,
+            ..PixelSums::default()
+        };
+        for layer in 0..n_layers {
+            let t = &v[13 + 4 * layer..];
+            s.texture[layer] = [t[0], t[1], t[2]];
+            s.n_texture[layer] = count(t[3], u32::MAX as f64)? as u32;
+        }
+        sums.push(s);
+    }
+    Ok(sums)
+}
+
+/// The settings a capture was traced with, read from its header (spp: the samples done).
+pub fn settings_from_header(h: &CaptureHeader) -> Result<RenderSettings, ResumeError> {
+    let meta = |key: &str| {
+        h.metadata
+            .get(key)
+            .map(String::as_str)
+            .ok_or_else(|| ResumeError::Settings(format!("no {key:?} in its metadata")))
+    };
+    let unknown = |key: &str, v: &str| ResumeError::Settings(format!("{key} {v:?} is unknown"));
+    let estimator = match meta("estimator")? {
+        "NeeMis" => Estimator::NeeMis,
+        "BsdfOnly" => Estimator::BsdfOnly,
+        v => return Err(unknown("estimator", v)),
+    };
+    let light_sampling = match meta("light sampling")? {
+        "OneByPower" => LightSampling::OneByPower,
+        "EveryLight" => LightSampling::EveryLight,
+        v => return Err(unknown("light sampling", v)),
+    };
+    let gradient = match meta("merge gradient difference")? {
+        "Absolute" => GradientDifference::Absolute,
+        "Signed" => GradientDifference::Signed,
+        v => return Err(unknown("merge gradient difference", v)),
+    };
+    let settings = RenderSettings {
+        width: h.width,
+        height: h.height,
+        spp: h.samples_per_pixel,
+        seed: h.seed,
+        path: PathSettings {
+            max_depth: h.max_depth,
+            rr_depth: h.russian_roulette_depth,
+            n_layers: h.n_layers(),
+            estimator,
+            light_sampling,
+        },
+        clusters: Some(ClusterParams {
+            max_clusters: h.max_clusters as usize,
+            batch: h.batch_size as usize,
+            mu: h.mu,
+            phi: h.phi,
+            gradient,
+        }),
+    };
+    settings
+        .check()
+        .map_err(|e| ResumeError::Settings(e.to_string()))?;
+    Ok(settings)
+}
+
+impl RenderState {
+    /// The state a capture was written from, and the settings it was traced with (spp:
+    /// the samples done). The capture should have been verified. Outlier bits are
+    /// cleared: noise removal is not part of the render.
+    pub fn from_capture(capture: &Capture) -> Result<(RenderSettings, RenderState), ResumeError> {
+        let h = capture.header();
+        if let Some(seeds) = h.metadata.get("merged seeds") {
+            return Err(ResumeError::Merged(seeds.clone()));
+        }
+        let bytes = capture.extra_section(SUMS_TAG).ok_or(ResumeError::NoSums)?;
+        let settings = settings_from_header(h)?;
+        let (n_pixels, n_layers) = (h.n_pixels(), h.n_layers());
+        let sums = decode_sums(bytes, n_pixels, n_layers)?;
+        let done = h.samples_per_pixel;
+        if let Some(p) =
+            (0..n_pixels).find(|&p| sums[p].n_samples != done || capture.sample_count()[p] != done)
+        {
+            return Err(ResumeError::BadSums(format!(
+                "pixel {p} has {} samples in SUMS and {} in SPP, the header says {done}",
+                sums[p].n_samples,
+                capture.sample_count()[p]
+            )));
+        }
+        let params = settings
+            .clusters
+            .expect("captures are traced with clusters");
+        let cap = params.capacity();
+        let mut state = RenderState::new(&settings);
+        state.sums = sums;
+        state.done = done;
+        state.earlier_seconds = h
+            .timings
+            .iter()
+            .filter(|t| t.stage == "trace")
+            .map(|t| t.seconds)
+            .sum();
+        for layer in 0..n_layers {
+            let view = capture.layer_clusters(layer);
+            for p in 0..n_pixels {
+                let clusters = view.of(p);
+                if clusters.len() > params.max_clusters {
+                    return Err(ResumeError::BadSums(format!(
+                        "pixel {p} layer {layer} has {} clusters, more than {}",
+                        clusters.len(),
+                        params.max_clusters
+                    )));
+                }
+                let slot = p * n_layers + layer;
+                let items = &mut state.arena[slot * cap..slot * cap + clusters.len()];
+                items.copy_from_slice(clusters);
+                items.iter_mut().for_each(|c| c.set_outlier(false));
+                state.lens[slot] = clusters.len() as u16;
+            }
+        }
+        Ok((settings, state))
+    }
+}
