@@ -179,6 +179,7 @@ fn new_job(args: &RenderArgs, scene_arg: &str, out: &Path) -> Result<Job> {
         },
     });
     settings.check()?;
+    check_memory(&settings)?;
     let state = RenderState::new(&settings);
     Ok(Job {
         scene,
@@ -194,6 +195,10 @@ fn resume_job(args: &RenderArgs, capture_path: &Path) -> Result<Job> {
     capture
         .verify()
         .with_context(|| format!("{} cannot be resumed", capture_path.display()))?;
+    check_memory(
+        &piaf_tracer::settings_from_header(capture.header())
+            .with_context(|| format!("{} cannot be resumed", capture_path.display()))?,
+    )?;
     let (mut settings, state) = RenderState::from_capture(&capture)
         .with_context(|| format!("{} cannot be resumed", capture_path.display()))?;
     let h = capture.header();
@@ -244,6 +249,32 @@ fn resume_job(args: &RenderArgs, capture_path: &Path) -> Result<Job> {
             .clone()
             .unwrap_or_else(|| capture_path.to_path_buf()),
     })
+}
+
+/// Refuses, before any allocation, a render that would not fit in the memory this
+/// machine has available (Linux's MemAvailable; elsewhere the check is skipped).
+fn check_memory(settings: &RenderSettings) -> Result<()> {
+    let need = settings.memory_estimate();
+    if let Some(available) = available_memory()
+        && need > available
+    {
+        bail!(
+            "a {} × {} render needs about {:.1} GiB of memory and this machine has {:.1} GiB available; lower the resolution or --max-clusters (docs/limits.md)",
+            settings.width,
+            settings.height,
+            need as f64 / (1u64 << 30) as f64,
+            available as f64 / (1u64 << 30) as f64
+        );
+    }
+    Ok(())
+}
+
+/// MemAvailable from /proc/meminfo, in bytes.
+fn available_memory() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
 }
 
 pub fn run(args: &RenderArgs) -> Result<()> {

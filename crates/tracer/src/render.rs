@@ -96,6 +96,28 @@ impl RenderSettings {
         }
     }
 
+    /// An upper bound of the memory a render takes, in bytes: every pixel's sums and
+    /// cluster slots while tracing, then the capture built from them (at most
+    /// `max_clusters` per pixel layer, the G-buffers and `SUMS`) and the image.
+    pub fn memory_estimate(&self) -> u64 {
+        let pixels = self.width as u64 * self.height as u64;
+        let layers = self.path.n_layers as u64;
+        let cluster = std::mem::size_of::<ClusterStatistics>() as u64;
+        let (cap, kept) = self
+            .clusters
+            .map_or((1, 0), |c| (c.capacity() as u64, c.max_clusters as u64));
+        let tracing = std::mem::size_of::<PixelSums>() as u64 + layers * (2 + cap * cluster);
+        let capture = layers * (kept * cluster + 4 + 12)
+            + 4
+            + 12
+            + 12
+            + 12
+            + 4
+            + 8 * crate::resume::sums_per_pixel(self.path.n_layers) as u64;
+        let image = 12;
+        pixels * (tracing + capture + image)
+    }
+
     pub fn check(&self) -> Result<(), SettingsError> {
         let bad = |m: String| Err(SettingsError(m));
         if self.spp == 0 || self.spp > ClusterStatistics::MAX_SAMPLES {

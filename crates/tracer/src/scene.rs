@@ -393,7 +393,11 @@ impl Scene {
         }
         if dropped > 0 {
             warnings.push(format!(
-                "dropped {dropped} degenerate (zero-area) triangles"
+                "{}: dropped {dropped} degenerate (zero-area) triangles",
+                objs.iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ));
         }
         let first = objs.first().map_or(Path::new("."), |p| p.as_path());
@@ -443,7 +447,7 @@ impl Scene {
             .iter()
             .flat_map(|t| t.p)
             .fold(0.0f32, |m, p| m.max(p.abs().max_element()));
-        Ok(Scene {
+        let mut scene = Scene {
             name,
             content_hash: hasher.finish(),
             camera,
@@ -456,7 +460,43 @@ impl Scene {
             triangles,
             lights,
             epsilon: 1e-5 * (1.0 + extent),
-        })
+        };
+        if let Some(w) = scene.camera_probe() {
+            scene.warnings.push(w);
+        }
+        Ok(scene)
+    }
+
+    /// A warning if the camera looks wrong: it sees nothing, or most of its rays hit the
+    /// back of a surface (a camera inside an object whose faces point outward). A
+    /// camera inside a closed room that faces inward is fine, so this only warns.
+    fn camera_probe(&self) -> Option<String> {
+        let camera = Camera::new(&self.camera).ok()?;
+        let n = 16;
+        let (mut hits, mut back) = (0, 0);
+        for j in 0..n {
+            for i in 0..n {
+                let x = (i as f32 + 0.5) / n as f32 * self.camera.width as f32;
+                let y = (j as f32 + 0.5) / n as f32 * self.camera.height as f32;
+                let dir = camera.direction(x, y);
+                if let Some(hit) = self.intersect(camera.eye, dir, f32::INFINITY) {
+                    hits += 1;
+                    back += (hit.ng.dot(dir) > 0.0) as u32;
+                }
+            }
+        }
+        if hits == 0 {
+            Some(format!(
+                "no camera ray of a {n} × {n} probe hits anything: the image will show only what the camera sees of lights directly (is the camera pointed at the scene?)"
+            ))
+        } else if back * 2 > n * n {
+            Some(format!(
+                "{:.0} % of the camera's rays hit the back of a surface: is the camera inside an object?",
+                100.0 * back as f64 / (n * n) as f64
+            ))
+        } else {
+            None
+        }
     }
 
     pub fn n_triangles(&self) -> usize {
