@@ -427,3 +427,49 @@ fn trailing_header_bytes_are_allowed_only_from_a_newer_minor() {
     let c = Capture::from_bytes(&b).unwrap();
     assert_eq!(c.header(), &tiny_capture().header);
 }
+
+/// A real render's capture, damaged every way one byte can be: every truncation is
+/// refused at open, every byte flip at open or by `verify`, and the stages that run on an
+/// opened capture (noise removal, both filters) never panic on one that was not verified.
+#[test]
+fn every_truncation_and_byte_flip_of_a_rendered_capture_is_caught() {
+    use piaf_filter::{FilterParams, Method, filter};
+    use piaf_rejection::{RejectionParams, reject};
+    use piaf_tracer::{RenderControl, RenderSettings, Scene, render};
+
+    let scene = Scene::from_scene_file(&repo_root().join("scenes/cornell/scene.toml")).unwrap();
+    let mut settings = RenderSettings::defaults_for(&scene);
+    (settings.width, settings.height, settings.spp) = (4, 3, 4);
+    let data = render(&scene, &settings, &RenderControl::default())
+        .unwrap()
+        .capture
+        .unwrap();
+    let bytes = data.to_bytes().unwrap();
+    for cut in 0..bytes.len() {
+        let err = Capture::from_bytes(&bytes[..cut]).unwrap_err();
+        assert!(err.is_damaged(), "cut at {cut}: {err}");
+    }
+    let mut opened_unverified = 0;
+    for i in 0..bytes.len() {
+        let mut b = bytes.clone();
+        b[i] ^= 0xA5;
+        let Ok(mut c) = Capture::from_bytes(&b) else {
+            continue;
+        };
+        assert!(c.verify().is_err(), "byte {i} flipped: verify passed");
+        opened_unverified += 1;
+        // What a stage that skipped verify would do: errors are fine, panics are not.
+        let _ = reject(&mut c, &RejectionParams::paper());
+        for method in [Method::Poisson, Method::CrossBilateral] {
+            if let Ok(image) = filter(&c, method, &FilterParams::with_window(3)) {
+                assert_eq!(image.len(), 12);
+            }
+        }
+    }
+    // Most of the file is sections, which only their CRCs (under verify) protect.
+    assert!(
+        opened_unverified > bytes.len() / 2,
+        "{opened_unverified} of {}",
+        bytes.len()
+    );
+}

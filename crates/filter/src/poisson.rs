@@ -13,7 +13,7 @@
 //!
 //! The image is the sum of the filtered layers plus the emission buffer.
 
-use piaf_format::{Capture, ClusterStatistics, LayerClusters, luminance, overlap};
+use piaf_format::{Capture, ClusterStatistics, LayerClusters, luminance};
 use rayon::prelude::*;
 
 use crate::geometry::Geometry;
@@ -233,7 +233,6 @@ impl KernelClusters {
                     (b.min(hi) - a.max(lo)).max(0.0),
                 )
             };
-            debug_assert_eq!(share > 0.0, overlap((a, b), (lo, hi), self.mu) > 0.0);
             if (share, raw) > (best.0, best.1) {
                 best = (share, raw, k);
             }
@@ -487,6 +486,52 @@ fn filter_pixel_layer(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use piaf_format::overlap;
+
+    /// The band search agrees with Eqn. 7 as `format::overlap` computes it: a cluster
+    /// joins a band of greatest overlap, or starts a new one when it overlaps none.
+    #[test]
+    fn a_cluster_joins_a_band_it_overlaps_most() {
+        let mut state = 12345u64;
+        let mut next = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mu = 0.5;
+        for _ in 0..2000 {
+            let mut kernel = KernelClusters::new(mu);
+            // p's clusters: sorted and disjoint.
+            let mut lo = next() * 0.1;
+            for _ in 0..1 + (next() * 4.0) as usize {
+                let hi = lo * (1.0 + next());
+                kernel.push(lo, hi);
+                lo = hi * (1.1 + 3.0 * next());
+            }
+            for _ in 0..8 {
+                let a = next() * 2.0 * lo;
+                let b = if next() < 0.4 { a } else { a * (1.0 + next()) };
+                let c = ClusterStatistics::from_parts([0.0; 3], [a; 3], a, b, 1, false).unwrap();
+                let shares: Vec<f32> = (0..kernel.len())
+                    .map(|k| overlap((a, b), (kernel.lo[k], kernel.hi[k]), mu))
+                    .collect();
+                let best = shares.iter().copied().fold(0.0f32, f32::max);
+                let before = kernel.len();
+                let k = kernel.join(&c);
+                if best > 0.0 {
+                    assert!(k < before, "joined a new band though one overlaps");
+                    assert!(
+                        (shares[k] - best).abs() <= 1e-5 * best,
+                        "share {} of band {k}, best {best}",
+                        shares[k]
+                    );
+                } else {
+                    assert_eq!((k, kernel.len()), (before, before + 1), "a new band");
+                }
+            }
+        }
+    }
 
     #[test]
     fn poisson_weight_is_one_at_equal_counts_and_falls_away() {
