@@ -473,3 +473,29 @@ fn every_truncation_and_byte_flip_of_a_rendered_capture_is_caught() {
         bytes.len()
     );
 }
+
+/// The inputs the capture fuzzer (fuzz/, `cargo fuzz run capture`) found crashing, and
+/// its seed corpus, replayed through what the fuzz target runs: open, verify, noise
+/// removal and the filters return errors or results, never panic.
+#[test]
+fn fuzzer_regressions_and_seeds_never_panic() {
+    use piaf_filter::{FilterParams, Method, filter};
+    use piaf_rejection::{RejectionParams, reject};
+    let mut replayed = 0;
+    for dir in ["fuzz/regressions", "fuzz/corpus/capture"] {
+        for entry in std::fs::read_dir(repo_root().join(dir)).unwrap() {
+            let path = entry.unwrap().path();
+            let bytes = std::fs::read(&path).unwrap();
+            replayed += 1;
+            let Ok(mut c) = Capture::from_bytes(&bytes) else {
+                continue;
+            };
+            let _ = c.verify();
+            let _ = reject(&mut c, &RejectionParams::paper());
+            for method in [Method::Poisson, Method::CrossBilateral, Method::None] {
+                let _ = filter(&c, method, &FilterParams::with_window(3));
+            }
+        }
+    }
+    assert!(replayed >= 5, "{replayed} inputs");
+}

@@ -193,12 +193,44 @@ fn resume_refuses_what_it_cannot_continue_exactly() {
         );
         assert!(stderr(&o).contains(expect), "{args:?}: {}", stderr(&o));
     }
-    // A capture written without SUMS (format 1.0, or another program).
+    // Captures written without SUMS: by format 1.0 (or another program), and by
+    // `render --no-sums`, which is that much smaller.
     let old = dir.path().join("old.capture");
     tiny_capture().write_atomic(&old).unwrap();
-    let o = piaf_at_root(&["render", "--resume", old.to_str().unwrap(), "--spp", "16"]);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("old.capture"), "{}", stderr(&o));
+    let compact = dir.path().join("compact.capture");
+    let o = piaf_at_root(&[
+        "render", "cornell", "--width", "8", "--height", "8", "--spp", "8",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "--out is required");
+    let o = piaf_at_root(&[
+        "render",
+        "cornell",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--spp",
+        "8",
+        "--seed",
+        "1",
+        "--no-sums",
+        "--out",
+        compact.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let full = std::fs::metadata(c).unwrap().len();
+    let small = std::fs::metadata(&compact).unwrap().len();
+    assert!(small + 64 * 25 * 8 <= full, "{small} vs {full} bytes");
+    for path in [&old, &compact] {
+        let o = piaf_at_root(&["render", "--resume", path.to_str().unwrap(), "--spp", "16"]);
+        assert_eq!(o.status.code(), Some(1));
+        let err = stderr(&o);
+        assert!(
+            err.contains(path.file_name().unwrap().to_str().unwrap()),
+            "{err}"
+        );
+        assert!(err.contains("no SUMS section"), "{err}");
+    }
 }
 
 /// relMSE (ε = 0.01) over the 99 % of pixels with the smallest error: at 8–16 spp a

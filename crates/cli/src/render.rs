@@ -70,6 +70,10 @@ pub struct RenderArgs {
     /// killed render can be resumed (e.g. 60s, 10m, 1h).
     #[arg(long, value_parser = humantime::parse_duration, conflicts_with = "no_clusters")]
     pub checkpoint_every: Option<Duration>,
+    /// Leave the SUMS section (25 f64 per pixel with 3 layers) out of the final capture:
+    /// smaller to archive, but it can no longer be resumed or merged. Checkpoints keep it.
+    #[arg(long)]
+    pub no_sums: bool,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Override the scene's image width.
@@ -196,7 +200,7 @@ fn resume_job(args: &RenderArgs, capture_path: &Path) -> Result<Job> {
         .verify()
         .with_context(|| format!("{} cannot be resumed", capture_path.display()))?;
     check_memory(
-        &piaf_tracer::settings_from_header(capture.header())
+        &piaf_tracer::resume_settings(&capture)
             .with_context(|| format!("{} cannot be resumed", capture_path.display()))?,
     )?;
     let (mut settings, state) = RenderState::from_capture(&capture)
@@ -369,6 +373,16 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     let out_capture = out;
     let out = rendered;
     if let Some(capture) = &out.capture {
+        let mut compact;
+        let capture = if args.no_sums {
+            compact = capture.clone();
+            compact
+                .extra_sections
+                .retain(|s| s.tag != piaf_format::SUMS_TAG);
+            &compact
+        } else {
+            capture
+        };
         capture
             .write_atomic(&out_capture)
             .context("writing the capture")?;

@@ -107,7 +107,9 @@ impl Entry {
             self.radiance[ch] += c.radiance[ch];
             self.irradiance[ch] += c.irradiance[ch];
         }
-        self.count += c.n_samples();
+        // Saturates: only a damaged (unverified) capture holds more than 2^31 − 1
+        // samples in a pixel layer.
+        self.count = self.count.saturating_add(c.n_samples());
     }
 }
 

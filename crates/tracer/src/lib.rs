@@ -26,5 +26,5 @@ pub use render::{
     Checkpoint, RenderControl, RenderOutput, RenderSettings, RenderState, SettingsError, render,
     render_from,
 };
-pub use resume::{ResumeError, settings_from_header, sums_per_pixel};
+pub use resume::{ResumeError, resume_settings, settings_from_header, sums_per_pixel};
 pub use scene::{Scene, SceneError, SceneFile};

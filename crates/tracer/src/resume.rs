@@ -159,17 +159,27 @@ pub fn settings_from_header(h: &CaptureHeader) -> Result<RenderSettings, ResumeE
     Ok(settings)
 }
 
+/// The settings to continue `capture` with (spp: the samples done), if it can be
+/// continued exactly: a single render (not a merge) that kept its `SUMS`.
+pub fn resume_settings(capture: &Capture) -> Result<RenderSettings, ResumeError> {
+    let h = capture.header();
+    if let Some(seeds) = h.metadata.get("merged seeds") {
+        return Err(ResumeError::Merged(seeds.clone()));
+    }
+    if capture.extra_section(SUMS_TAG).is_none() {
+        return Err(ResumeError::NoSums);
+    }
+    settings_from_header(h)
+}
+
 impl RenderState {
     /// The state a capture was written from, and the settings it was traced with (spp:
     /// the samples done). The capture should have been verified. Outlier bits are
     /// cleared: noise removal is not part of the render.
     pub fn from_capture(capture: &Capture) -> Result<(RenderSettings, RenderState), ResumeError> {
         let h = capture.header();
-        if let Some(seeds) = h.metadata.get("merged seeds") {
-            return Err(ResumeError::Merged(seeds.clone()));
-        }
+        let settings = resume_settings(capture)?;
         let bytes = capture.extra_section(SUMS_TAG).ok_or(ResumeError::NoSums)?;
-        let settings = settings_from_header(h)?;
         let (n_pixels, n_layers) = (h.n_pixels(), h.n_layers());
         let sums = decode_sums(bytes, n_pixels, n_layers)?;
         let done = h.samples_per_pixel;
