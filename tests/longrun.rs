@@ -391,6 +391,49 @@ fn a_write_that_fails_reports_it_and_keeps_the_previous_capture() {
         .collect();
     assert!(left.is_empty(), "temporary files left: {left:?}");
 
+    // Permission denied: a directory this user may not write into. Tests run as root
+    // drop to `nobody` for the write (root may write anywhere).
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let locked = dir.path().join("locked");
+    std::fs::create_dir(&locked).unwrap();
+    let target = locked.join("c.capture");
+    std::fs::copy(&out, &target).unwrap();
+    let root = String::from_utf8(Command::new("id").arg("-u").output().unwrap().stdout)
+        .unwrap()
+        .trim()
+        == "0";
+    let mode = if root { 0o755 } else { 0o555 };
+    std::fs::set_permissions(&locked, std::fs::Permissions::from_mode(mode)).unwrap();
+    let mut command = if root {
+        let mut c = Command::new("setpriv");
+        c.args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+            .arg(piaf_bin());
+        c
+    } else {
+        Command::new(piaf_bin())
+    };
+    let o = command
+        .current_dir(repo_root())
+        .args([
+            "render", "cornell", "--width", "8", "--height", "8", "--spp", "4", "--out",
+        ])
+        .arg(&target)
+        .output()
+        .unwrap();
+    std::fs::set_permissions(&locked, std::fs::Permissions::from_mode(0o755)).unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("writing the capture") && err.contains("Permission denied"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read(&target).unwrap(),
+        before,
+        "the old capture is intact"
+    );
+
     // The target directory does not exist (or was removed during the render).
     let gone = dir.path().join("gone").join("c.capture");
     let o = piaf_at_root(&[

@@ -19,6 +19,13 @@ pub struct MergeArgs {
 }
 
 pub fn run(args: &MergeArgs) -> Result<()> {
+    if args
+        .out
+        .extension()
+        .is_some_and(|e| e == "exr" || e == "png")
+    {
+        bail!("--out names the merged capture (e.g. merged.capture)");
+    }
     let opened: Vec<Capture> = args
         .captures
         .iter()
