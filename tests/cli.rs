@@ -451,3 +451,77 @@ fn filtering_a_damaged_capture_is_refused_with_the_reason() {
     }
     assert!(!out.exists() && !dir.path().join("n.capture").exists());
 }
+
+#[test]
+fn metrics_measures_an_image_against_a_reference() {
+    let dir = temp_dir();
+    let (a, b) = (dir.path().join("a.capture"), dir.path().join("b.capture"));
+    for (path, seed) in [(&a, "1"), (&b, "2")] {
+        let o = std::process::Command::new(crate::support::piaf_bin())
+            .current_dir(crate::support::repo_root())
+            .args(["render", "cornell", "--width", "16", "--height", "16"])
+            .args(["--spp", "4", "--seed", seed, "--out"])
+            .arg(path)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let (ea, eb) = (a.with_extension("exr"), b.with_extension("exr"));
+    let json = |test: &std::path::Path, reference: &std::path::Path| {
+        let o = piaf(&[
+            "metrics",
+            test.to_str().unwrap(),
+            reference.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_str::<serde_json::Value>(&stdout(&o)).unwrap()
+    };
+    let same = json(&ea, &ea);
+    assert_eq!(same["metrics"]["rel_mse"], 0.0);
+    assert_eq!(same["metrics"]["flip"], 0.0);
+    assert_eq!(same["metrics"]["ssim"], 1.0);
+    let other = json(&ea, &eb);
+    for key in ["rel_mse", "smape", "flip"] {
+        let v = other["metrics"][key].as_f64().unwrap();
+        assert!(v > 0.0 && v.is_finite(), "{key} = {v}");
+    }
+    assert!(other["metrics"]["ssim"].as_f64().unwrap() < 1.0);
+    // Sizes must match; the error names both files.
+    let small = dir.path().join("small.capture");
+    let o = std::process::Command::new(crate::support::piaf_bin())
+        .current_dir(crate::support::repo_root())
+        .args([
+            "render", "cornell", "--width", "8", "--height", "8", "--spp", "1", "--out",
+        ])
+        .arg(&small)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let o = piaf(&[
+        "metrics",
+        ea.to_str().unwrap(),
+        small.with_extension("exr").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("small.exr") && stderr(&o).contains("same size"));
+}
+
+/// `piaf inspect … | head` ends quietly when the reader closes the pipe.
+#[test]
+fn a_closed_stdout_pipe_ends_output_quietly() {
+    let capture = temp_dir();
+    let path = capture.path().join("t.capture");
+    piaf_format::tiny_capture().write_atomic(&path).unwrap();
+    let mut child = std::process::Command::new(crate::support::piaf_bin())
+        .args(["inspect", "--json"])
+        .arg(&path)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // the reader goes away before piaf writes
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("internal error"), "{}", stderr(&o));
+}

@@ -53,9 +53,10 @@ pub fn run(a_path: &Path, b_path: &Path, as_json: bool) -> Result<()> {
     let b = Capture::open(b_path).context("opening the second capture")?;
     let comparison = compare(&a, &b)?;
     if as_json {
-        println!("{}", serde_json::to_string_pretty(&comparison)?);
+        let json = serde_json::to_string_pretty(&comparison)?;
+        crate::output::print_stdout(&format!("{json}\n"))?;
     } else {
-        print!("{}", to_text(&comparison));
+        crate::output::print_stdout(&to_text(&comparison))?;
     }
     Ok(())
 }

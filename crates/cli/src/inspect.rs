@@ -15,12 +15,10 @@ pub fn run(path: &Path, verify: bool, as_json: bool) -> Result<()> {
     }
     let stats = CaptureStatistics::of(&capture);
     if as_json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&to_json(&capture, &stats, verify))?
-        );
+        let json = serde_json::to_string_pretty(&to_json(&capture, &stats, verify))?;
+        crate::output::print_stdout(&format!("{json}\n"))?;
     } else {
-        print!("{}", to_text(&capture, &stats, verify));
+        crate::output::print_stdout(&to_text(&capture, &stats, verify))?;
     }
     Ok(())
 }

@@ -9,6 +9,7 @@ mod compare;
 mod filter;
 mod inspect;
 mod merge;
+mod metrics;
 mod output;
 mod render;
 
@@ -48,6 +49,16 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Error metrics of an image against a reference: relMSE, SMAPE, PSNR, SSIM, FLIP.
+    Metrics {
+        /// The image to measure (EXR, linear).
+        test: PathBuf,
+        /// The reference (EXR, linear), of the same size.
+        reference: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// Compare two captures: header differences, per-layer clusters and energy, and the
     /// per-pixel difference of their path-traced images.
     Compare {
@@ -78,6 +89,11 @@ fn main() -> ExitCode {
             json,
         } => inspect::run(&capture, verify, json),
         Command::Compare { a, b, json } => compare::run(&a, &b, json),
+        Command::Metrics {
+            test,
+            reference,
+            json,
+        } => metrics::run(&test, &reference, json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

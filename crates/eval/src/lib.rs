@@ -1,53 +1,66 @@
 //! Image error metrics against a reference. Images are linear RGB, one `[f32; 3]` per
-//! pixel, of equal size.
+//! pixel, row-major from the top left, of equal size.
 //!
-//! Conventions differ between papers; here relMSE is the mean over pixels and channels
-//! of (x − r)² / (r² + ε), with ε = 0.01 by default.
+//! Conventions differ between papers; piaf's are (`docs/results.md` repeats them):
+//! - **relMSE**: mean over pixels and channels of (x − r)² / (r² + ε), ε = 0.01.
+//! - **SMAPE**: mean over pixels and channels of |x − r| / (|x| + |r| + ε), ε = 0.01;
+//!   0 (equal) to 1 (one of the two is black).
+//! - **PSNR** and **SSIM** on the displayed image: clamped to [0, 1] and sRGB-encoded,
+//!   as the PNG previews are; PSNR over the three channels, SSIM on the luma (8-bit,
+//!   `image-compare`'s mean SSIM over 8 × 8 windows).
+//! - **FLIP**: HDR-FLIP (Andersson et al. 2021): LDR-FLIP (NVIDIA's implementation, through
+//!   `nv-flip`) of the two images tone-mapped with ACES at exposures spread from the one
+//!   that keeps the reference's brightest pixel below 0.85 to the one that lifts its
+//!   median to 0.85, the per-pixel maximum over exposures, then the mean.
 
 #![forbid(unsafe_code)]
 
-/// The ε of relMSE used throughout piaf's reports.
-pub const REL_MSE_EPSILON: f64 = 0.01;
+mod flip;
+mod metrics;
 
-/// relMSE = mean over pixels and channels of (x − r)² / (r² + ε). Non-finite test
-/// values count as an infinite error.
-pub fn rel_mse(test: &[[f32; 3]], reference: &[[f32; 3]], epsilon: f64) -> f64 {
-    assert_eq!(test.len(), reference.len(), "images of equal size");
-    if test.is_empty() {
-        return 0.0;
-    }
-    let mut sum = 0.0f64;
-    for (x, r) in test.iter().zip(reference) {
-        for ch in 0..3 {
-            let (x, r) = (x[ch] as f64, r[ch] as f64);
-            sum += if x.is_finite() {
-                (x - r) * (x - r) / (r * r + epsilon)
-            } else {
-                f64::INFINITY
-            };
-        }
-    }
-    sum / (3 * test.len()) as f64
+pub use flip::{hdr_flip, ldr_flip};
+pub use metrics::{Metrics, REL_MSE_EPSILON, SMAPE_EPSILON, psnr, rel_mse, smape, ssim};
+
+/// An image to measure: linear RGB pixels, `width × height` of them.
+#[derive(Debug, Clone, Copy)]
+pub struct ImageRef<'a> {
+    pub width: usize,
+    pub height: usize,
+    pub pixels: &'a [[f32; 3]],
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn identical_images_have_zero_error() {
-        let a = vec![[0.5, 1.0, 2.0]; 4];
-        assert_eq!(rel_mse(&a, &a, REL_MSE_EPSILON), 0.0);
+impl<'a> ImageRef<'a> {
+    /// # Panics
+    /// If `pixels` does not hold `width × height` pixels.
+    pub fn new(width: usize, height: usize, pixels: &'a [[f32; 3]]) -> Self {
+        assert_eq!(pixels.len(), width * height, "width × height pixels");
+        Self {
+            width,
+            height,
+            pixels,
+        }
     }
+}
 
-    #[test]
-    fn hand_worked_value() {
-        // One pixel: x = (1, 0, 0), r = (0, 0, 0): (1 / 0.01) / 3.
-        let e = rel_mse(&[[1.0, 0.0, 0.0]], &[[0.0; 3]], 0.01);
-        assert!((e - 100.0 / 3.0).abs() < 1e-9);
-        // x = 2r with r = 1: (1 / 1.01) per channel.
-        let e = rel_mse(&[[2.0; 3]], &[[1.0; 3]], 0.01);
-        assert!((e - 1.0 / 1.01).abs() < 1e-9);
-        assert!(rel_mse(&[[f32::NAN; 3]], &[[1.0; 3]], 0.01).is_infinite());
+/// The sRGB transfer function of a linear value in [0, 1].
+pub fn srgb_encode(v: f32) -> f32 {
+    let v = if v.is_finite() {
+        v.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
     }
+}
+
+/// The displayed image: each channel clamped to [0, 1] and sRGB-encoded (non-finite
+/// values show as black).
+pub fn display(pixels: &[[f32; 3]]) -> Vec<[f32; 3]> {
+    pixels
+        .iter()
+        .map(|p| [srgb_encode(p[0]), srgb_encode(p[1]), srgb_encode(p[2])])
+        .collect()
 }
