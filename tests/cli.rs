@@ -525,3 +525,38 @@ fn a_closed_stdout_pipe_ends_output_quietly() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(!stderr(&o).contains("internal error"), "{}", stderr(&o));
 }
+
+/// `piaf reference` renders once per scene and settings, then answers from its cache.
+#[test]
+fn reference_is_rendered_once_then_served_from_the_cache() {
+    let dir = temp_dir();
+    let scene = crate::support::repo_root().join("scenes/cornell/scene.toml");
+    let run = |spp: &str| {
+        let o = std::process::Command::new(crate::support::piaf_bin())
+            .current_dir(dir.path())
+            .arg("reference")
+            .arg(&scene)
+            .args(["--spp", spp, "--width", "8", "--height", "8"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        (stdout(&o).trim().to_string(), stderr(&o))
+    };
+    let (first, log) = run("8");
+    assert!(log.contains("rendering the reference"), "{log}");
+    let exr = dir.path().join(&first);
+    let record: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(exr.with_file_name("reference.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        (record["spp"].as_u64(), record["width"].as_u64()),
+        (Some(8), Some(8))
+    );
+    let (again, log) = run("8");
+    assert_eq!(again, first);
+    assert!(!log.contains("rendering the reference"), "{log}");
+    let (other, log) = run("16");
+    assert_ne!(other, first, "another spp is another reference");
+    assert!(log.contains("rendering the reference"), "{log}");
+}

@@ -11,6 +11,7 @@ mod inspect;
 mod merge;
 mod metrics;
 mod output;
+mod reference;
 mod render;
 
 use std::path::PathBuf;
@@ -30,6 +31,8 @@ struct Cli {
 enum Command {
     /// Render a scene: write its capture, the path-traced image (EXR) and a PNG preview.
     Render(render::RenderArgs),
+    /// Render (or find cached) a converged reference image of a scene by path tracing.
+    Reference(reference::ReferenceArgs),
     /// Merge captures of one scene rendered with different seeds into one capture.
     Merge(merge::MergeArgs),
     /// Remove noise and filter a capture into an image (the capture file is never modified).
@@ -80,6 +83,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Render(args) => render::run(&args),
         Command::Merge(args) => merge::run(&args),
+        Command::Reference(args) => reference::run(&args),
         Command::Filter(args) => filter::run_filter(&args),
         Command::Reject(args) => filter::run_reject(&args),
         Command::Sweep(args) => filter::run_sweep(&args),

@@ -255,9 +255,23 @@ fn resume_job(args: &RenderArgs, capture_path: &Path) -> Result<Job> {
     })
 }
 
+/// The progress bar of a render: samples done of `settings.spp` per pixel.
+pub fn tracing_bar(settings: &RenderSettings) -> ProgressBar {
+    let pixels = settings.width as u64 * settings.height as u64;
+    let bar = ProgressBar::new(settings.spp as u64 * pixels);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} tracing [{bar:30}] {msg} {per_sec} samples, ETA {eta}",
+        )
+        .expect("a valid progress template")
+        .progress_chars("=> "),
+    );
+    bar
+}
+
 /// Refuses, before any allocation, a render that would not fit in the memory this
 /// machine has available (Linux's MemAvailable; elsewhere the check is skipped).
-fn check_memory(settings: &RenderSettings) -> Result<()> {
+pub fn check_memory(settings: &RenderSettings) -> Result<()> {
     let need = settings.memory_estimate();
     if let Some(available) = available_memory()
         && need > available
@@ -318,14 +332,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         });
     }
     let pixels = settings.width as u64 * settings.height as u64;
-    let bar = ProgressBar::new(settings.spp as u64 * pixels);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} tracing [{bar:30}] {msg} {per_sec} samples, ETA {eta}",
-        )
-        .expect("a valid progress template")
-        .progress_chars("=> "),
-    );
+    let bar = tracing_bar(&settings);
     let progress = |done: u32, total: u32| {
         bar.set_position(done as u64 * pixels);
         bar.set_message(format!("{done}/{total} spp"));

@@ -7,6 +7,10 @@
 
 #![forbid(unsafe_code)]
 
+/// Changes whenever the image a given scene, settings and seed produce changes (a fix in
+/// the integrator, a new sampler): cached references are keyed by it.
+pub const TRACER_REVISION: u32 = 1;
+
 pub mod bsdf;
 pub mod camera;
 pub mod clusters;
