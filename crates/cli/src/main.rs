@@ -6,6 +6,7 @@
 //! 101 an internal bug (a panic).
 
 mod compare;
+mod eval;
 mod filter;
 mod inspect;
 mod merge;
@@ -31,6 +32,8 @@ struct Cli {
 enum Command {
     /// Render a scene: write its capture, the path-traced image (EXR) and a PNG preview.
     Render(render::RenderArgs),
+    /// Chart error against time for every method on the bundled scenes (docs/results.md).
+    Eval(eval::EvalArgs),
     /// Render (or find cached) a converged reference image of a scene by path tracing.
     Reference(reference::ReferenceArgs),
     /// Merge captures of one scene rendered with different seeds into one capture.
@@ -83,6 +86,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Render(args) => render::run(&args),
         Command::Merge(args) => merge::run(&args),
+        Command::Eval(args) => eval::run(&args),
         Command::Reference(args) => reference::run(&args),
         Command::Filter(args) => filter::run_filter(&args),
         Command::Reject(args) => filter::run_reject(&args),

@@ -15,9 +15,11 @@
 
 #![forbid(unsafe_code)]
 
+mod chart;
 mod flip;
 mod metrics;
 
+pub use chart::{Series, error_against_time_svg};
 pub use flip::{hdr_flip, ldr_flip};
 pub use metrics::{Metrics, REL_MSE_EPSILON, SMAPE_EPSILON, psnr, rel_mse, smape, ssim};
 

@@ -1,0 +1,489 @@
+//! `piaf eval`: error against time for piaf's methods and the ones a user would pick
+//! instead, on every bundled scene, written as charts, tables, crops and
+//! `docs/results.md`. Every number comes from this run; nothing is copied by hand.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use piaf_eval::{ImageRef, Series, display, error_against_time_svg, hdr_flip, rel_mse};
+use piaf_filter::{FilterParams, Method, filter};
+use piaf_format::{Capture, CaptureStatistics};
+use piaf_rejection::{RejectionParams, reject};
+use piaf_tracer::{RenderControl, RenderSettings, Scene, render};
+
+use crate::output;
+use crate::reference::{ensure, reference_settings};
+use crate::render::load_scene;
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// A few minutes instead of about half an hour: 64 × 64 images, 1–16 spp,
+    /// 256-spp references.
+    #[arg(long)]
+    pub quick: bool,
+    /// Scenes to evaluate, comma-separated (default: every bundled scene).
+    #[arg(long, value_delimiter = ',')]
+    pub scenes: Option<Vec<String>>,
+    /// Directory for results.md; charts and crops go to its results/ folder.
+    #[arg(long, default_value = "docs")]
+    pub out: PathBuf,
+}
+
+const SCENES: [&str; 4] = ["cornell", "spheres", "bars", "water"];
+
+/// The sizes of a run.
+struct Plan {
+    size: Option<u32>,
+    spp: Vec<u32>,
+    reference_spp: u32,
+    /// The sample count of Tables 1 and 2 and of the crops.
+    table_spp: u32,
+}
+
+impl Plan {
+    fn new(quick: bool) -> Self {
+        if quick {
+            Plan {
+                size: Some(64),
+                spp: vec![1, 2, 4, 8, 16],
+                reference_spp: 256,
+                table_spp: 16,
+            }
+        } else {
+            Plan {
+                size: None,
+                spp: vec![1, 2, 4, 8, 16, 32, 64, 128],
+                reference_spp: 4096,
+                table_spp: 16,
+            }
+        }
+    }
+}
+
+/// The methods compared, in chart order.
+const METHODS: [&str; 4] = [
+    "path tracing",
+    "cross-bilateral",
+    "Poisson, no rejection",
+    "Poisson + rejection (d = 4)",
+];
+
+/// One method at one sample count.
+#[derive(Debug, Clone)]
+struct Measurement {
+    method: &'static str,
+    spp: u32,
+    trace_s: f64,
+    rejection_s: f64,
+    filter_s: f64,
+    rel_mse: f64,
+    flip: f64,
+}
+
+impl Measurement {
+    fn total_s(&self) -> f64 {
+        self.trace_s + self.rejection_s + self.filter_s
+    }
+}
+
+/// What Tables 1 and 2 need of one scene.
+struct SceneTables {
+    spp: u32,
+    trace_s: f64,
+    rejection_s: f64,
+    filter_s: f64,
+    piaf_error: f64,
+    equal_time_spp: u32,
+    equal_time_error: f64,
+    stats: CaptureStatistics,
+    capture_bytes: u64,
+}
+
+struct SceneResult {
+    name: String,
+    width: u32,
+    height: u32,
+    reference_spp: u32,
+    reference_s: f64,
+    rows: Vec<Measurement>,
+    tables: SceneTables,
+    strip: String,
+}
+
+fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let start = Instant::now();
+    let value = f();
+    (value, start.elapsed().as_secs_f64())
+}
+
+fn errors(image: &[[f32; 3]], reference: &[[f32; 3]], w: usize, h: usize) -> (f64, f64) {
+    let flip = hdr_flip(&ImageRef::new(w, h, image), &ImageRef::new(w, h, reference)).mean;
+    (rel_mse(image, reference, piaf_eval::REL_MSE_EPSILON), flip)
+}
+
+fn settings_for(scene: &Scene, plan: &Plan, spp: u32, clusters: bool) -> RenderSettings {
+    let mut s = RenderSettings::defaults_for(scene);
+    if let Some(size) = plan.size {
+        (s.width, s.height) = (size, size);
+    }
+    s.spp = spp;
+    s.seed = 1;
+    if !clusters {
+        s.clusters = None;
+    }
+    s
+}
+
+pub fn run(args: &EvalArgs) -> Result<()> {
+    let plan = Plan::new(args.quick);
+    let names: Vec<String> = match &args.scenes {
+        Some(list) => list.clone(),
+        None => SCENES.iter().map(|s| s.to_string()).collect(),
+    };
+    if names.is_empty() {
+        bail!("--scenes lists no scene");
+    }
+    let results_dir = args.out.join("results");
+    std::fs::create_dir_all(&results_dir)
+        .with_context(|| format!("creating {}", results_dir.display()))?;
+    let start = Instant::now();
+    let mut results = Vec::new();
+    for name in &names {
+        let scene = load_scene(name, None).with_context(|| format!("loading scene {name}"))?;
+        results.push(evaluate_scene(&scene, &plan, &results_dir)?);
+    }
+    let minutes = start.elapsed().as_secs_f64() / 60.0;
+    let md = results_markdown(&results, &plan, args.quick, minutes);
+    let md_path = args.out.join("results.md");
+    output::write_atomically(&md_path, md.as_bytes())?;
+    eprintln!(
+        "piaf: wrote {} and {} in {minutes:.1} min",
+        md_path.display(),
+        results_dir.display()
+    );
+    Ok(())
+}
+
+fn evaluate_scene(scene: &Scene, plan: &Plan, dir: &Path) -> Result<SceneResult> {
+    let ref_settings =
+        reference_settings(scene, plan.reference_spp, 1_000_003, (plan.size, plan.size));
+    let (ref_path, record) = ensure(scene, &ref_settings)?;
+    let (rw, rh, reference) = output::read_exr(&ref_path)?;
+    let (w, h) = (rw as usize, rh as usize);
+    let mut rows = Vec::new();
+    let mut kept = None;
+    let mut tables = None;
+    for &spp in &plan.spp {
+        eprintln!("piaf: eval {} at {spp} spp", scene.name);
+        // Path tracing alone is timed without clustering (the image is the same).
+        let plain = render(
+            scene,
+            &settings_for(scene, plan, spp, false),
+            &RenderControl::default(),
+        )?;
+        let out = render(
+            scene,
+            &settings_for(scene, plan, spp, true),
+            &RenderControl::default(),
+        )?;
+        let data = out.capture.expect("clustering was on");
+        let capture_bytes = data.to_bytes()?.len() as u64;
+        let mut capture = Capture::from_data(&data)?;
+        let params = FilterParams::paper();
+        let (e_pt, f_pt) = errors(&out.image, &reference, w, h);
+        rows.push(Measurement {
+            method: METHODS[0],
+            spp,
+            trace_s: plain.trace_seconds,
+            rejection_s: 0.0,
+            filter_s: 0.0,
+            rel_mse: e_pt,
+            flip: f_pt,
+        });
+        let (cb, cb_s) = time(|| filter(&capture, Method::CrossBilateral, &params));
+        let cb = cb?;
+        let (e, f) = errors(&cb, &reference, w, h);
+        rows.push(Measurement {
+            method: METHODS[1],
+            spp,
+            trace_s: out.trace_seconds,
+            rejection_s: 0.0,
+            filter_s: cb_s,
+            rel_mse: e,
+            flip: f,
+        });
+        let (raw, raw_s) = time(|| filter(&capture, Method::Poisson, &params));
+        let raw = raw?;
+        let (e, f) = errors(&raw, &reference, w, h);
+        rows.push(Measurement {
+            method: METHODS[2],
+            spp,
+            trace_s: out.trace_seconds,
+            rejection_s: 0.0,
+            filter_s: raw_s,
+            rel_mse: e,
+            flip: f,
+        });
+        let (_, rej_s) = time(|| reject(&mut capture, &RejectionParams::paper()));
+        let (piaf, piaf_s) = time(|| filter(&capture, Method::Poisson, &params));
+        let piaf = piaf?;
+        let (e_piaf, f) = errors(&piaf, &reference, w, h);
+        rows.push(Measurement {
+            method: METHODS[3],
+            spp,
+            trace_s: out.trace_seconds,
+            rejection_s: rej_s,
+            filter_s: piaf_s,
+            rel_mse: e_piaf,
+            flip: f,
+        });
+        if spp == plan.table_spp {
+            // Table 1: path tracing for the time piaf took in all.
+            let total = out.trace_seconds + rej_s + piaf_s;
+            let equal_spp =
+                ((spp as f64 * total / plain.trace_seconds.max(1e-9)).round() as u32).max(spp);
+            let equal = render(
+                scene,
+                &settings_for(scene, plan, equal_spp, false),
+                &RenderControl::default(),
+            )?;
+            let (e_equal, _) = errors(&equal.image, &reference, w, h);
+            tables = Some(SceneTables {
+                spp,
+                trace_s: out.trace_seconds,
+                rejection_s: rej_s,
+                filter_s: piaf_s,
+                piaf_error: e_piaf,
+                equal_time_spp: equal_spp,
+                equal_time_error: e_equal,
+                stats: CaptureStatistics::of(&capture),
+                capture_bytes,
+            });
+            kept = Some([out.image.clone(), cb, piaf]);
+        }
+    }
+    let tables = tables.expect("the table spp is in the plan");
+    let [pt, cb, piaf] = kept.expect("the table spp is in the plan");
+
+    for (metric, label, pick) in [
+        (
+            "relmse",
+            "relMSE (ε = 0.01)",
+            (|m: &Measurement| m.rel_mse) as fn(&Measurement) -> f64,
+        ),
+        ("flip", "HDR-FLIP (mean)", |m: &Measurement| m.flip),
+    ] {
+        let series: Vec<Series> = METHODS
+            .iter()
+            .map(|&method| {
+                let rows: Vec<&Measurement> = rows.iter().filter(|r| r.method == method).collect();
+                Series {
+                    label: method.to_string(),
+                    points: rows.iter().map(|r| (r.total_s(), pick(r))).collect(),
+                    spp: rows.iter().map(|r| r.spp).collect(),
+                }
+            })
+            .collect();
+        let title = format!("{}: {label} against time ({} × {})", scene.name, w, h);
+        let svg = error_against_time_svg(&title, label, &series);
+        output::write_atomically(
+            &dir.join(format!("{}-{metric}.svg", scene.name)),
+            svg.as_bytes(),
+        )?;
+    }
+    let strip = format!("{}-crops.png", scene.name);
+    write_strip(&dir.join(&strip), w, h, &[&reference, &pt, &cb, &piaf])?;
+    Ok(SceneResult {
+        name: scene.name.clone(),
+        width: rw,
+        height: rh,
+        reference_spp: record.spp,
+        reference_s: record.seconds,
+        rows,
+        tables,
+        strip,
+    })
+}
+
+/// The crop where the filters differ most: the w/4 × h/4 window with the largest summed
+/// |piaf − cross-bilateral| relative to the reference.
+fn crop_window(w: usize, h: usize, images: &[&Vec<[f32; 3]>]) -> (usize, usize, usize) {
+    let (reference, cb, piaf) = (images[0], images[2], images[3]);
+    let side = (w.min(h) / 4).max(1);
+    let diff: Vec<f64> = (0..w * h)
+        .map(|i| {
+            (0..3)
+                .map(|c| ((piaf[i][c] - cb[i][c]) as f64).abs() / (reference[i][c] as f64 + 0.05))
+                .sum()
+        })
+        .collect();
+    let mut best = (0, 0, f64::MIN);
+    let step = (side / 4).max(1);
+    for y in (0..=h - side).step_by(step) {
+        for x in (0..=w - side).step_by(step) {
+            let s: f64 = (y..y + side)
+                .flat_map(|yy| (x..x + side).map(move |xx| yy * w + xx))
+                .map(|i| diff[i])
+                .sum();
+            if s > best.2 {
+                best = (x, y, s);
+            }
+        }
+    }
+    (best.0, best.1, side)
+}
+
+/// reference | path tracing | cross-bilateral | piaf, the same crop of each, enlarged.
+fn write_strip(path: &Path, w: usize, h: usize, images: &[&Vec<[f32; 3]>]) -> Result<()> {
+    let (x0, y0, side) = crop_window(w, h, images);
+    let scale = (160 / side).max(1);
+    let (tile, gap) = (side * scale, 6);
+    let width = images.len() * tile + (images.len() - 1) * gap;
+    let mut img = image::RgbImage::from_pixel(width as u32, tile as u32, image::Rgb([255; 3]));
+    for (k, pixels) in images.iter().enumerate() {
+        let shown = display(pixels);
+        for ty in 0..tile {
+            for tx in 0..tile {
+                let p = shown[(y0 + ty / scale) * w + x0 + tx / scale];
+                let rgb = p.map(|c| (c * 255.0).round() as u8);
+                img.put_pixel((k * (tile + gap) + tx) as u32, ty as u32, image::Rgb(rgb));
+            }
+        }
+    }
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .context("encoding the crop strip")?;
+    output::write_atomically(path, &bytes)
+}
+
+fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: f64) -> String {
+    let mut md = String::new();
+    let command = if quick {
+        "piaf eval --quick"
+    } else {
+        "piaf eval"
+    };
+    let _ = writeln!(
+        md,
+        "# Results\n\nGenerated by `cargo run --release -p piaf-cli -- {}` in {minutes:.1} minutes on a 2-core machine (references cached under `.piaf-cache/` are rendered on the first run only). Every number below is from that run; rerun the command to regenerate this page and `docs/results/`. Times are wall-clock seconds on a shared machine: compare them within one run.\n",
+        &command[5..]
+    );
+    let _ = writeln!(
+        md,
+        "**Metrics**: relMSE = mean over pixels and channels of (x − r)² / (r² + 0.01); HDR-FLIP = the mean of NVIDIA's FLIP over ACES exposures (`crates/eval`). **Methods**: path tracing alone (timed without clustering); the paper's cross-bilateral filter; piaf's Poisson filter without and with noise removal (d = 4, µ = 0.5, σ = 11). Every capture is seed 1; references are plain path tracing at {} spp, seed 1000003.\n",
+        plan.reference_spp
+    );
+    for r in results {
+        let _ = writeln!(
+            md,
+            "## {}\n\n{} × {}; reference {} spp ({:.0} s).\n\n![relMSE against time](results/{}-relmse.svg)\n![FLIP against time](results/{}-flip.svg)\n",
+            r.name, r.width, r.height, r.reference_spp, r.reference_s, r.name, r.name
+        );
+        let _ = writeln!(
+            md,
+            "| spp | method | total s | relMSE | FLIP |\n|---|---|---|---|---|"
+        );
+        for m in &r.rows {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {:.3} | {:.5} | {:.4} |",
+                m.spp,
+                m.method,
+                m.total_s(),
+                m.rel_mse,
+                m.flip
+            );
+        }
+        let _ = writeln!(
+            md,
+            "\nCrops at {} spp, where piaf and the cross-bilateral filter differ most: reference, path tracing, cross-bilateral, piaf.\n\n![crops](results/{})\n",
+            plan.table_spp, r.strip
+        );
+    }
+    let _ = writeln!(
+        md,
+        "## Table 1: equal time\n\npiaf at {} spp against path tracing given the same total time (the paper's Table 1).\n\n| scene | spp | tracing s | noise removal s | filtering s | total s | piaf relMSE | path tracing spp in that time | its relMSE |\n|---|---|---|---|---|---|---|---|---|",
+        plan.table_spp
+    );
+    for r in results {
+        let t = &r.tables;
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.5} | {} | {:.5} |",
+            r.name,
+            t.spp,
+            t.trace_s,
+            t.rejection_s,
+            t.filter_s,
+            t.trace_s + t.rejection_s + t.filter_s,
+            t.piaf_error,
+            t.equal_time_spp,
+            t.equal_time_error
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\n## Table 2: the captures\n\nAt {} spp, after noise removal (the paper's Table 2).\n\n| scene | clusters | single-sample clusters | capture MB | outlier samples | outlier clusters |\n|---|---|---|---|---|---|",
+        plan.table_spp
+    );
+    for r in results {
+        let s = &r.tables.stats;
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} ({:.0} %) | {:.1} | {:.3} % | {:.3} % |",
+            r.name,
+            s.n_clusters,
+            s.n_single_sample_clusters,
+            100.0 * s.n_single_sample_clusters as f64 / s.n_clusters.max(1) as f64,
+            r.tables.capture_bytes as f64 / 1e6,
+            100.0 * s.outlier_sample_share,
+            100.0 * s.n_outlier_clusters as f64 / s.n_clusters.max(1) as f64
+        );
+    }
+    let _ = writeln!(md, "\n## Where piaf loses\n");
+    let mut losses = 0;
+    for r in results {
+        for &spp in &plan.spp {
+            let at: Vec<&Measurement> = r.rows.iter().filter(|m| m.spp == spp).collect();
+            let piaf = at
+                .iter()
+                .find(|m| m.method == METHODS[3])
+                .expect("measured");
+            for other in at
+                .iter()
+                .filter(|m| m.method != METHODS[3] && m.method != METHODS[2])
+            {
+                if other.rel_mse < piaf.rel_mse {
+                    losses += 1;
+                    let _ = writeln!(
+                        md,
+                        "- {} at {spp} spp: {} has relMSE {:.5}, piaf {:.5}.",
+                        r.name, other.method, other.rel_mse, piaf.rel_mse
+                    );
+                }
+            }
+        }
+        let t = &r.tables;
+        if t.equal_time_error < t.piaf_error {
+            losses += 1;
+            let _ = writeln!(
+                md,
+                "- {} at equal time: path tracing at {} spp has relMSE {:.5}, piaf at {} spp {:.5}.",
+                r.name, t.equal_time_spp, t.equal_time_error, t.spp, t.piaf_error
+            );
+        }
+    }
+    if losses == 0 {
+        let _ = writeln!(
+            md,
+            "Nowhere in this run, by relMSE at equal samples or at equal time."
+        );
+    }
+    md
+}
