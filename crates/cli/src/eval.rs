@@ -63,13 +63,39 @@ impl Plan {
     }
 }
 
-/// The methods compared, in chart order.
-const METHODS: [&str; 4] = [
+/// The methods compared, in chart order; OIDN last, when this build has it.
+const METHODS: [&str; 5] = [
     "path tracing",
     "cross-bilateral",
     "Poisson, no rejection",
     "Poisson + rejection (d = 4)",
+    "OIDN",
 ];
+
+fn methods() -> &'static [&'static str] {
+    if piaf_eval::peers::OIDN_AVAILABLE {
+        &METHODS
+    } else {
+        &METHODS[..4]
+    }
+}
+
+/// OIDN's albedo: per pixel, the texture buffer T of the first layer that has one.
+fn albedo_of(capture: &Capture) -> Vec<[f32; 3]> {
+    let n = capture.header().n_pixels();
+    let layers: Vec<&[[f32; 3]]> = (0..capture.header().n_layers())
+        .map(|l| capture.texture_of_layer(l))
+        .collect();
+    (0..n)
+        .map(|p| {
+            layers
+                .iter()
+                .map(|t| t[p])
+                .find(|t| t.iter().any(|&c| c > 0.0))
+                .unwrap_or([0.0; 3])
+        })
+        .collect()
+}
 
 /// One method at one sample count.
 #[derive(Debug, Clone)]
@@ -240,6 +266,25 @@ fn evaluate_scene(scene: &Scene, plan: &Plan, dir: &Path) -> Result<SceneResult>
             rel_mse: e_piaf,
             flip: f,
         });
+        let mut oidn_image = None;
+        if piaf_eval::peers::OIDN_AVAILABLE {
+            let albedo = albedo_of(&capture);
+            let (denoised, oidn_s) = time(|| {
+                piaf_eval::peers::oidn_denoise(w, h, &out.image, &albedo, capture.normal())
+            });
+            let denoised = denoised.map_err(anyhow::Error::msg)?;
+            let (e, f) = errors(&denoised, &reference, w, h);
+            rows.push(Measurement {
+                method: METHODS[4],
+                spp,
+                trace_s: plain.trace_seconds,
+                rejection_s: 0.0,
+                filter_s: oidn_s,
+                rel_mse: e,
+                flip: f,
+            });
+            oidn_image = Some(denoised);
+        }
         if spp == plan.table_spp {
             // Table 1: path tracing for the time piaf took in all.
             let total = out.trace_seconds + rej_s + piaf_s;
@@ -262,11 +307,11 @@ fn evaluate_scene(scene: &Scene, plan: &Plan, dir: &Path) -> Result<SceneResult>
                 stats: CaptureStatistics::of(&capture),
                 capture_bytes,
             });
-            kept = Some([out.image.clone(), cb, piaf]);
+            kept = Some((out.image.clone(), cb, piaf, oidn_image));
         }
     }
     let tables = tables.expect("the table spp is in the plan");
-    let [pt, cb, piaf] = kept.expect("the table spp is in the plan");
+    let (pt, cb, piaf, oidn) = kept.expect("the table spp is in the plan");
 
     for (metric, label, pick) in [
         (
@@ -276,7 +321,7 @@ fn evaluate_scene(scene: &Scene, plan: &Plan, dir: &Path) -> Result<SceneResult>
         ),
         ("flip", "HDR-FLIP (mean)", |m: &Measurement| m.flip),
     ] {
-        let series: Vec<Series> = METHODS
+        let series: Vec<Series> = methods()
             .iter()
             .map(|&method| {
                 let rows: Vec<&Measurement> = rows.iter().filter(|r| r.method == method).collect();
@@ -295,7 +340,9 @@ fn evaluate_scene(scene: &Scene, plan: &Plan, dir: &Path) -> Result<SceneResult>
         )?;
     }
     let strip = format!("{}-crops.png", scene.name);
-    write_strip(&dir.join(&strip), w, h, &[&reference, &pt, &cb, &piaf])?;
+    let mut tiles = vec![&reference, &pt, &cb, &piaf];
+    tiles.extend(oidn.as_ref());
+    write_strip(&dir.join(&strip), w, h, &tiles)?;
     Ok(SceneResult {
         name: scene.name.clone(),
         width: rw,
@@ -336,7 +383,8 @@ fn crop_window(w: usize, h: usize, images: &[&Vec<[f32; 3]>]) -> (usize, usize, 
     (best.0, best.1, side)
 }
 
-/// reference | path tracing | cross-bilateral | piaf, the same crop of each, enlarged.
+/// reference | path tracing | cross-bilateral | piaf (| OIDN), the same crop of each,
+/// enlarged.
 fn write_strip(path: &Path, w: usize, h: usize, images: &[&Vec<[f32; 3]>]) -> Result<()> {
     let (x0, y0, side) = crop_window(w, h, images);
     let scale = (160 / side).max(1);
@@ -376,7 +424,7 @@ fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: 
     );
     let _ = writeln!(
         md,
-        "**Metrics**: relMSE = mean over pixels and channels of (x − r)² / (r² + 0.01); HDR-FLIP = the mean of NVIDIA's FLIP over ACES exposures (`crates/eval`). **Methods**: path tracing alone (timed without clustering); the paper's cross-bilateral filter; piaf's Poisson filter without and with noise removal (d = 4, µ = 0.5, σ = 11). Every capture is seed 1; references are plain path tracing at {} spp, seed 1000003.\n",
+        "**Metrics**: relMSE = mean over pixels and channels of (x − r)² / (r² + 0.01); HDR-FLIP = the mean of NVIDIA's FLIP over ACES exposures (`crates/eval`). **Methods**: path tracing alone (timed without clustering); the paper's cross-bilateral filter; piaf's Poisson filter without and with noise removal (d = 4, µ = 0.5, σ = 11); Intel Open Image Denoise 2.5.1 (`RT` filter, HDR, with the capture's albedo and normal; its time is the plain trace plus its own), when built with the `oidn` feature. Every capture is seed 1; references are plain path tracing at {} spp, seed 1000003.\n",
         plan.reference_spp
     );
     for r in results {
@@ -402,8 +450,14 @@ fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: 
         }
         let _ = writeln!(
             md,
-            "\nCrops at {} spp, where piaf and the cross-bilateral filter differ most: reference, path tracing, cross-bilateral, piaf.\n\n![crops](results/{})\n",
-            plan.table_spp, r.strip
+            "\nCrops at {} spp, where piaf and the cross-bilateral filter differ most: reference, path tracing, cross-bilateral, piaf{}.\n\n![crops](results/{})\n",
+            plan.table_spp,
+            if piaf_eval::peers::OIDN_AVAILABLE {
+                ", OIDN"
+            } else {
+                ""
+            },
+            r.strip
         );
     }
     let _ = writeln!(

@@ -18,6 +18,7 @@
 mod chart;
 mod flip;
 mod metrics;
+pub mod peers;
 
 pub use chart::{Series, error_against_time_svg};
 pub use flip::{hdr_flip, ldr_flip};
