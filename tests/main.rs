@@ -9,5 +9,6 @@ mod format;
 mod longrun;
 mod mitsuba;
 mod scenes;
+mod stability;
 mod support;
 mod tracer;

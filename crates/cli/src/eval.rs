@@ -24,6 +24,10 @@ pub struct EvalArgs {
     /// 256-spp references.
     #[arg(long)]
     pub quick: bool,
+    /// Only the suite of failure cases (few samples, caustics, fireflies, hard shadows,
+    /// glossy, black textures, indirect light): writes stability.md and stability.json.
+    #[arg(long)]
+    pub stability: bool,
     /// Scenes to evaluate, comma-separated (default: every bundled scene).
     #[arg(long, value_delimiter = ',')]
     pub scenes: Option<Vec<String>>,
@@ -81,7 +85,7 @@ fn methods() -> &'static [&'static str] {
 }
 
 /// OIDN's albedo: per pixel, the texture buffer T of the first layer that has one.
-fn albedo_of(capture: &Capture) -> Vec<[f32; 3]> {
+pub(crate) fn albedo_of(capture: &Capture) -> Vec<[f32; 3]> {
     let n = capture.header().n_pixels();
     let layers: Vec<&[[f32; 3]]> = (0..capture.header().n_layers())
         .map(|l| capture.texture_of_layer(l))
@@ -164,6 +168,17 @@ fn settings_for(scene: &Scene, plan: &Plan, spp: u32, clusters: bool) -> RenderS
 }
 
 pub fn run(args: &EvalArgs) -> Result<()> {
+    if args.stability {
+        let (size, reference_spp) = if args.quick { (48, 256) } else { (128, 4096) };
+        let start = Instant::now();
+        crate::stability::run(size, reference_spp, &args.out)?;
+        eprintln!(
+            "piaf: wrote {} in {:.1} min",
+            args.out.join("stability.md").display(),
+            start.elapsed().as_secs_f64() / 60.0
+        );
+        return Ok(());
+    }
     let plan = Plan::new(args.quick);
     let names: Vec<String> = match &args.scenes {
         Some(list) => list.clone(),

@@ -14,6 +14,7 @@ mod metrics;
 mod output;
 mod reference;
 mod render;
+mod stability;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
