@@ -59,3 +59,42 @@ fn every_method_is_finite_keeps_energy_and_piaf_beats_no_filter_on_every_failure
         );
     }
 }
+
+/// `piaf eval --quick` on one scene writes its charts, crops and tables.
+#[test]
+fn eval_quick_writes_charts_crops_and_tables() {
+    let dir = temp_dir();
+    let o = std::process::Command::new(piaf_bin())
+        .current_dir(repo_root())
+        .args(["eval", "--quick", "--scenes", "cornell", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let md = std::fs::read_to_string(dir.path().join("results.md")).unwrap();
+    for heading in [
+        "## cornell",
+        "## Table 1: equal time",
+        "## Table 2",
+        "## Where piaf loses",
+    ] {
+        assert!(md.contains(heading), "{heading} missing");
+    }
+    // Five sample counts × the methods, each with finite errors.
+    let rows: Vec<&str> = md
+        .lines()
+        .filter(|l| l.starts_with("| 1 |") || l.starts_with("| 16 |"))
+        .collect();
+    assert!(rows.len() >= 8, "{rows:?}");
+    for row in &rows {
+        assert!(!row.contains("NaN") && !row.contains("inf"), "{row}");
+    }
+    for file in [
+        "cornell-relmse.svg",
+        "cornell-flip.svg",
+        "cornell-crops.png",
+    ] {
+        let bytes = std::fs::read(dir.path().join("results").join(file)).unwrap();
+        assert!(bytes.len() > 1000, "{file}: {} bytes", bytes.len());
+    }
+}

@@ -450,14 +450,17 @@ fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: 
         );
         let _ = writeln!(
             md,
-            "| spp | method | total s | relMSE | FLIP |\n|---|---|---|---|---|"
+            "| spp | method | trace s | noise removal s | filter s | total s | relMSE | FLIP |\n|---|---|---|---|---|---|---|---|"
         );
         for m in &r.rows {
             let _ = writeln!(
                 md,
-                "| {} | {} | {:.3} | {:.5} | {:.4} |",
+                "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.5} | {:.4} |",
                 m.spp,
                 m.method,
+                m.trace_s,
+                m.rejection_s,
+                m.filter_s,
                 m.total_s(),
                 m.rel_mse,
                 m.flip
@@ -515,7 +518,10 @@ fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: 
             100.0 * s.n_outlier_clusters as f64 / s.n_clusters.max(1) as f64
         );
     }
-    let _ = writeln!(md, "\n## Where piaf loses\n");
+    let _ = writeln!(
+        md,
+        "\nThe failure cases (1–4 spp, caustics, fireflies, hard shadows, glossy, black textures, indirect light): [stability.md](stability.md), from `piaf eval --stability`.\n\n## Where piaf loses\n"
+    );
     let mut losses = 0;
     for r in results {
         for &spp in &plan.spp {

@@ -296,6 +296,17 @@ fn available_memory() -> Option<u64> {
 }
 
 pub fn run(args: &RenderArgs) -> Result<()> {
+    // Options checked before the scene is loaded or any memory is taken.
+    if !(args.exposure.is_finite() && args.exposure > 0.0) {
+        bail!("--exposure {} must be a positive number", args.exposure);
+    }
+    if let Some(out) = args.out.as_ref().or(args.resume.as_ref())
+        && out.extension().is_some_and(|e| e == "exr" || e == "png")
+    {
+        bail!(
+            "--out names the capture (e.g. scene.capture); the .exr and .png are written beside it"
+        );
+    }
     let Job {
         scene,
         settings,
@@ -306,16 +317,8 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         (None, Some(scene), Some(out)) => new_job(args, scene, out)?,
         _ => bail!("give a SCENE and --out, or --resume CAPTURE"),
     };
-    if !(args.exposure.is_finite() && args.exposure > 0.0) {
-        bail!("--exposure {} must be a positive number", args.exposure);
-    }
     let exr_path = out.with_extension("exr");
     let png_path = out.with_extension("png");
-    if out.extension().is_some_and(|e| e == "exr" || e == "png") {
-        bail!(
-            "--out names the capture (e.g. scene.capture); the .exr and .png are written beside it"
-        );
-    }
 
     // Ctrl-C once: finish the batch and write what is done. Twice: stop now.
     let cancel = Arc::new(AtomicBool::new(false));
@@ -377,9 +380,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     if rendered.spp_done == start_spp {
         bail!("interrupted before the first batch finished; nothing written");
     }
-    let out_capture = out;
-    let out = rendered;
-    if let Some(capture) = &out.capture {
+    if let Some(capture) = &rendered.capture {
         let mut compact;
         let capture = if args.no_sums {
             compact = capture.clone();
@@ -390,29 +391,28 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         } else {
             capture
         };
-        capture
-            .write_atomic(&out_capture)
-            .context("writing the capture")?;
+        capture.write_atomic(&out).context("writing the capture")?;
     }
-    output::write_exr(&exr_path, out.width, out.height, &out.image)?;
-    output::write_png_preview(&png_path, out.width, out.height, &out.image, args.exposure)?;
-    let rays_per_s = out.n_rays as f64 / out.trace_seconds.max(1e-9);
+    let (w, h, image) = (rendered.width, rendered.height, &rendered.image);
+    output::write_exr(&exr_path, w, h, image)?;
+    output::write_png_preview(&png_path, w, h, image, args.exposure)?;
+    let rays_per_s = rendered.n_rays as f64 / rendered.trace_seconds.max(1e-9);
     eprintln!(
         "piaf: {} spp in {:.2} s ({:.3} M samples/s, {:.3} M rays/s){}",
-        out.spp_done,
-        out.trace_seconds,
-        out.spp_done as f64 * pixels as f64 / out.trace_seconds.max(1e-9) / 1e6,
+        rendered.spp_done,
+        rendered.trace_seconds,
+        rendered.spp_done as f64 * pixels as f64 / rendered.trace_seconds.max(1e-9) / 1e6,
         rays_per_s / 1e6,
-        if out.cancelled {
-            format!(" — interrupted: wrote the {} spp done", out.spp_done)
+        if rendered.cancelled {
+            format!(" — interrupted: wrote the {} spp done", rendered.spp_done)
         } else {
             String::new()
         }
     );
-    if out.capture.is_some() {
+    if rendered.capture.is_some() {
         eprintln!(
             "piaf: wrote {}, {}, {}",
-            out_capture.display(),
+            out.display(),
             exr_path.display(),
             png_path.display()
         );
