@@ -72,8 +72,19 @@ fn a_1x1_window_without_rejection_reproduces_the_path_traced_image() {
     let data = random_capture(12, 9, 3, 8, 16, 4);
     let mut c = Capture::from_data(&data).unwrap();
     piaf_rejection::clear(&mut c).unwrap();
-    let params = FilterParams::with_window(1);
-    let image = filter(&c, Method::Poisson, &params).unwrap();
+    // Every mixture of the bands: the paper's, p's own (τ = 0), and between.
+    for mixture_prior in [None, Some(0.0), Some(8.0)] {
+        let params = FilterParams {
+            mixture_prior,
+            ..FilterParams::with_window(1)
+        };
+        one_by_one_window_is_path_traced(&c, &params);
+    }
+}
+
+fn one_by_one_window_is_path_traced(c: &Capture, params: &FilterParams) {
+    let (c, params) = (c, *params);
+    let image = filter(c, Method::Poisson, &params).unwrap();
     for (p, (got, want)) in image.iter().zip(c.radiance()).enumerate() {
         for ch in 0..3 {
             assert!(
@@ -83,7 +94,7 @@ fn a_1x1_window_without_rejection_reproduces_the_path_traced_image() {
         }
     }
     for layer in 0..3 {
-        let filtered = poisson_filter_layer(&c, layer, &params).unwrap();
+        let filtered = poisson_filter_layer(c, layer, &params).unwrap();
         for (p, got) in filtered.iter().enumerate() {
             let spp = c.sample_count()[p] as f32;
             let mut want = [0.0f32; 3];

@@ -51,6 +51,11 @@ pub struct FilterArgs {
     /// Density threshold d of the noise removal.
     #[arg(long, default_value_t = 4, conflicts_with = "no_rejection")]
     pub density: u32,
+    /// Mix the filtered luminance bands by p's own sample counts, shrunk toward the
+    /// window's by a prior worth τ samples (default: the window's alone, as the paper;
+    /// docs/filter.md).
+    #[arg(long, value_name = "TAU")]
+    pub mixture_prior: Option<f32>,
     /// Filter without noise removal.
     #[arg(long)]
     pub no_rejection: bool,
@@ -104,7 +109,11 @@ pub fn run_filter(a: &FilterArgs) -> Result<()> {
     } else {
         Some(rejection_params(a.density, a.mu, a.sigma)?)
     };
-    let params = filter_params(a.mu, a.sigma)?;
+    let params = FilterParams {
+        mixture_prior: a.mixture_prior,
+        ..filter_params(a.mu, a.sigma)?
+    };
+    params.check()?;
     check_exposure(a.exposure)?;
     if a.out.extension().is_none_or(|e| e != "exr") {
         bail!("--out {} must name an .exr file", a.out.display());

@@ -37,6 +37,13 @@ pub struct FilterParams {
     /// Luminance similarity µ of kernel clusters (Eqn. 7), > 0.
     pub mu: f32,
     pub geometry: GeometryParams,
+    /// How the kernel clusters' filtered radiances are mixed (ALGORITHM.md §4.5).
+    /// `None`, the paper's reading: Σ_K Σ_c W·R̂ / Σ_K Σ_c W·N, each band in proportion
+    /// to its weighted count in the window. `Some(τ)`: band K gets the share
+    /// (N_p^K + τ·m_K) / (N_p + τ) of its filtered per-sample mean, m_K its share of the
+    /// window's weighted counts: p's own mixture of bands, shrunk toward the window's by a
+    /// prior worth τ samples. See docs/filter.md for what each does to which scene.
+    pub mixture_prior: Option<f32>,
 }
 
 impl FilterParams {
@@ -45,6 +52,7 @@ impl FilterParams {
             window_px: 11,
             mu: 0.5,
             geometry: GeometryParams::default_for_window(11),
+            mixture_prior: None,
         }
     }
 
@@ -67,6 +75,11 @@ impl FilterParams {
         }
         if !(self.mu.is_finite() && self.mu > 0.0) {
             return bad(format!("mu = {} must be a positive number", self.mu));
+        }
+        if let Some(tau) = self.mixture_prior
+            && !(tau.is_finite() && tau >= 0.0)
+        {
+            return bad(format!("mixture prior τ = {tau} must be a number ≥ 0"));
         }
         self.geometry.check().map_err(FilterError::Params)
     }

@@ -263,6 +263,9 @@ struct Scratch {
     /// it has touched.
     sums: [Entry; MAX_KERNEL_CLUSTERS],
     touched: Vec<u8>,
+    /// Per kernel cluster: Σ W·R̂_cp and Σ W·N_c over the window.
+    band_num: [[f64; 3]; MAX_KERNEL_CLUSTERS],
+    band_den: [f64; MAX_KERNEL_CLUSTERS],
     /// Per window slot: W_g · W_n (0 outside the image), and the pixel it holds.
     geometry: Vec<f32>,
     pixel_of: Vec<usize>,
@@ -275,6 +278,8 @@ impl Scratch {
             kernel: KernelClusters::new(mu),
             sums: [Entry::default(); MAX_KERNEL_CLUSTERS],
             touched: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
+            band_num: [[0.0; 3]; MAX_KERNEL_CLUSTERS],
+            band_den: [0.0; MAX_KERNEL_CLUSTERS],
             geometry: vec![0.0; window],
             pixel_of: vec![0; window],
         }
@@ -356,7 +361,7 @@ fn run(
                 }
                 let mut sum = if with_emission { emission[p] } else { [0.0; 3] };
                 for layer in &layers {
-                    let v = filter_pixel_layer(layer, p, p_slot, s, &poisson)
+                    let v = filter_pixel_layer(layer, p, p_slot, s, &poisson, params.mixture_prior)
                         .unwrap_or_else(|| path_traced(layer, p, sample_count[p]));
                     for ch in 0..3 {
                         sum[ch] += v[ch];
@@ -402,10 +407,12 @@ fn filter_pixel_layer(
     p_slot: usize,
     s: &mut Scratch,
     poisson: &PoissonFilter,
+    mixture_prior: Option<f32>,
 ) -> Option<[f32; 3]> {
     let kernel = &mut s.kernel;
     kernel.clear();
-    let (mut num, mut den) = ([0.0f64; 3], 0.0f64);
+    // Σ W·R̂_cp and Σ W·N_c per kernel cluster.
+    let (num, den) = (&mut s.band_num, &mut s.band_den);
     // Step 1, p's part: a kernel cluster per cluster of p. p's clusters are sorted and
     // disjoint; past the cap (max_clusters may be up to 255) the brightest share the
     // last kernel cluster.
@@ -418,12 +425,16 @@ fn filter_pixel_layer(
             kernel.extend_last(c.max);
             MAX_KERNEL_CLUSTERS - 1
         };
+        if own[k].count == 0 {
+            num[k] = [0.0; 3];
+            den[k] = 0.0;
+        }
         own[k].add(c);
         // p's own samples, weight 1, need no reconstruction.
-        for (n, r) in num.iter_mut().zip(c.radiance) {
+        for (n, r) in num[k].iter_mut().zip(c.radiance) {
             *n += r as f64;
         }
-        den += c.n_samples() as f64;
+        den[k] += c.n_samples() as f64;
     }
     let mut all = Entry::default();
     for (k, e) in own.iter_mut().take(kernel.len()).enumerate() {
@@ -449,7 +460,13 @@ fn filter_pixel_layer(
             continue;
         }
         for c in layer.clusters.of(q).iter().filter(|c| !c.is_outlier()) {
+            let before = kernel.len();
             let k = kernel.join(c);
+            if k == before {
+                // A new kernel cluster: nothing gathered in it yet.
+                s.band_num[k] = [0.0; 3];
+                s.band_den[k] = 0.0;
+            }
             if s.sums[k].count == 0 {
                 s.touched.push(k as u8);
             }
@@ -485,22 +502,44 @@ fn filter_pixel_layer(
                 }
             };
             let i_c = entry.irradiance;
+            let k = k as usize;
             for ch in 0..3 {
                 let r_cp = i_c[ch] * f_s * t_p[ch]; // Eqn. 13
-                num[ch] += weight as f64 * r_cp as f64;
+                s.band_num[k][ch] += weight as f64 * r_cp as f64;
             }
-            den += weight as f64 * entry.count as f64;
+            s.band_den[k] += weight as f64 * entry.count as f64;
         }
         s.touched.clear();
     }
-    // Step 4: Σ W·R̂_cp / Σ W·N_c, a weighted mean over samples (ALGORITHM.md §4.5).
-    (den > 0.0).then(|| {
-        [
-            (num[0] / den) as f32,
-            (num[1] / den) as f32,
-            (num[2] / den) as f32,
-        ]
-    })
+    // Step 4.
+    let n = kernel.len();
+    let (num, den) = (&s.band_num[..n], &s.band_den[..n]);
+    let total_den: f64 = den.iter().sum();
+    if total_den <= 0.0 {
+        return None;
+    }
+    let Some(tau) = mixture_prior.map(f64::from) else {
+        // Σ W·R̂_cp / Σ W·N_c, a weighted mean over samples (ALGORITHM.md §4.5).
+        let mut out = [0.0f64; 3];
+        for b in num {
+            for ch in 0..3 {
+                out[ch] += b[ch];
+            }
+        }
+        return Some(out.map(|v| (v / total_den) as f32));
+    };
+    let n_p: f64 = kernel.n_p[..n].iter().map(|&c| c as f64).sum();
+    let mut out = [0.0f64; 3];
+    for k in 0..n {
+        if den[k] <= 0.0 {
+            continue;
+        }
+        let share = (kernel.n_p[k] as f64 + tau * den[k] / total_den) / (n_p + tau);
+        for ch in 0..3 {
+            out[ch] += share * num[k][ch] / den[k];
+        }
+    }
+    Some(out.map(|v| v as f32))
 }
 
 #[cfg(test)]
