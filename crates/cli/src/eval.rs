@@ -68,7 +68,7 @@ impl Plan {
 }
 
 /// The methods compared, in chart order; OIDN last, when this build has it.
-const METHODS: [&str; 5] = [
+pub(crate) const METHODS: [&str; 5] = [
     "path tracing",
     "cross-bilateral",
     "Poisson, no rejection",

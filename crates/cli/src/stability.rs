@@ -14,6 +14,7 @@ use piaf_format::Capture;
 use piaf_rejection::{RejectionParams, reject};
 use piaf_tracer::{RenderControl, RenderSettings, Scene, render};
 
+use crate::eval::METHODS;
 use crate::output;
 use crate::reference::{ensure, reference_settings};
 use crate::render::load_scene;
@@ -87,15 +88,6 @@ const CASES: [Case; 9] = [
         scene: Source::Generated(indirect_only),
         spp: 16,
     },
-];
-
-/// The methods, as in `piaf eval`.
-const METHODS: [&str; 5] = [
-    "path tracing",
-    "cross-bilateral",
-    "Poisson, no rejection",
-    "Poisson + rejection (d = 4)",
-    "OIDN",
 ];
 
 /// One method on one case.
