@@ -355,12 +355,14 @@ fn filter_parameters_out_of_range_are_refused_before_work() {
         .write_atomic(&input)
         .unwrap();
     let out = dir.path().join("o.exr");
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 7] = [
         (&["--sigma", "4"], "must be odd"),
         (&["--sigma", "0"], "must be odd"),
         (&["--mu=0"], "mu = 0"),
         (&["--mu=-1"], "mu = -1"),
         (&["--exposure=-1"], "exposure"),
+        (&["--mixture-prior=-1"], "τ = -1"),
+        (&["--mixture-prior=inf"], "τ = inf"),
     ];
     for (extra, needle) in cases {
         let mut args = vec![
