@@ -1,15 +1,19 @@
-//! The illumination-aware Poisson filter (§5, Algorithm 2), per layer and pixel p:
+//! The illumination-aware Poisson filter (§5, Algorithm 2), per layer and pixel p, in one
+//! pass over the window:
 //!
 //! 1. Kernel clusters: p's clusters, then every cluster of every window pixel c joins
-//!    the first kernel cluster it overlaps (Eqn. 7) or starts a new one. Each kernel
-//!    cluster K keeps, per window pixel, the radiance R̂ and count N that pixel gave it.
+//!    the kernel cluster it overlaps most (Eqn. 7) or starts a new one. What one window
+//!    pixel gives one kernel cluster (R̂, Î, N) is summed, then weighed at once: N_p and
+//!    p's f̂_s are known from the start.
 //! 2. W(c) = W_g(c) · W_n(c) · W_pois(c) (Eqn. 9) with the Poisson weight (Eqn. 8)
-//!    W_pois(c) = P(X = N_p | λ = N_c) / P(X = N_c | λ = N_c), in log space.
+//!    W_pois(c) = P(X = N_p | λ = N_c) / P(X = N_c | λ = N_c), from a table or ln n!.
 //! 3. R̂_cp = Î_c · f̂_s · T_p (Eqns. 12–13): the neighbour's irradiance with p's
-//!    texture (and, where p has samples in the kernel cluster, p's own f̂_s; see the
-//!    deviation noted in `filter_pixel_layer`).
+//!    texture (and p's own f̂_s, or the smaller of two; see the deviations noted in
+//!    `filter_pixel_layer` and docs/filter.md).
 //! 4. The pixel's layer radiance is Σ_K Σ_c W·R̂_cp / Σ_K Σ_c W·N_c (ALGORITHM.md §4.5),
-//!    a weighted mean over samples: with a 1×1 window it is the path-traced layer.
+//!    a weighted mean over samples: with a 1×1 window it is the path-traced layer. With
+//!    `FilterParams::mixture_prior` the bands are mixed by p's own counts instead,
+//!    shrunk toward the window's.
 //!
 //! The image is the sum of the filtered layers plus the emission buffer.
 
