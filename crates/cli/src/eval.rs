@@ -84,8 +84,59 @@ fn methods() -> &'static [&'static str] {
     }
 }
 
+/// One method's image of a render, and the time its own stages took.
+pub(crate) struct MethodRun {
+    pub method: &'static str,
+    pub image: Vec<[f32; 3]>,
+    pub rejection_s: f64,
+    pub filter_s: f64,
+    /// Whether it needs the clustered render (path tracing and OIDN do not).
+    pub uses_clusters: bool,
+}
+
+/// Every method of `methods()`, in order, on one render: its path-traced `image` and
+/// its `capture`, whose outlier bits the noise removal sets on the way.
+pub(crate) fn run_methods(
+    capture: &mut Capture,
+    image: &[[f32; 3]],
+    width: usize,
+    height: usize,
+) -> Result<Vec<MethodRun>> {
+    let params = FilterParams::paper();
+    let run = |method, image, rejection_s, filter_s, uses_clusters| MethodRun {
+        method,
+        image,
+        rejection_s,
+        filter_s,
+        uses_clusters,
+    };
+    let mut runs = vec![run(METHODS[0], image.to_vec(), 0.0, 0.0, false)];
+    let (cb, cb_s) = time(|| filter(capture, Method::CrossBilateral, &params));
+    runs.push(run(METHODS[1], cb?, 0.0, cb_s, true));
+    let (raw, raw_s) = time(|| filter(capture, Method::Poisson, &params));
+    runs.push(run(METHODS[2], raw?, 0.0, raw_s, true));
+    let (rejected, rej_s) = time(|| reject(capture, &RejectionParams::paper()));
+    rejected?;
+    let (piaf, piaf_s) = time(|| filter(capture, Method::Poisson, &params));
+    runs.push(run(METHODS[3], piaf?, rej_s, piaf_s, true));
+    if piaf_eval::peers::OIDN_AVAILABLE {
+        let albedo = albedo_of(capture);
+        let (denoised, oidn_s) = time(|| {
+            piaf_eval::peers::oidn_denoise(width, height, image, &albedo, capture.normal())
+        });
+        runs.push(run(
+            METHODS[4],
+            denoised.map_err(anyhow::Error::msg)?,
+            0.0,
+            oidn_s,
+            false,
+        ));
+    }
+    Ok(runs)
+}
+
 /// OIDN's albedo: per pixel, the texture buffer T of the first layer that has one.
-pub(crate) fn albedo_of(capture: &Capture) -> Vec<[f32; 3]> {
+fn albedo_of(capture: &Capture) -> Vec<[f32; 3]> {
     let n = capture.header().n_pixels();
     let layers: Vec<&[[f32; 3]]> = (0..capture.header().n_layers())
         .map(|l| capture.texture_of_layer(l))
@@ -233,75 +284,37 @@ fn evaluate_scene(scene: &Scene, plan: &Plan, dir: &Path) -> Result<SceneResult>
         let data = out.capture.expect("clustering was on");
         let capture_bytes = data.to_bytes()?.len() as u64;
         let mut capture = Capture::from_data(&data)?;
-        let params = FilterParams::paper();
-        let (e_pt, f_pt) = errors(&out.image, &reference, w, h);
-        rows.push(Measurement {
-            method: METHODS[0],
-            spp,
-            trace_s: plain.trace_seconds,
-            rejection_s: 0.0,
-            filter_s: 0.0,
-            rel_mse: e_pt,
-            flip: f_pt,
-        });
-        let (cb, cb_s) = time(|| filter(&capture, Method::CrossBilateral, &params));
-        let cb = cb?;
-        let (e, f) = errors(&cb, &reference, w, h);
-        rows.push(Measurement {
-            method: METHODS[1],
-            spp,
-            trace_s: out.trace_seconds,
-            rejection_s: 0.0,
-            filter_s: cb_s,
-            rel_mse: e,
-            flip: f,
-        });
-        let (raw, raw_s) = time(|| filter(&capture, Method::Poisson, &params));
-        let raw = raw?;
-        let (e, f) = errors(&raw, &reference, w, h);
-        rows.push(Measurement {
-            method: METHODS[2],
-            spp,
-            trace_s: out.trace_seconds,
-            rejection_s: 0.0,
-            filter_s: raw_s,
-            rel_mse: e,
-            flip: f,
-        });
-        let (_, rej_s) = time(|| reject(&mut capture, &RejectionParams::paper()));
-        let (piaf, piaf_s) = time(|| filter(&capture, Method::Poisson, &params));
-        let piaf = piaf?;
-        let (e_piaf, f) = errors(&piaf, &reference, w, h);
-        rows.push(Measurement {
-            method: METHODS[3],
-            spp,
-            trace_s: out.trace_seconds,
-            rejection_s: rej_s,
-            filter_s: piaf_s,
-            rel_mse: e_piaf,
-            flip: f,
-        });
-        let mut oidn_image = None;
-        if piaf_eval::peers::OIDN_AVAILABLE {
-            let albedo = albedo_of(&capture);
-            let (denoised, oidn_s) = time(|| {
-                piaf_eval::peers::oidn_denoise(w, h, &out.image, &albedo, capture.normal())
-            });
-            let denoised = denoised.map_err(anyhow::Error::msg)?;
-            let (e, f) = errors(&denoised, &reference, w, h);
+        let runs = run_methods(&mut capture, &out.image, w, h)?;
+        for run in &runs {
+            let (rel_mse, flip) = errors(&run.image, &reference, w, h);
             rows.push(Measurement {
-                method: METHODS[4],
+                method: run.method,
                 spp,
-                trace_s: plain.trace_seconds,
-                rejection_s: 0.0,
-                filter_s: oidn_s,
-                rel_mse: e,
-                flip: f,
+                // Path tracing and OIDN need no clusters: they are timed on the plain trace.
+                trace_s: if run.uses_clusters {
+                    out.trace_seconds
+                } else {
+                    plain.trace_seconds
+                },
+                rejection_s: run.rejection_s,
+                filter_s: run.filter_s,
+                rel_mse,
+                flip,
             });
-            oidn_image = Some(denoised);
         }
+        let image_of = |method: &str| {
+            runs.iter()
+                .find(|r| r.method == method)
+                .map(|r| r.image.clone())
+        };
         if spp == plan.table_spp {
             // Table 1: path tracing for the time piaf took in all.
+            let piaf = rows
+                .iter()
+                .rev()
+                .find(|r| r.method == METHODS[3])
+                .expect("piaf was measured");
+            let (rej_s, piaf_s, e_piaf) = (piaf.rejection_s, piaf.filter_s, piaf.rel_mse);
             let total = out.trace_seconds + rej_s + piaf_s;
             let equal_spp =
                 ((spp as f64 * total / plain.trace_seconds.max(1e-9)).round() as u32).max(spp);
@@ -322,7 +335,12 @@ fn evaluate_scene(scene: &Scene, plan: &Plan, dir: &Path) -> Result<SceneResult>
                 stats: CaptureStatistics::of(&capture),
                 capture_bytes,
             });
-            kept = Some((out.image.clone(), cb, piaf, oidn_image));
+            kept = Some((
+                out.image.clone(),
+                image_of(METHODS[1]).expect("measured"),
+                image_of(METHODS[3]).expect("measured"),
+                image_of(METHODS[4]),
+            ));
         }
     }
     let tables = tables.expect("the table spp is in the plan");

@@ -9,9 +9,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use piaf_eval::{REL_MSE_EPSILON, rel_mse};
-use piaf_filter::{FilterParams, Method, filter};
 use piaf_format::Capture;
-use piaf_rejection::{RejectionParams, reject};
 use piaf_tracer::{RenderControl, RenderSettings, Scene, render};
 
 use crate::eval::METHODS;
@@ -343,22 +341,9 @@ pub fn run(size: u32, reference_spp: u32, out: &Path) -> Result<Vec<Outcome>> {
         (settings.width, settings.height, settings.spp, settings.seed) = (size, size, case.spp, 1);
         let rendered = render(&scene, &settings, &RenderControl::default())?;
         let mut capture = Capture::from_data(&rendered.capture.expect("clustering is on"))?;
-        let params = FilterParams::paper();
-        outcomes.push(outcome(case, METHODS[0], &rendered.image, &reference));
-        let cb = filter(&capture, Method::CrossBilateral, &params)?;
-        outcomes.push(outcome(case, METHODS[1], &cb, &reference));
-        let raw = filter(&capture, Method::Poisson, &params)?;
-        outcomes.push(outcome(case, METHODS[2], &raw, &reference));
-        reject(&mut capture, &RejectionParams::paper())?;
-        let piaf = filter(&capture, Method::Poisson, &params)?;
-        outcomes.push(outcome(case, METHODS[3], &piaf, &reference));
-        if piaf_eval::peers::OIDN_AVAILABLE {
-            let albedo = crate::eval::albedo_of(&capture);
-            let (w, h) = (size as usize, size as usize);
-            let denoised =
-                piaf_eval::peers::oidn_denoise(w, h, &rendered.image, &albedo, capture.normal())
-                    .map_err(anyhow::Error::msg)?;
-            outcomes.push(outcome(case, METHODS[4], &denoised, &reference));
+        let (w, h) = (size as usize, size as usize);
+        for run in crate::eval::run_methods(&mut capture, &rendered.image, w, h)? {
+            outcomes.push(outcome(case, run.method, &run.image, &reference));
         }
     }
     let mut md = format!(
