@@ -101,13 +101,11 @@ pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> 
 
     let h = first.header();
     let (n_pixels, n_layers) = (h.n_pixels(), h.n_layers());
-    let mu = h.mu;
-    let max_clusters = h.max_clusters as usize;
-    let gradient = settings_from_header(h)
-        .ok()
-        .and_then(|s| s.clusters)
-        .map(|c| c.gradient)
-        .expect("checked by identity()");
+    let params = settings_from_header(h)
+        .map_err(|source| MergeError::Capture { index: 1, source })?
+        .clusters
+        .expect("captures are traced with clusters");
+    let max_clusters = params.max_clusters;
     let mut sums = vec![PixelSums::default(); n_pixels];
     for (i, c) in captures.iter().enumerate() {
         let bytes = c.extra_section(SUMS_TAG).ok_or(MergeError::Capture {
@@ -138,10 +136,10 @@ pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> 
                 for c in view.of(p) {
                     let mut c = *c;
                     c.set_outlier(false);
-                    absorb(items, &mut len, c, mu);
+                    absorb(items, &mut len, c, params.mu);
                 }
             }
-            merge_to(items, &mut len, max_clusters, h.phi, gradient);
+            merge_to(items, &mut len, max_clusters, params.phi, params.gradient);
             lens[slot] = len as u16;
         }
     }
