@@ -97,7 +97,8 @@ impl PoissonFilter {
     }
 }
 
-/// What one pixel gives one kernel cluster: sums of R̂ and Î, and the count N.
+/// What one window pixel gives one slot (a band of p or a gap between them): sums of R̂
+/// and Î, and the count N.
 #[derive(Debug, Clone, Copy, Default)]
 struct Entry {
     radiance: [f32; 3],
@@ -117,46 +118,52 @@ impl Entry {
     }
 }
 
-/// The kernel clusters of one target pixel layer (Algorithm 2, step 1): disjoint
-/// luminance bands, searched in luminance order, identified by creation order (p's own
-/// clusters first), with what p itself has in each.
+/// Slots per pixel layer: p's bands at odd slots 2k + 1, the gaps below, between and
+/// above them at even slots 2k.
+const SLOTS: usize = 2 * MAX_KERNEL_CLUSTERS + 1;
+
+/// The kernel clusters of one target pixel layer (Algorithm 2, step 1): p's own
+/// clusters as disjoint luminance bands, darkest first, with what p has in each.
 ///
-/// Fixed-size arrays, padded past `len` with bands at +∞, so that the search counts
-/// comparisons over whole arrays without branches (measured 5 % faster than a scan).
-struct KernelClusters {
+/// Deviation from paper: Algorithm 2 also makes a kernel cluster of every window
+/// cluster that overlaps none, and later window clusters may join those. Its result
+/// then depends on the order the window is scanned in, and every search runs over all
+/// the bands made so far (9.8 per pixel layer on `spheres` at 16 spp, 2.3 of them p's).
+/// Here a window cluster that meets none of p's bands goes to the gap between p's bands
+/// it lies in, with N_p = 0: what the window gives p is then a sum of terms, one per
+/// window pixel, that do not depend on one another, and each search runs over p's
+/// bands only. Counts of a window pixel in one gap are summed, as they were when its
+/// clusters shared a band made by the window. See docs/filter.md for the errors before
+/// and after.
+struct Bands {
     mu: f32,
     len: usize,
-    /// Bands by id: [lo, hi] as created (bands do not grow as clusters join).
+    /// [lo, hi] of each band, and lo·(1 − µ), hi·(1 + µ), the widened band of Eqn. 7.
+    /// All four are ascending: p's clusters are sorted and disjoint.
     lo: [f32; MAX_KERNEL_CLUSTERS],
     hi: [f32; MAX_KERNEL_CLUSTERS],
-    /// By position in luminance order: the id, and lo·(1 − µ), hi·(1 + µ), the widened
-    /// band of Eqn. 7.
-    order: [u8; MAX_KERNEL_CLUSTERS],
     wide_lo: [f32; MAX_KERNEL_CLUSTERS],
     wide_hi: [f32; MAX_KERNEL_CLUSTERS],
-    /// By id: p's count N_p and p's own f̂_s (0 where p has no samples).
+    /// p's count N_p and p's own f̂_s (0 where p has no usable samples) per band.
     n_p: [u32; MAX_KERNEL_CLUSTERS],
     f_s_p: [f32; MAX_KERNEL_CLUSTERS],
 }
 
-impl KernelClusters {
+impl Bands {
     fn new(mu: f32) -> Self {
         Self {
             mu,
             len: 0,
             lo: [0.0; MAX_KERNEL_CLUSTERS],
             hi: [0.0; MAX_KERNEL_CLUSTERS],
-            order: [0; MAX_KERNEL_CLUSTERS],
-            wide_lo: [f32::INFINITY; MAX_KERNEL_CLUSTERS],
-            wide_hi: [f32::INFINITY; MAX_KERNEL_CLUSTERS],
+            wide_lo: [0.0; MAX_KERNEL_CLUSTERS],
+            wide_hi: [0.0; MAX_KERNEL_CLUSTERS],
             n_p: [0; MAX_KERNEL_CLUSTERS],
             f_s_p: [0.0; MAX_KERNEL_CLUSTERS],
         }
     }
 
     fn clear(&mut self) {
-        self.wide_lo[..self.len].fill(f32::INFINITY);
-        self.wide_hi[..self.len].fill(f32::INFINITY);
         self.len = 0;
     }
 
@@ -164,112 +171,82 @@ impl KernelClusters {
         self.len
     }
 
-    /// A new kernel cluster over [lo, hi], kept in luminance order.
+    /// p's next cluster, brighter than the ones before it, as a band; past the cap it
+    /// widens the brightest band instead. Returns the band.
     fn push(&mut self, lo: f32, hi: f32) -> usize {
+        if self.len == MAX_KERNEL_CLUSTERS {
+            let last = self.len - 1;
+            self.hi[last] = hi;
+            self.wide_hi[last] = hi * (1.0 + self.mu);
+            return last;
+        }
         let k = self.len;
         self.lo[k] = lo;
         self.hi[k] = hi;
-        self.n_p[k] = 0;
-        self.f_s_p[k] = 0.0;
-        // Bands are disjoint, so the new one goes after every band whose widened top is
-        // below its own.
-        let at = self.wide_lo[..k]
-            .iter()
-            .take_while(|&&l| l < lo * (1.0 - self.mu))
-            .count();
-        self.order.copy_within(at..k, at + 1);
-        self.wide_lo.copy_within(at..k, at + 1);
-        self.wide_hi.copy_within(at..k, at + 1);
-        self.order[at] = k as u8;
-        self.wide_lo[at] = lo * (1.0 - self.mu);
-        self.wide_hi[at] = hi * (1.0 + self.mu);
+        self.wide_lo[k] = lo * (1.0 - self.mu);
+        self.wide_hi[k] = hi * (1.0 + self.mu);
         self.len = k + 1;
         k
     }
 
-    /// Widens the brightest band up to `hi` (p's clusters past the cap).
-    fn extend_last(&mut self, hi: f32) {
-        let last = self.len - 1;
-        self.hi[last] = hi;
-        // Only p's clusters exist yet, pushed darkest first: the last is last in order.
-        self.wide_hi[last] = hi * (1.0 + self.mu);
-    }
-
-    /// The kernel cluster `c` of a window pixel joins: the one it overlaps most
-    /// (Eqn. 7), else a new one (or, when there are too many, the nearest).
-    ///
-    /// Deviation from paper: Algorithm 2 takes the first kernel cluster that overlaps at
-    /// all. A neighbour's wide cluster then often joined p's narrowest band (p's first,
-    /// darkest cluster), whose count is not comparable with it: a pixel with one sample in
-    /// that band gave every neighbour a Poisson weight of 1e-5 and kept its own noise
-    /// (a 6 % error on a smoothly lit pixel at 16 spp, against 0.3 % for its neighbours;
-    /// `tests/filter.rs`, thin dark lines).
-    fn join(&mut self, c: &ClusterStatistics) -> usize {
+    /// The slot of window cluster `c`: the band it overlaps most (Eqn. 7), else the
+    /// gap it lies in.
+    #[inline]
+    fn slot_of(&self, c: &ClusterStatistics) -> usize {
         let (a, b) = (c.min, c.max);
-        // Kernel clusters never overlap one another (a cluster that overlaps none starts
-        // a new one), so the widened bands that meet [a, b] are consecutive in luminance
-        // order: after every band whose widened top is below a, up to the last whose
-        // widened bottom is at or below b. At 16 spp on `spheres`, 65 % of window
-        // clusters meet one band, 29 % two, 3 % none.
-        let start = count_where(&self.wide_hi, |h| h < a);
-        let end = count_where(&self.wide_lo, |l| l <= b);
-        // Ties in the widened share (a wide neighbour cluster lies inside several widened
-        // bands) go to the band it overlaps most without widening.
-        // Eqn. 7's shares have the same denominator |c| for every candidate, so the
-        // intersection lengths compare alike (a one-sample c: inside or not).
+        // The widened bands that meet [a, b] are consecutive: after every band whose
+        // widened top is below a, up to the last whose widened bottom is at or below b.
+        let (wide_lo, wide_hi) = (&self.wide_lo[..self.len], &self.wide_hi[..self.len]);
+        let start = wide_hi.iter().filter(|&&h| h < a).count();
+        let end = wide_lo.iter().filter(|&&l| l <= b).count();
         let point = b <= a;
-        if end == start + 1 {
-            // One candidate (65 % of window clusters): it wins if it overlaps at all.
-            let (wide_lo, wide_hi) = (self.wide_lo[start], self.wide_hi[start]);
-            if point || b.min(wide_hi) > a.max(wide_lo) {
-                return self.order[start] as usize;
-            }
+        if end <= start {
+            return 2 * start;
         }
-        let mut best = (0.0f32, 0.0f32, 0usize);
-        for j in start..end {
-            let (wide_lo, wide_hi) = (self.wide_lo[j], self.wide_hi[j]);
-            let k = self.order[j] as usize;
-            let (lo, hi) = (self.lo[k], self.hi[k]);
+        if end == start + 1 {
+            // One candidate: it wins if it overlaps at all (a point inside the widened
+            // band does, by construction of start..end).
+            if point || b.min(wide_hi[start]) > a.max(wide_lo[start]) {
+                return 2 * start + 1;
+            }
+            // Touches its edge only: the gap on that side.
+            return if a >= wide_hi[start] {
+                2 * start + 2
+            } else {
+                2 * start
+            };
+        }
+        // Ties in the widened share (a wide window cluster lies inside several widened
+        // bands) go to the band it overlaps most without widening. Eqn. 7's shares have
+        // the same denominator |c| for every candidate, so the intersection lengths
+        // compare alike (a one-sample c: inside or not).
+        let mut best = (0.0f32, 0.0f32, 2 * start + 2);
+        for k in start..end {
             let (share, raw) = if point {
-                // Inside the widened band by construction of start..end.
-                (1.0, (a >= lo && a <= hi) as u8 as f32)
+                (1.0, (a >= self.lo[k] && a <= self.hi[k]) as u8 as f32)
             } else {
                 (
-                    (b.min(wide_hi) - a.max(wide_lo)).max(0.0),
-                    (b.min(hi) - a.max(lo)).max(0.0),
+                    (b.min(wide_hi[k]) - a.max(wide_lo[k])).max(0.0),
+                    (b.min(self.hi[k]) - a.max(self.lo[k])).max(0.0),
                 )
             };
-            if (share, raw) > (best.0, best.1) {
-                best = (share, raw, k);
+            if share > 0.0 && (share, raw) > (best.0, best.1) {
+                best = (share, raw, 2 * k + 1);
             }
         }
-        if best.0 > 0.0 {
-            return best.2;
-        }
-        if self.len < MAX_KERNEL_CLUSTERS {
-            return self.push(a, b);
-        }
-        let gap = |k: usize| (a - self.hi[k]).max(self.lo[k] - b).max(0.0);
-        (0..self.len).fold(0, |best, k| if gap(k) < gap(best) { k } else { best })
+        best.2
     }
-}
-
-/// How many of `values` satisfy `pred`, counted over the whole array without branches.
-#[inline(always)]
-fn count_where(values: &[f32; MAX_KERNEL_CLUSTERS], pred: impl Fn(f32) -> bool) -> usize {
-    values.iter().map(|&v| pred(v) as u32).sum::<u32>() as usize
 }
 
 /// Per-thread working memory, allocated once per row chunk, never per pixel.
 struct Scratch {
-    kernel: KernelClusters,
-    /// What the current window pixel gives each kernel cluster (by id), and which ids
-    /// it has touched.
-    sums: [Entry; MAX_KERNEL_CLUSTERS],
+    bands: Bands,
+    /// What the current window pixel gives each slot, and which slots it has touched.
+    sums: [Entry; SLOTS],
     touched: Vec<u8>,
-    /// Per kernel cluster: Σ W·R̂_cp and Σ W·N_c over the window.
-    band_num: [[f64; 3]; MAX_KERNEL_CLUSTERS],
-    band_den: [f64; MAX_KERNEL_CLUSTERS],
+    /// Per slot: Σ W·R̂_cp and Σ W·N_c over the window.
+    slot_num: [[f64; 3]; SLOTS],
+    slot_den: [f64; SLOTS],
     /// Per window slot: W_g · W_n (0 outside the image), and the pixel it holds.
     geometry: Vec<f32>,
     pixel_of: Vec<usize>,
@@ -279,11 +256,11 @@ impl Scratch {
     fn new(window_px: usize, mu: f32) -> Self {
         let window = window_px * window_px;
         Self {
-            kernel: KernelClusters::new(mu),
-            sums: [Entry::default(); MAX_KERNEL_CLUSTERS],
-            touched: Vec::with_capacity(MAX_KERNEL_CLUSTERS),
-            band_num: [[0.0; 3]; MAX_KERNEL_CLUSTERS],
-            band_den: [0.0; MAX_KERNEL_CLUSTERS],
+            bands: Bands::new(mu),
+            sums: [Entry::default(); SLOTS],
+            touched: Vec::with_capacity(SLOTS),
+            slot_num: [[0.0; 3]; SLOTS],
+            slot_den: [0.0; SLOTS],
             geometry: vec![0.0; window],
             pixel_of: vec![0; window],
         }
@@ -342,7 +319,7 @@ fn run(
     let (emission, sample_count) = (capture.emission(), capture.sample_count());
     let win = params.window_px as usize;
     let half = (win / 2) as i32;
-    let p_slot = (win / 2) * win + win / 2;
+    let p_pos = (win / 2) * win + win / 2;
     let mut image = vec![[0.0f32; 3]; w * ht];
     image.par_chunks_mut(w).enumerate().for_each_init(
         || Scratch::new(win, params.mu),
@@ -352,20 +329,20 @@ fn run(
                 // Window slots and their geometry weights, shared by every layer.
                 for dy in -half..=half {
                     for dx in -half..=half {
-                        let slot = ((dy + half) as usize) * win + (dx + half) as usize;
+                        let pos = ((dy + half) as usize) * win + (dx + half) as usize;
                         let (qx, qy) = (x as i32 + dx, y as i32 + dy);
                         let inside = qx >= 0 && qy >= 0 && (qx as usize) < w && (qy as usize) < ht;
-                        s.geometry[slot] = 0.0;
+                        s.geometry[pos] = 0.0;
                         if inside {
                             let q = qy as usize * w + qx as usize;
-                            s.pixel_of[slot] = q;
-                            s.geometry[slot] = geometry.weight(p, q, dx, dy);
+                            s.pixel_of[pos] = q;
+                            s.geometry[pos] = geometry.weight(p, q, dx, dy);
                         }
                     }
                 }
                 let mut sum = if with_emission { emission[p] } else { [0.0; 3] };
                 for layer in &layers {
-                    let v = filter_pixel_layer(layer, p, p_slot, s, &poisson, params.mixture_prior)
+                    let v = filter_pixel_layer(layer, p, p_pos, s, &poisson, params.mixture_prior)
                         .unwrap_or_else(|| path_traced(layer, p, sample_count[p]));
                     for ch in 0..3 {
                         sum[ch] += v[ch];
@@ -402,60 +379,51 @@ fn path_traced(layer: &Layer, p: usize, spp: u32) -> [f32; 3] {
 }
 
 /// The filtered radiance of pixel `p` in one layer, in one pass over the window: p's
-/// clusters make the first kernel clusters, so N_p and p's f̂_s are known before any
-/// neighbour is weighed. `None` where nothing usable remains (every cluster an outlier,
-/// every neighbour black).
+/// clusters make the bands, so N_p and p's f̂_s are known before any neighbour is
+/// weighed. `None` where nothing usable remains (every cluster an outlier, every
+/// neighbour black).
 fn filter_pixel_layer(
     layer: &Layer,
     p: usize,
-    p_slot: usize,
+    p_pos: usize,
     s: &mut Scratch,
     poisson: &PoissonFilter,
     mixture_prior: Option<f32>,
 ) -> Option<[f32; 3]> {
-    let kernel = &mut s.kernel;
-    kernel.clear();
-    // Σ W·R̂_cp and Σ W·N_c per kernel cluster.
-    let (num, den) = (&mut s.band_num, &mut s.band_den);
-    // Step 1, p's part: a kernel cluster per cluster of p. p's clusters are sorted and
-    // disjoint; past the cap (max_clusters may be up to 255) the brightest share the
-    // last kernel cluster.
+    let bands = &mut s.bands;
+    bands.clear();
+    let (num, den) = (&mut s.slot_num, &mut s.slot_den);
+    num.fill([0.0; 3]);
+    den.fill(0.0);
+    // Step 1, p's part: a band per cluster of p. p's clusters are sorted and disjoint;
+    // past the cap (max_clusters may be up to 255) the brightest share the last band.
     let t_p = layer.texture[p];
     let own = &mut s.sums;
     for c in layer.clusters.of(p).iter().filter(|c| !c.is_outlier()) {
-        let k = if kernel.len() < MAX_KERNEL_CLUSTERS {
-            kernel.push(c.min, c.max)
-        } else {
-            kernel.extend_last(c.max);
-            MAX_KERNEL_CLUSTERS - 1
-        };
-        if own[k].count == 0 {
-            num[k] = [0.0; 3];
-            den[k] = 0.0;
-        }
-        own[k].add(c);
+        let slot = 2 * bands.push(c.min, c.max) + 1;
+        own[slot].add(c);
         // p's own samples, weight 1, need no reconstruction.
-        for (n, r) in num[k].iter_mut().zip(c.radiance) {
+        for (n, r) in num[slot].iter_mut().zip(c.radiance) {
             *n += r as f64;
         }
-        den[k] += c.n_samples() as f64;
+        den[slot] += c.n_samples() as f64;
     }
     let mut all = Entry::default();
-    for (k, e) in own.iter_mut().take(kernel.len()).enumerate() {
-        kernel.n_p[k] = e.count;
-        kernel.f_s_p[k] = f_s_of(e.radiance, e.irradiance, t_p);
+    for k in 0..bands.len() {
+        let e = std::mem::take(&mut own[2 * k + 1]);
+        bands.n_p[k] = e.count;
+        bands.f_s_p[k] = f_s_of(e.radiance, e.irradiance, t_p);
         for ch in 0..3 {
             all.radiance[ch] += e.radiance[ch];
             all.irradiance[ch] += e.irradiance[ch];
         }
-        *e = Entry::default();
     }
-    // p's f̂_s over all its samples, for kernel clusters p has no samples in (0 where p
-    // has no usable sample: then the neighbour's own f̂_s is used, as in the paper).
+    // p's f̂_s over all its samples, for gaps (0 where p has no usable sample: then the
+    // neighbour's own f̂_s is used, as in the paper).
     let f_s_p_all = f_s_of(all.radiance, all.irradiance, t_p);
     // Step 1, the window's part, and steps 2–4 as each window pixel is done.
-    for (slot, (&g, &q)) in s.geometry.iter().zip(&s.pixel_of).enumerate() {
-        if slot == p_slot || g <= 0.0 {
+    for (pos, (&g, &q)) in s.geometry.iter().zip(&s.pixel_of).enumerate() {
+        if pos == p_pos || g <= 0.0 {
             continue;
         }
         // A black texel has no information about illumination: no weight.
@@ -464,39 +432,39 @@ fn filter_pixel_layer(
             continue;
         }
         for c in layer.clusters.of(q).iter().filter(|c| !c.is_outlier()) {
-            let before = kernel.len();
-            let k = kernel.join(c);
-            if k == before {
-                // A new kernel cluster: nothing gathered in it yet.
-                s.band_num[k] = [0.0; 3];
-                s.band_den[k] = 0.0;
+            let slot = bands.slot_of(c);
+            if s.sums[slot].count == 0 {
+                s.touched.push(slot as u8);
             }
-            if s.sums[k].count == 0 {
-                s.touched.push(k as u8);
-            }
-            s.sums[k].add(c);
+            s.sums[slot].add(c);
         }
-        for &k in &s.touched {
-            let entry = std::mem::take(&mut s.sums[k as usize]);
-            let n_p = kernel.n_p[k as usize];
+        for &slot in &s.touched {
+            let slot = slot as usize;
+            let entry = std::mem::take(&mut s.sums[slot]);
+            // Odd slots are p's bands, even ones the gaps where p has no samples.
+            let n_p = if slot % 2 == 1 {
+                bands.n_p[slot / 2]
+            } else {
+                0
+            };
             let weight = g * poisson.weight(n_p, entry.count); // Eqn. 9
             if weight <= 0.0 {
                 continue;
             }
             // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
             // Deviation from paper: Eqn. 13 takes f̂_s from the neighbour c. Where p has
-            // samples in this kernel cluster we take p's own f̂_s instead, so that only
+            // samples in this band we take p's own f̂_s instead, so that only
             // irradiance crosses pixels: on glossy surfaces f_s changes faster than the
             // window (highlights), and the neighbour's f̂_s smeared highlights into blobs
             // (spheres at 16 spp: relMSE 3.97 with f̂_s^c). On diffuse surfaces the two
             // are the same number, 1/π.
-            // Where p has no samples in the kernel cluster we take the smaller of f̂_s^c
-            // and p's f̂_s over all its samples: either alone can be a glossy peak's
-            // (a one-sample highlight next to p, or p's own), and multiplying a bright
-            // band by it spread fireflies over the window (spheres 64², 1 spp: relMSE
-            // 118 with f̂_s^c, 0.32 with the smaller; 16 spp: 0.174 and 0.024).
+            // Where p has no samples (a gap) we take the smaller of f̂_s^c and p's f̂_s
+            // over all its samples: either alone can be a glossy peak's (a one-sample
+            // highlight next to p, or p's own), and multiplying a bright band by it
+            // spread fireflies over the window (spheres 64², 1 spp: relMSE 118 with
+            // f̂_s^c, 0.32 with the smaller; 16 spp: 0.174 and 0.024).
             let f_s = if n_p > 0 {
-                kernel.f_s_p[k as usize]
+                bands.f_s_p[slot / 2]
             } else {
                 let f_s_c = f_s_of(entry.radiance, entry.irradiance, t_c);
                 if f_s_p_all > 0.0 {
@@ -506,18 +474,17 @@ fn filter_pixel_layer(
                 }
             };
             let i_c = entry.irradiance;
-            let k = k as usize;
             for ch in 0..3 {
                 let r_cp = i_c[ch] * f_s * t_p[ch]; // Eqn. 13
-                s.band_num[k][ch] += weight as f64 * r_cp as f64;
+                num[slot][ch] += weight as f64 * r_cp as f64;
             }
-            s.band_den[k] += weight as f64 * entry.count as f64;
+            den[slot] += weight as f64 * entry.count as f64;
         }
         s.touched.clear();
     }
     // Step 4.
-    let n = kernel.len();
-    let (num, den) = (&s.band_num[..n], &s.band_den[..n]);
+    let n = 2 * bands.len() + 1;
+    let (num, den) = (&num[..n], &den[..n]);
     let total_den: f64 = den.iter().sum();
     if total_den <= 0.0 {
         return None;
@@ -532,15 +499,20 @@ fn filter_pixel_layer(
         }
         return Some(out.map(|v| (v / total_den) as f32));
     };
-    let n_p: f64 = kernel.n_p[..n].iter().map(|&c| c as f64).sum();
+    let n_p_all: f64 = bands.n_p[..bands.len()].iter().map(|&c| c as f64).sum();
     let mut out = [0.0f64; 3];
-    for k in 0..n {
-        if den[k] <= 0.0 {
+    for slot in 0..n {
+        if den[slot] <= 0.0 {
             continue;
         }
-        let share = (kernel.n_p[k] as f64 + tau * den[k] / total_den) / (n_p + tau);
+        let n_p = if slot % 2 == 1 {
+            bands.n_p[slot / 2] as f64
+        } else {
+            0.0
+        };
+        let share = (n_p + tau * den[slot] / total_den) / (n_p_all + tau);
         for ch in 0..3 {
-            out[ch] += share * num[k][ch] / den[k];
+            out[ch] += share * num[slot][ch] / den[slot];
         }
     }
     Some(out.map(|v| v as f32))
@@ -552,9 +524,10 @@ mod tests {
     use piaf_format::overlap;
 
     /// The band search agrees with Eqn. 7 as `format::overlap` computes it: a cluster
-    /// joins a band of greatest overlap, or starts a new one when it overlaps none.
+    /// goes to a band of greatest overlap, or to the gap it lies in when it overlaps
+    /// none.
     #[test]
-    fn a_cluster_joins_a_band_it_overlaps_most() {
+    fn a_cluster_goes_to_the_band_it_overlaps_most_or_to_its_gap() {
         let mut state = 12345u64;
         let mut next = move || {
             state = state
@@ -564,33 +537,37 @@ mod tests {
         };
         let mu = 0.5;
         for _ in 0..2000 {
-            let mut kernel = KernelClusters::new(mu);
+            let mut bands = Bands::new(mu);
             // p's clusters: sorted and disjoint.
             let mut lo = next() * 0.1;
             for _ in 0..1 + (next() * 4.0) as usize {
                 let hi = lo * (1.0 + next());
-                kernel.push(lo, hi);
+                bands.push(lo, hi);
                 lo = hi * (1.1 + 3.0 * next());
             }
             for _ in 0..8 {
                 let a = next() * 2.0 * lo;
                 let b = if next() < 0.4 { a } else { a * (1.0 + next()) };
                 let c = ClusterStatistics::from_parts([0.0; 3], [a; 3], a, b, 1, false).unwrap();
-                let shares: Vec<f32> = (0..kernel.len())
-                    .map(|k| overlap((a, b), (kernel.lo[k], kernel.hi[k]), mu))
+                let shares: Vec<f32> = (0..bands.len())
+                    .map(|k| overlap((a, b), (bands.lo[k], bands.hi[k]), mu))
                     .collect();
                 let best = shares.iter().copied().fold(0.0f32, f32::max);
-                let before = kernel.len();
-                let k = kernel.join(&c);
+                let slot = bands.slot_of(&c);
                 if best > 0.0 {
-                    assert!(k < before, "joined a new band though one overlaps");
+                    assert_eq!(slot % 2, 1, "went to a gap though a band overlaps");
+                    let k = slot / 2;
                     assert!(
                         (shares[k] - best).abs() <= 1e-5 * best,
                         "share {} of band {k}, best {best}",
                         shares[k]
                     );
                 } else {
-                    assert_eq!((k, kernel.len()), (before, before + 1), "a new band");
+                    assert_eq!(slot % 2, 0, "went to a band it does not overlap");
+                    // Gap g lies above the widened bands below it and below the rest.
+                    let g = slot / 2;
+                    assert!(g == 0 || b >= bands.hi[g - 1] * (1.0 + mu), "gap {g}");
+                    assert!(g == bands.len() || a <= bands.lo[g] * (1.0 - mu), "gap {g}");
                 }
             }
         }
