@@ -97,21 +97,22 @@ impl PoissonFilter {
     }
 }
 
-/// What one window pixel gives one slot (a band of p or a gap between them): sums of R̂
-/// and Î, and the count N.
+/// What one window pixel gives one slot (a band of p or a gap between them): Σ Î, the
+/// luminance of Σ R̂ (for f̂_s of a gap, Eqn. 12) and the count N.
 #[derive(Debug, Clone, Copy, Default)]
 struct Entry {
-    radiance: [f32; 3],
     irradiance: [f32; 3],
+    radiance_lum: f32,
     count: u32,
 }
 
 impl Entry {
+    #[inline(always)]
     fn add(&mut self, c: &ClusterStatistics) {
         for ch in 0..3 {
-            self.radiance[ch] += c.radiance[ch];
             self.irradiance[ch] += c.irradiance[ch];
         }
+        self.radiance_lum += luminance(c.radiance);
         // Saturates: only a damaged (unverified) capture holds more than 2^31 − 1
         // samples in a pixel layer.
         self.count = self.count.saturating_add(c.n_samples());
@@ -139,11 +140,12 @@ struct Bands {
     mu: f32,
     len: usize,
     /// [lo, hi] of each band, and lo·(1 − µ), hi·(1 + µ), the widened band of Eqn. 7.
-    /// All four are ascending: p's clusters are sorted and disjoint.
+    /// All four are ascending (p's clusters are sorted and disjoint); the widened ones
+    /// are padded past `len` with +∞ so that the search can count over a fixed width.
     lo: [f32; MAX_KERNEL_CLUSTERS],
     hi: [f32; MAX_KERNEL_CLUSTERS],
-    wide_lo: [f32; MAX_KERNEL_CLUSTERS],
-    wide_hi: [f32; MAX_KERNEL_CLUSTERS],
+    wide_lo: [f32; MAX_KERNEL_CLUSTERS + 1],
+    wide_hi: [f32; MAX_KERNEL_CLUSTERS + 1],
     /// p's count N_p and p's own f̂_s (0 where p has no usable samples) per band.
     n_p: [u32; MAX_KERNEL_CLUSTERS],
     f_s_p: [f32; MAX_KERNEL_CLUSTERS],
@@ -156,14 +158,16 @@ impl Bands {
             len: 0,
             lo: [0.0; MAX_KERNEL_CLUSTERS],
             hi: [0.0; MAX_KERNEL_CLUSTERS],
-            wide_lo: [0.0; MAX_KERNEL_CLUSTERS],
-            wide_hi: [0.0; MAX_KERNEL_CLUSTERS],
+            wide_lo: [f32::INFINITY; MAX_KERNEL_CLUSTERS + 1],
+            wide_hi: [f32::INFINITY; MAX_KERNEL_CLUSTERS + 1],
             n_p: [0; MAX_KERNEL_CLUSTERS],
             f_s_p: [0.0; MAX_KERNEL_CLUSTERS],
         }
     }
 
     fn clear(&mut self) {
+        self.wide_lo[..self.len].fill(f32::INFINITY);
+        self.wide_hi[..self.len].fill(f32::INFINITY);
         self.len = 0;
     }
 
@@ -189,44 +193,67 @@ impl Bands {
         k
     }
 
+    /// How many widened bands lie wholly below a, and how many start at or below b.
+    #[inline(always)]
+    fn count_below(&self, a: f32, b: f32) -> (usize, usize) {
+        // Counted over a fixed width, without branches; 92 % of pixel layers on
+        // `spheres` have at most four bands.
+        #[inline(always)]
+        fn count<const N: usize>(lo: &[f32], hi: &[f32], a: f32, b: f32) -> (usize, usize) {
+            let (lo, hi) = (&lo[..N], &hi[..N]);
+            let below: u32 = hi.iter().map(|&h| (h < a) as u32).sum();
+            let started: u32 = lo.iter().map(|&l| (l <= b) as u32).sum();
+            (below as usize, started as usize)
+        }
+        let (lo, hi) = (&self.wide_lo, &self.wide_hi);
+        match self.len {
+            0..=4 => count::<4>(lo, hi, a, b),
+            5..=8 => count::<8>(lo, hi, a, b),
+            _ => count::<MAX_KERNEL_CLUSTERS>(lo, hi, a, b),
+        }
+    }
+
     /// The slot of window cluster `c`: the band it overlaps most (Eqn. 7), else the
     /// gap it lies in.
-    #[inline]
+    #[inline(always)]
     fn slot_of(&self, c: &ClusterStatistics) -> usize {
         let (a, b) = (c.min, c.max);
         // The widened bands that meet [a, b] are consecutive: after every band whose
         // widened top is below a, up to the last whose widened bottom is at or below b.
-        let (wide_lo, wide_hi) = (&self.wide_lo[..self.len], &self.wide_hi[..self.len]);
-        let start = wide_hi.iter().filter(|&&h| h < a).count();
-        let end = wide_lo.iter().filter(|&&l| l <= b).count();
+        let (start, end) = self.count_below(a, b);
+        let end = end.min(self.len);
         let point = b <= a;
-        if end <= start {
-            return 2 * start;
+        if end > start + 1 {
+            return self.most_overlapped(a, b, start, end);
         }
-        if end == start + 1 {
-            // One candidate: it wins if it overlaps at all (a point inside the widened
-            // band does, by construction of start..end).
-            if point || b.min(wide_hi[start]) > a.max(wide_lo[start]) {
-                return 2 * start + 1;
-            }
-            // Touches its edge only: the gap on that side.
-            return if a >= wide_hi[start] {
-                2 * start + 2
-            } else {
-                2 * start
-            };
-        }
-        // Ties in the widened share (a wide window cluster lies inside several widened
-        // bands) go to the band it overlaps most without widening. Eqn. 7's shares have
-        // the same denominator |c| for every candidate, so the intersection lengths
-        // compare alike (a one-sample c: inside or not).
+        // None (a gap, 29 % on `spheres`) or one candidate (61 %), without branches:
+        // one candidate wins if it overlaps at all (a point inside the widened band
+        // does, by construction of start..end); one that [a, b] only touches leaves it
+        // in the gap on that side.
+        let (wide_lo, wide_hi) = (self.wide_lo[start], self.wide_hi[start]);
+        let overlaps = point || b.min(wide_hi) > a.max(wide_lo);
+        let step = if overlaps {
+            1
+        } else {
+            2 * (a >= wide_hi) as usize
+        };
+        2 * start + (end - start) * step
+    }
+
+    /// Ties in the widened share (a wide window cluster lies inside several widened
+    /// bands) go to the band it overlaps most without widening. Eqn. 7's shares have the
+    /// same denominator |c| for every candidate, so the intersection lengths compare
+    /// alike (a one-sample c: inside or not).
+    #[inline(never)]
+    fn most_overlapped(&self, a: f32, b: f32, start: usize, end: usize) -> usize {
+        let point = b <= a;
         let mut best = (0.0f32, 0.0f32, 2 * start + 2);
         for k in start..end {
             let (share, raw) = if point {
                 (1.0, (a >= self.lo[k] && a <= self.hi[k]) as u8 as f32)
             } else {
                 (
-                    (b.min(wide_hi[k]) - a.max(wide_lo[k])).max(0.0),
+                    (b.min(self.wide_hi[k]) - a.max(self.wide_lo[k])).max(0.0),
                     (b.min(self.hi[k]) - a.max(self.lo[k])).max(0.0),
                 )
             };
@@ -241,28 +268,25 @@ impl Bands {
 /// Per-thread working memory, allocated once per row chunk, never per pixel.
 struct Scratch {
     bands: Bands,
-    /// What the current window pixel gives each slot, and which slots it has touched.
-    sums: [Entry; SLOTS],
-    touched: Vec<u8>,
-    /// Per slot: Σ W·R̂_cp and Σ W·N_c over the window.
-    slot_num: [[f64; 3]; SLOTS],
-    slot_den: [f64; SLOTS],
-    /// Per window slot: W_g · W_n (0 outside the image), and the pixel it holds.
-    geometry: Vec<f32>,
-    pixel_of: Vec<usize>,
+    /// What the current window pixel gives each slot it meets, in slot order.
+    entries: [(u8, Entry); SLOTS],
+    /// Per slot: Σ W·f·Î and Σ W·N over the window, f = 1 in p's bands (p's f̂_s is
+    /// applied once at the end) and the gap's f̂_s in gaps.
+    window_sums: [[f32; 4]; SLOTS],
+    /// Per band: p's own Σ R̂ and N, which need no reconstruction.
+    own_radiance: [[f32; 3]; MAX_KERNEL_CLUSTERS],
+    /// The window pixels other than p with a positive W_g · W_n, and that weight.
+    neighbours: Vec<(f32, u32)>,
 }
 
 impl Scratch {
     fn new(window_px: usize, mu: f32) -> Self {
-        let window = window_px * window_px;
         Self {
             bands: Bands::new(mu),
-            sums: [Entry::default(); SLOTS],
-            touched: Vec::with_capacity(SLOTS),
-            slot_num: [[0.0; 3]; SLOTS],
-            slot_den: [0.0; SLOTS],
-            geometry: vec![0.0; window],
-            pixel_of: vec![0; window],
+            entries: [(0, Entry::default()); SLOTS],
+            window_sums: [[0.0; 4]; SLOTS],
+            own_radiance: [[0.0; 3]; MAX_KERNEL_CLUSTERS],
+            neighbours: Vec::with_capacity(window_px * window_px),
         }
     }
 }
@@ -319,30 +343,30 @@ fn run(
     let (emission, sample_count) = (capture.emission(), capture.sample_count());
     let win = params.window_px as usize;
     let half = (win / 2) as i32;
-    let p_pos = (win / 2) * win + win / 2;
     let mut image = vec![[0.0f32; 3]; w * ht];
     image.par_chunks_mut(w).enumerate().for_each_init(
         || Scratch::new(win, params.mu),
         |s, (y, row)| {
             for (x, out) in row.iter_mut().enumerate() {
                 let p = y * w + x;
-                // Window slots and their geometry weights, shared by every layer.
+                // The window's pixels and their geometry weights, shared by every layer.
+                s.neighbours.clear();
                 for dy in -half..=half {
                     for dx in -half..=half {
-                        let pos = ((dy + half) as usize) * win + (dx + half) as usize;
                         let (qx, qy) = (x as i32 + dx, y as i32 + dy);
                         let inside = qx >= 0 && qy >= 0 && (qx as usize) < w && (qy as usize) < ht;
-                        s.geometry[pos] = 0.0;
-                        if inside {
+                        if inside && (dx, dy) != (0, 0) {
                             let q = qy as usize * w + qx as usize;
-                            s.pixel_of[pos] = q;
-                            s.geometry[pos] = geometry.weight(p, q, dx, dy);
+                            let g = geometry.weight(p, q, dx, dy);
+                            if g > 0.0 {
+                                s.neighbours.push((g, q as u32));
+                            }
                         }
                     }
                 }
                 let mut sum = if with_emission { emission[p] } else { [0.0; 3] };
                 for layer in &layers {
-                    let v = filter_pixel_layer(layer, p, p_pos, s, &poisson, params.mixture_prior)
+                    let v = filter_pixel_layer(layer, p, s, &poisson, params.mixture_prior)
                         .unwrap_or_else(|| path_traced(layer, p, sample_count[p]));
                     for ch in 0..3 {
                         sum[ch] += v[ch];
@@ -355,15 +379,11 @@ fn run(
     Ok(image)
 }
 
-/// Eqn. 12 as a scalar: f̂_s = lum(R̂) / lum(Î · T); 0 where Î · T is black (no
+/// Eqn. 12 as a scalar, from lum(R̂): f̂_s = lum(R̂) / lum(Î · T); 0 where Î · T is black (no
 /// information about the BSDF).
-fn f_s_of(r: [f32; 3], i: [f32; 3], t: [f32; 3]) -> f32 {
+fn f_s_of(r_lum: f32, i: [f32; 3], t: [f32; 3]) -> f32 {
     let denom = luminance([i[0] * t[0], i[1] * t[1], i[2] * t[2]]);
-    if denom > BLACK {
-        luminance(r) / denom
-    } else {
-        0.0
-    }
+    if denom > BLACK { r_lum / denom } else { 0.0 }
 }
 
 /// The path-traced value of pixel `p` in `layer`.
@@ -385,62 +405,71 @@ fn path_traced(layer: &Layer, p: usize, spp: u32) -> [f32; 3] {
 fn filter_pixel_layer(
     layer: &Layer,
     p: usize,
-    p_pos: usize,
     s: &mut Scratch,
     poisson: &PoissonFilter,
     mixture_prior: Option<f32>,
 ) -> Option<[f32; 3]> {
     let bands = &mut s.bands;
     bands.clear();
-    let (num, den) = (&mut s.slot_num, &mut s.slot_den);
-    num.fill([0.0; 3]);
-    den.fill(0.0);
     // Step 1, p's part: a band per cluster of p. p's clusters are sorted and disjoint;
     // past the cap (max_clusters may be up to 255) the brightest share the last band.
     let t_p = layer.texture[p];
-    let own = &mut s.sums;
+    let mut own = [Entry::default(); MAX_KERNEL_CLUSTERS];
     for c in layer.clusters.of(p).iter().filter(|c| !c.is_outlier()) {
-        let slot = 2 * bands.push(c.min, c.max) + 1;
-        own[slot].add(c);
-        // p's own samples, weight 1, need no reconstruction.
-        for (n, r) in num[slot].iter_mut().zip(c.radiance) {
-            *n += r as f64;
+        let k = bands.push(c.min, c.max);
+        if own[k].count == 0 {
+            s.own_radiance[k] = [0.0; 3];
         }
-        den[slot] += c.n_samples() as f64;
+        own[k].add(c);
+        for (r, c) in s.own_radiance[k].iter_mut().zip(c.radiance) {
+            *r += c;
+        }
     }
+    let n_bands = bands.len();
     let mut all = Entry::default();
-    for k in 0..bands.len() {
-        let e = std::mem::take(&mut own[2 * k + 1]);
+    for (k, e) in own.iter().take(n_bands).enumerate() {
         bands.n_p[k] = e.count;
-        bands.f_s_p[k] = f_s_of(e.radiance, e.irradiance, t_p);
+        bands.f_s_p[k] = f_s_of(luminance(s.own_radiance[k]), e.irradiance, t_p);
         for ch in 0..3 {
-            all.radiance[ch] += e.radiance[ch];
             all.irradiance[ch] += e.irradiance[ch];
         }
+        all.radiance_lum += luminance(s.own_radiance[k]);
     }
     // p's f̂_s over all its samples, for gaps (0 where p has no usable sample: then the
     // neighbour's own f̂_s is used, as in the paper).
-    let f_s_p_all = f_s_of(all.radiance, all.irradiance, t_p);
+    let f_s_p_all = f_s_of(all.radiance_lum, all.irradiance, t_p);
+    let n_slots = 2 * n_bands + 1;
+    s.window_sums[..n_slots].fill([0.0; 4]);
     // Step 1, the window's part, and steps 2–4 as each window pixel is done.
-    for (pos, (&g, &q)) in s.geometry.iter().zip(&s.pixel_of).enumerate() {
-        if pos == p_pos || g <= 0.0 {
-            continue;
-        }
+    for &(g, q) in &s.neighbours {
+        let q = q as usize;
         // A black texel has no information about illumination: no weight.
         let t_c = layer.texture[q];
         if luminance(t_c) <= BLACK {
             continue;
         }
+        // What q gives each slot. q's clusters are sorted, so their slots almost
+        // always ascend: a slot is nearly always the last one met or a new one.
+        let entries = &mut s.entries;
+        let mut n = 0;
         for c in layer.clusters.of(q).iter().filter(|c| !c.is_outlier()) {
-            let slot = bands.slot_of(c);
-            if s.sums[slot].count == 0 {
-                s.touched.push(slot as u8);
+            let slot = bands.slot_of(c) as u8;
+            let at = if n > 0 && entries[n - 1].0 >= slot {
+                entries[..n].iter().position(|e| e.0 == slot)
+            } else {
+                None
+            };
+            match at {
+                Some(i) => entries[i].1.add(c),
+                None => {
+                    entries[n] = (slot, Entry::default());
+                    entries[n].1.add(c);
+                    n += 1;
+                }
             }
-            s.sums[slot].add(c);
         }
-        for &slot in &s.touched {
+        for &(slot, entry) in &entries[..n] {
             let slot = slot as usize;
-            let entry = std::mem::take(&mut s.sums[slot]);
             // Odd slots are p's bands, even ones the gaps where p has no samples.
             let n_p = if slot % 2 == 1 {
                 bands.n_p[slot / 2]
@@ -453,38 +482,53 @@ fn filter_pixel_layer(
             }
             // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
             // Deviation from paper: Eqn. 13 takes f̂_s from the neighbour c. Where p has
-            // samples in this band we take p's own f̂_s instead, so that only
-            // irradiance crosses pixels: on glossy surfaces f_s changes faster than the
-            // window (highlights), and the neighbour's f̂_s smeared highlights into blobs
-            // (spheres at 16 spp: relMSE 3.97 with f̂_s^c). On diffuse surfaces the two
-            // are the same number, 1/π.
+            // samples in this band we take p's own f̂_s instead (applied once, at the
+            // end), so that only irradiance crosses pixels: on glossy surfaces f_s
+            // changes faster than the window (highlights), and the neighbour's f̂_s
+            // smeared highlights into blobs (spheres at 16 spp: relMSE 3.97 with
+            // f̂_s^c). On diffuse surfaces the two are the same number, 1/π.
             // Where p has no samples (a gap) we take the smaller of f̂_s^c and p's f̂_s
             // over all its samples: either alone can be a glossy peak's (a one-sample
             // highlight next to p, or p's own), and multiplying a bright band by it
             // spread fireflies over the window (spheres 64², 1 spp: relMSE 118 with
             // f̂_s^c, 0.32 with the smaller; 16 spp: 0.174 and 0.024).
             let f_s = if n_p > 0 {
-                bands.f_s_p[slot / 2]
+                1.0
             } else {
-                let f_s_c = f_s_of(entry.radiance, entry.irradiance, t_c);
+                let f_s_c = f_s_of(entry.radiance_lum, entry.irradiance, t_c);
                 if f_s_p_all > 0.0 {
                     f_s_c.min(f_s_p_all)
                 } else {
                     f_s_c
                 }
             };
-            let i_c = entry.irradiance;
+            let sums = &mut s.window_sums[slot];
+            let wf = weight * f_s;
             for ch in 0..3 {
-                let r_cp = i_c[ch] * f_s * t_p[ch]; // Eqn. 13
-                num[slot][ch] += weight as f64 * r_cp as f64;
+                sums[ch] += wf * entry.irradiance[ch]; // Eqn. 13, times T_p below
             }
-            den[slot] += weight as f64 * entry.count as f64;
+            sums[3] += weight * entry.count as f32;
         }
-        s.touched.clear();
     }
-    // Step 4.
-    let n = 2 * bands.len() + 1;
-    let (num, den) = (&num[..n], &den[..n]);
+    // Step 4: per slot, Σ W·R̂_cp and Σ W·N_c.
+    let mut num = [[0.0f64; 3]; SLOTS];
+    let mut den = [0.0f64; SLOTS];
+    for slot in 0..n_slots {
+        let sums = s.window_sums[slot];
+        let k = slot / 2;
+        let (f_s, own_r, own_n) = if slot % 2 == 1 && bands.n_p[k] > 0 {
+            (bands.f_s_p[k], s.own_radiance[k], bands.n_p[k])
+        } else if slot % 2 == 1 {
+            (1.0, s.own_radiance[k], 0)
+        } else {
+            (1.0, [0.0; 3], 0)
+        };
+        for ch in 0..3 {
+            num[slot][ch] = own_r[ch] as f64 + (sums[ch] * f_s * t_p[ch]) as f64; // Eqn. 13
+        }
+        den[slot] = own_n as f64 + sums[3] as f64;
+    }
+    let (num, den) = (&num[..n_slots], &den[..n_slots]);
     let total_den: f64 = den.iter().sum();
     if total_den <= 0.0 {
         return None;
@@ -499,9 +543,9 @@ fn filter_pixel_layer(
         }
         return Some(out.map(|v| (v / total_den) as f32));
     };
-    let n_p_all: f64 = bands.n_p[..bands.len()].iter().map(|&c| c as f64).sum();
+    let n_p_all: f64 = bands.n_p[..n_bands].iter().map(|&c| c as f64).sum();
     let mut out = [0.0f64; 3];
-    for slot in 0..n {
+    for slot in 0..n_slots {
         if den[slot] <= 0.0 {
             continue;
         }
