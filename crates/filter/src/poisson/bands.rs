@@ -1,0 +1,250 @@
+//! The kernel clusters of one target pixel layer (Algorithm 2, step 1) and the search
+//! that puts a window cluster in one of them or in a gap between them.
+
+/// Most bands per pixel layer; p's clusters past it widen the brightest band.
+pub(super) const MAX_BANDS: usize = 32;
+
+/// Slots per pixel layer: p's bands at odd slots 2k + 1, the gaps below, between and
+/// above them at even slots 2k.
+pub(super) const SLOTS: usize = 2 * MAX_BANDS + 1;
+
+/// The kernel clusters of one target pixel layer (Algorithm 2, step 1): p's own
+/// clusters as disjoint luminance bands, darkest first, with what p has in each.
+///
+/// Deviation from paper: Algorithm 2 also makes a kernel cluster of every window
+/// cluster that overlaps none, and later window clusters may join those. Its result
+/// then depends on the order the window is scanned in, and every search runs over all
+/// the bands made so far (9.8 per pixel layer on `spheres` at 16 spp, 2.3 of them p's).
+/// Here a window cluster that meets none of p's bands goes to the gap between p's bands
+/// it lies in, with N_p = 0: what the window gives p is then a sum of terms, one per
+/// window pixel, that do not depend on one another, and each search runs over p's
+/// bands only. Counts of a window pixel in one gap are summed, as they were when its
+/// clusters shared a band made by the window. See docs/filter.md for the errors before
+/// and after.
+pub(super) struct Bands {
+    mu: f32,
+    len: usize,
+    /// [lo, hi] of each band, and lo·(1 − µ), hi·(1 + µ), the widened band of Eqn. 7.
+    /// All four are ascending (p's clusters are sorted and disjoint); the widened ones
+    /// are padded past `len` with +∞ so that the search can count over a fixed width.
+    lo: [f32; MAX_BANDS],
+    hi: [f32; MAX_BANDS],
+    wide_lo: [f32; MAX_BANDS + 1],
+    wide_hi: [f32; MAX_BANDS + 1],
+}
+
+impl Bands {
+    pub fn new(mu: f32) -> Self {
+        Self {
+            mu,
+            len: 0,
+            lo: [0.0; MAX_BANDS],
+            hi: [0.0; MAX_BANDS],
+            wide_lo: [f32::INFINITY; MAX_BANDS + 1],
+            wide_hi: [f32::INFINITY; MAX_BANDS + 1],
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.wide_lo[..self.len].fill(f32::INFINITY);
+        self.wide_hi[..self.len].fill(f32::INFINITY);
+        self.len = 0;
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// p's next cluster [lo, hi], brighter than the ones before it, as a band; past the
+    /// cap it widens the brightest band instead. Returns the band.
+    pub fn push(&mut self, lo: f32, hi: f32) -> usize {
+        if self.len == MAX_BANDS {
+            let last = self.len - 1;
+            self.hi[last] = hi;
+            self.wide_hi[last] = hi * (1.0 + self.mu);
+            return last;
+        }
+        let k = self.len;
+        self.lo[k] = lo;
+        self.hi[k] = hi;
+        self.wide_lo[k] = lo * (1.0 - self.mu);
+        self.wide_hi[k] = hi * (1.0 + self.mu);
+        self.len = k + 1;
+        k
+    }
+
+    /// How many widened bands lie wholly below a, and how many start at or below b.
+    #[inline(always)]
+    fn count_below(&self, a: f32, b: f32) -> (usize, usize) {
+        // Counted over a fixed width, without branches; 92 % of pixel layers on
+        // `spheres` have at most four bands.
+        #[inline(always)]
+        fn count<const N: usize>(lo: &[f32], hi: &[f32], a: f32, b: f32) -> (usize, usize) {
+            let (lo, hi) = (&lo[..N], &hi[..N]);
+            let below: u32 = hi.iter().map(|&h| (h < a) as u32).sum();
+            let started: u32 = lo.iter().map(|&l| (l <= b) as u32).sum();
+            (below as usize, started as usize)
+        }
+        let (lo, hi) = (&self.wide_lo, &self.wide_hi);
+        match self.len {
+            0..=4 => count::<4>(lo, hi, a, b),
+            5..=8 => count::<8>(lo, hi, a, b),
+            _ => count::<MAX_BANDS>(lo, hi, a, b),
+        }
+    }
+
+    /// The slot of a window cluster with luminances [a, b]: the band it overlaps most
+    /// (Eqn. 7), else the gap it lies in. Always below [`SLOTS`], whatever a and b.
+    ///
+    /// Ties in the widened share (a window cluster inside several widened bands) go to
+    /// the band it overlaps most without widening, or, overlapping none, lies nearest
+    /// to. Then the slots of a pixel's clusters, sorted and disjoint, never descend
+    /// (`slots_of_sorted_clusters_ascend`), so that what a pixel gives one slot is one
+    /// run of its clusters.
+    #[inline(always)]
+    pub fn slot_of(&self, a: f32, b: f32) -> usize {
+        // The widened bands that meet [a, b] are consecutive: after every band whose
+        // widened top is below a, up to the last whose widened bottom is at or below b.
+        let (start, end) = self.count_below(a, b);
+        let end = end.min(self.len);
+        if end > start + 1 {
+            return self.most_overlapped(a, b, start, end);
+        }
+        // None (a gap, 29 % on `spheres`) or one candidate (61 %), without branches:
+        // one candidate wins if it overlaps at all (a point inside the widened band
+        // does, by construction of start..end); one that [a, b] only touches leaves it
+        // in the gap on that side.
+        let (wide_lo, wide_hi) = (self.wide_lo[start], self.wide_hi[start]);
+        let overlaps = (b <= a) | (b.min(wide_hi) > a.max(wide_lo));
+        let above = !overlaps & (a >= wide_hi);
+        let step = overlaps as usize + 2 * above as usize;
+        2 * start + end.saturating_sub(start) * step
+    }
+
+    /// Several candidates (10 % of window clusters on `spheres`). Eqn. 7's shares have
+    /// the same denominator |c| for every candidate, so the intersection lengths compare
+    /// alike (a one-sample c: 1 inside, else 0).
+    #[inline(never)]
+    fn most_overlapped(&self, a: f32, b: f32, start: usize, end: usize) -> usize {
+        let point = b <= a;
+        let mut best = (0.0f32, f32::NEG_INFINITY, 2 * start + 2);
+        for k in start..end {
+            let share = if point {
+                1.0
+            } else {
+                (b.min(self.wide_hi[k]) - a.max(self.wide_lo[k])).max(0.0)
+            };
+            // The overlap without widening, negative (minus the distance) when apart.
+            let raw = b.min(self.hi[k]) - a.max(self.lo[k]);
+            if share > 0.0 && (share, raw) > (best.0, best.1) {
+                best = (share, raw, 2 * k + 1);
+            }
+        }
+        best.2
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use piaf_format::overlap;
+
+    fn random() -> impl FnMut() -> f32 {
+        let mut state = 12345u64;
+        move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        }
+    }
+
+    /// Sorted, disjoint bands from 1 to 4 clusters of p; returns them and the top.
+    fn random_bands(next: &mut impl FnMut() -> f32, mu: f32) -> (Bands, f32) {
+        let mut bands = Bands::new(mu);
+        let mut lo = next() * 0.1;
+        for _ in 0..1 + (next() * 4.0) as usize {
+            let hi = lo * (1.0 + next());
+            bands.push(lo, hi);
+            lo = hi * (1.1 + 3.0 * next());
+        }
+        (bands, lo)
+    }
+
+    /// The band search agrees with Eqn. 7 as `format::overlap` computes it: a cluster
+    /// goes to a band of greatest overlap, or to the gap it lies in when it overlaps
+    /// none.
+    #[test]
+    fn a_cluster_goes_to_the_band_it_overlaps_most_or_to_its_gap() {
+        let mut next = random();
+        let mu = 0.5;
+        for _ in 0..2000 {
+            let (bands, top) = random_bands(&mut next, mu);
+            for _ in 0..8 {
+                let a = next() * 2.0 * top;
+                let b = if next() < 0.4 { a } else { a * (1.0 + next()) };
+                let shares: Vec<f32> = (0..bands.len())
+                    .map(|k| overlap((a, b), (bands.lo[k], bands.hi[k]), mu))
+                    .collect();
+                let best = shares.iter().copied().fold(0.0f32, f32::max);
+                let slot = bands.slot_of(a, b);
+                if best > 0.0 {
+                    assert_eq!(slot % 2, 1, "went to a gap though a band overlaps");
+                    let k = slot / 2;
+                    assert!(
+                        (shares[k] - best).abs() <= 1e-5 * best,
+                        "share {} of band {k}, best {best}",
+                        shares[k]
+                    );
+                } else {
+                    assert_eq!(slot % 2, 0, "went to a band it does not overlap");
+                    // Gap g lies above the widened bands below it and below the rest.
+                    let g = slot / 2;
+                    assert!(g == 0 || a >= bands.hi[g - 1] * (1.0 + mu), "gap {g}");
+                    assert!(g == bands.len() || b <= bands.lo[g] * (1.0 - mu), "gap {g}");
+                }
+            }
+        }
+    }
+
+    /// A window pixel's clusters are sorted and disjoint; their slots never descend,
+    /// even when wide clusters lie inside several widened bands (the ties).
+    #[test]
+    fn slots_of_sorted_clusters_ascend() {
+        let mut next = random();
+        for _ in 0..20_000 {
+            let mu = 0.1 + next();
+            let (bands, top) = random_bands(&mut next, mu.min(0.9));
+            let mut a = next() * 0.05;
+            let mut last = 0;
+            while a < 2.0 * top {
+                let b = if next() < 0.3 {
+                    a
+                } else {
+                    a * (1.0 + 0.5 * next())
+                };
+                let slot = bands.slot_of(a, b);
+                assert!(slot >= last, "[{a}, {b}] in slot {slot} after slot {last}");
+                last = slot;
+                a = b * (1.0 + 0.3 * next()) + 1e-7;
+            }
+        }
+    }
+
+    #[test]
+    fn any_luminances_give_a_slot_in_range() {
+        let mut bands = Bands::new(0.5);
+        for k in 0..MAX_BANDS + 3 {
+            bands.push(k as f32, k as f32 + 0.5);
+        }
+        for (a, b) in [
+            (f32::NAN, f32::NAN),
+            (f32::NEG_INFINITY, f32::INFINITY),
+            (f32::INFINITY, f32::INFINITY),
+            (5.0, -1.0),
+            (-3.0, 1e30),
+        ] {
+            assert!(bands.slot_of(a, b) < SLOTS, "[{a}, {b}]");
+        }
+    }
+}
