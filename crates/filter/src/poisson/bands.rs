@@ -1,6 +1,8 @@
 //! The kernel clusters of one target pixel layer (Algorithm 2, step 1) and the search
 //! that puts a window cluster in one of them or in a gap between them.
 
+use wide::f32x4;
+
 /// Most bands per pixel layer; p's clusters past it widen the brightest band.
 pub(super) const MAX_BANDS: usize = 32;
 
@@ -25,12 +27,11 @@ pub(super) struct Bands {
     mu: f32,
     len: usize,
     /// [lo, hi] of each band, and lo·(1 − µ), hi·(1 + µ), the widened band of Eqn. 7.
-    /// All four are ascending (p's clusters are sorted and disjoint); the widened ones
-    /// are padded past `len` with +∞ so that the search can count over a fixed width.
+    /// All four are ascending: p's clusters are sorted and disjoint.
     lo: [f32; MAX_BANDS],
     hi: [f32; MAX_BANDS],
-    wide_lo: [f32; MAX_BANDS + 1],
-    wide_hi: [f32; MAX_BANDS + 1],
+    wide_lo: [f32; MAX_BANDS],
+    wide_hi: [f32; MAX_BANDS],
 }
 
 impl Bands {
@@ -40,14 +41,12 @@ impl Bands {
             len: 0,
             lo: [0.0; MAX_BANDS],
             hi: [0.0; MAX_BANDS],
-            wide_lo: [f32::INFINITY; MAX_BANDS + 1],
-            wide_hi: [f32::INFINITY; MAX_BANDS + 1],
+            wide_lo: [0.0; MAX_BANDS],
+            wide_hi: [0.0; MAX_BANDS],
         }
     }
 
     pub fn clear(&mut self) {
-        self.wide_lo[..self.len].fill(f32::INFINITY);
-        self.wide_hi[..self.len].fill(f32::INFINITY);
         self.len = 0;
     }
 
@@ -73,74 +72,74 @@ impl Bands {
         k
     }
 
-    /// How many widened bands lie wholly below a, and how many start at or below b.
-    #[inline(always)]
-    fn count_below(&self, a: f32, b: f32) -> (usize, usize) {
-        // Counted over a fixed width, without branches; 92 % of pixel layers on
-        // `spheres` have at most four bands.
-        #[inline(always)]
-        fn count<const N: usize>(lo: &[f32], hi: &[f32], a: f32, b: f32) -> (usize, usize) {
-            let (lo, hi) = (&lo[..N], &hi[..N]);
-            let below: u32 = hi.iter().map(|&h| (h < a) as u32).sum();
-            let started: u32 = lo.iter().map(|&l| (l <= b) as u32).sum();
-            (below as usize, started as usize)
-        }
-        let (lo, hi) = (&self.wide_lo, &self.wide_hi);
-        match self.len {
-            0..=4 => count::<4>(lo, hi, a, b),
-            5..=8 => count::<8>(lo, hi, a, b),
-            _ => count::<MAX_BANDS>(lo, hi, a, b),
-        }
-    }
-
-    /// The slot of a window cluster with luminances [a, b]: the band it overlaps most
-    /// (Eqn. 7), else the gap it lies in. Always below [`SLOTS`], whatever a and b.
+    /// The slot of every window cluster with luminances `min[i]..=max[i]`: the band it
+    /// overlaps most (Eqn. 7), else the gap it lies in. Always below [`SLOTS`],
+    /// whatever the luminances.
     ///
     /// Ties in the widened share (a window cluster inside several widened bands) go to
     /// the band it overlaps most without widening, or, overlapping none, lies nearest
     /// to. Then the slots of a pixel's clusters, sorted and disjoint, never descend
     /// (`slots_of_sorted_clusters_ascend`), so that what a pixel gives one slot is one
     /// run of its clusters.
-    #[inline(always)]
-    pub fn slot_of(&self, a: f32, b: f32) -> usize {
-        // The widened bands that meet [a, b] are consecutive: after every band whose
-        // widened top is below a, up to the last whose widened bottom is at or below b.
-        let (start, end) = self.count_below(a, b);
-        let end = end.min(self.len);
-        if end > start + 1 {
-            return self.most_overlapped(a, b, start, end);
+    #[inline(never)]
+    pub fn slots_of(&self, min: &[f32], max: &[f32], slots: &mut Vec<u8>) {
+        // Four at a time; a last partial four is padded (its slots are not used).
+        let (min4, min_rest) = min.as_chunks::<4>();
+        let (max4, max_rest) = max.as_chunks::<4>();
+        slots.resize(4 * min4.len() + 4 * (!min_rest.is_empty()) as usize, 0);
+        let (out4, _) = slots.as_chunks_mut::<4>();
+        for ((a, b), out) in min4.iter().zip(max4).zip(out4.iter_mut()) {
+            *out = self.slots4(f32x4::new(*a), f32x4::new(*b));
         }
-        // None (a gap, 29 % on `spheres`) or one candidate (61 %), without branches:
-        // one candidate wins if it overlaps at all (a point inside the widened band
-        // does, by construction of start..end); one that [a, b] only touches leaves it
-        // in the gap on that side.
-        let (wide_lo, wide_hi) = (self.wide_lo[start], self.wide_hi[start]);
-        let overlaps = (b <= a) | (b.min(wide_hi) > a.max(wide_lo));
-        let above = !overlaps & (a >= wide_hi);
-        let step = overlaps as usize + 2 * above as usize;
-        2 * start + end.saturating_sub(start) * step
+        if !min_rest.is_empty() {
+            let (mut a, mut b) = ([0.0; 4], [0.0; 4]);
+            a[..min_rest.len()].copy_from_slice(min_rest);
+            b[..max_rest.len()].copy_from_slice(max_rest);
+            out4[min4.len()] = self.slots4(f32x4::new(a), f32x4::new(b));
+        }
     }
 
-    /// Several candidates (10 % of window clusters on `spheres`). Eqn. 7's shares have
-    /// the same denominator |c| for every candidate, so the intersection lengths compare
-    /// alike (a one-sample c: 1 inside, else 0).
-    #[inline(never)]
-    fn most_overlapped(&self, a: f32, b: f32, start: usize, end: usize) -> usize {
-        let point = b <= a;
-        let mut best = (0.0f32, f32::NEG_INFINITY, 2 * start + 2);
-        for k in start..end {
-            let share = if point {
-                1.0
-            } else {
-                (b.min(self.wide_hi[k]) - a.max(self.wide_lo[k])).max(0.0)
-            };
-            // The overlap without widening, negative (minus the distance) when apart.
-            let raw = b.min(self.hi[k]) - a.max(self.lo[k]);
-            if share > 0.0 && (share, raw) > (best.0, best.1) {
-                best = (share, raw, 2 * k + 1);
-            }
+    /// Four clusters at once, without branches, over p's bands in order.
+    #[inline(always)]
+    fn slots4(&self, a: f32x4, b: f32x4) -> [u8; 4] {
+        let one = f32x4::ONE;
+        // The widened bands that meet [a, b] (closed) are consecutive: after every band
+        // whose widened top is below a, up to the last whose widened bottom is at or
+        // below b. Among them, the one it overlaps most (Eqn. 7's shares have the same
+        // denominator |c| for every band, so the intersection lengths compare alike);
+        // ties, as for a one-sample c inside several, go to the overlap without
+        // widening, negative (minus the distance) when apart. The first best is kept.
+        let (mut below, mut meeting) = (f32x4::ZERO, f32x4::ZERO);
+        let (mut best_share, mut best_raw, mut best) =
+            (f32x4::NEG_INFINITY, f32x4::NEG_INFINITY, f32x4::ZERO);
+        for k in 0..self.len {
+            let (wide_lo, wide_hi) = (f32x4::splat(self.wide_lo[k]), f32x4::splat(self.wide_hi[k]));
+            let is_below = wide_hi.simd_lt(a);
+            let meets = wide_lo.simd_le(b) & !is_below;
+            below += is_below & one;
+            meeting += meets & one;
+            let share = b.fast_min(wide_hi) - a.fast_max(wide_lo);
+            let raw = b.fast_min(f32x4::splat(self.hi[k])) - a.fast_max(f32x4::splat(self.lo[k]));
+            let better = meets
+                & (share.simd_gt(best_share) | (share.simd_eq(best_share) & raw.simd_gt(best_raw)));
+            best_share = better.select(share, best_share);
+            best_raw = better.select(raw, best_raw);
+            best = better.select(f32x4::splat(k as f32), best);
         }
-        best.2
+        let two = f32x4::splat(2.0);
+        let slot = meeting
+            .simd_eq(f32x4::ZERO)
+            .select(two * below, two * best + one);
+        // Below 2 · MAX_BANDS + 1; a NaN luminance (never in a stripe) gives slot 0.
+        slot.fast_trunc_int().to_array().map(|s| s as u8)
+    }
+
+    /// The slot of one window cluster [a, b] (as [`Bands::slots_of`]).
+    #[cfg(test)]
+    pub fn slot_of(&self, a: f32, b: f32) -> usize {
+        let mut slots = Vec::new();
+        self.slots_of(&[a], &[b], &mut slots);
+        slots[0] as usize
     }
 }
 

@@ -32,6 +32,7 @@ use crate::{FilterError, FilterParams};
 use bands::{Bands, MAX_BANDS, SLOTS};
 use stripe::{Stripe, WindowCluster};
 pub use weights::PoissonFilter;
+use wide::f32x4;
 
 /// Texture values at or below this carry no information about illumination.
 const BLACK: f32 = 1e-6;
@@ -78,7 +79,9 @@ struct Scratch {
     geometry: Vec<f32>,
     /// Per bank and slot: Σ W·f·Î and Σ W·N over the window, f = 1 in p's bands (p's
     /// f̂_s is applied once at the end) and the gap's f̂_s in gaps.
-    window_sums: [[[f32; 4]; SLOTS]; BANKS],
+    window_sums: [[f32x4; SLOTS]; BANKS],
+    /// The slot of each cluster of the current window row.
+    slots: Vec<u8>,
 }
 
 impl Scratch {
@@ -87,7 +90,8 @@ impl Scratch {
             stripes: (0..n_layers).map(|_| Stripe::default()).collect(),
             bands: Bands::new(mu),
             geometry: vec![0.0; window_px * window_px],
-            window_sums: [[[0.0; 4]; SLOTS]; BANKS],
+            window_sums: [[f32x4::ZERO; SLOTS]; BANKS],
+            slots: Vec::new(),
         }
     }
 }
@@ -99,8 +103,10 @@ struct Target<'a> {
     poisson: &'a PoissonFilter,
     /// N_p of each slot: p's count in a band, 0 in a gap.
     n_p: [u32; SLOTS],
-    /// p's f̂_s over all its samples (0 where it has none), the gaps' bound.
-    f_s_p_all: f32,
+    /// 1 in the slots of p's bands where p's own f̂_s applies (N_p > 0), else 0.
+    in_band: [f32; SLOTS],
+    /// p's f̂_s over all its samples, the bound of a gap's f̂_s; +∞ where p has none.
+    f_s_cap: f32,
 }
 
 fn run(
@@ -248,43 +254,42 @@ fn filter_pixel_layer(
             all_i[ch] += own_irradiance[k][ch];
         }
     }
+    let f_s_p_all = f_s_of(luminance(all_r), lit(all_i));
     let target = Target {
         x,
         half,
         poisson,
         n_p,
-        f_s_p_all: f_s_of(luminance(all_r), lit(all_i)),
+        in_band: n_p.map(|n| (n > 0) as u32 as f32),
+        f_s_cap: if f_s_p_all > 0.0 {
+            f_s_p_all
+        } else {
+            f32::INFINITY
+        },
     };
     // Step 1, the window's part, and steps 2–4 as each window pixel is done.
     for bank in &mut s.window_sums {
-        bank[..n_slots].fill([0.0; 4]);
+        bank[..n_slots].fill(f32x4::ZERO);
     }
     let win = 2 * half + 1;
     let held = &s.stripes[layer_index];
     for qy in y.saturating_sub(half)..(y + half + 1).min(ht) {
         let (x0, x1) = (x.saturating_sub(half), (x + half).min(w - 1));
-        let (clusters, columns) = held.row(qy, x0, x1);
+        let (min, max, clusters) = held.row(qy, x0, x1);
         let dy = qy + half - y;
         let geometry = &s.geometry[dy * win..(dy + 1) * win];
-        gather_row(
-            bands,
-            &target,
-            clusters,
-            columns,
-            geometry,
-            &mut s.window_sums,
-        );
+        bands.slots_of(min, max, &mut s.slots);
+        gather_row(&target, &s.slots, clusters, geometry, &mut s.window_sums);
     }
     // Step 4: per slot, Σ W·R̂_cp and Σ W·N_c.
     let mut num = [[0.0f64; 3]; SLOTS];
     let mut den = [0.0f64; SLOTS];
     for slot in 0..n_slots {
-        let mut sums = [0.0f32; 4];
-        for bank in &s.window_sums {
-            for (acc, v) in sums.iter_mut().zip(bank[slot]) {
-                *acc += v;
-            }
-        }
+        let sums = s
+            .window_sums
+            .iter()
+            .fold(f32x4::ZERO, |acc, bank| acc + bank[slot])
+            .to_array();
         let k = slot / 2;
         // Deviation from paper, see `gather_row`: in p's bands, p's own f̂_s.
         let (f_s, own) = if slot % 2 == 1 {
@@ -328,17 +333,8 @@ fn filter_pixel_layer(
     Some(out.map(|v| v as f32))
 }
 
-/// What one window pixel gives one slot so far: Σ Î, lum(Σ R̂), lum(Σ Î·T_c) and N.
-#[derive(Clone, Copy, Default)]
-struct Entry {
-    irradiance: [f32; 3],
-    radiance_lum: f32,
-    lit_lum: f32,
-    count: u32,
-}
-
-/// Steps 1–3 for one window row: every cluster's slot, the sums per (window pixel,
-/// slot), and their weighed contributions added to `window_sums`.
+/// Steps 1–3 for one window row: the sums per (window pixel, slot), weighed and added to
+/// `window_sums`.
 ///
 /// A pixel's clusters are sorted and their slots never descend, so what a pixel gives
 /// a slot is one run of consecutive clusters. The loop has no branch on where a run
@@ -346,32 +342,36 @@ struct Entry {
 /// ended.
 #[inline(never)]
 fn gather_row(
-    bands: &Bands,
     target: &Target,
+    slots: &[u8],
     clusters: &[WindowCluster],
-    columns: &[u16],
     geometry: &[f32],
-    window_sums: &mut [[[f32; 4]; SLOTS]; BANKS],
+    window_sums: &mut [[f32x4; SLOTS]; BANKS],
 ) {
-    let mut run = Entry::default();
+    let mut run = WindowCluster::default();
     let (mut run_slot, mut run_key, mut run_g) = (0usize, u32::MAX, 0.0f32);
     // The window position of column x − half is 0.
     let first_column = target.x as isize - target.half as isize;
-    for (i, (c, &column)) in clusters.iter().zip(columns).enumerate() {
-        let slot = bands.slot_of(c.min, c.max);
-        let key = (column as u32) << 8 | slot as u32;
-        let ended = key != run_key;
-        let g = run_g * ended as u32 as f32;
-        weigh(target, &run, run_slot, g, &mut window_sums[i % BANKS][run_slot]);
-        for ch in 0..3 {
-            run.irradiance[ch] = c.irradiance[ch] + if ended { 0.0 } else { run.irradiance[ch] };
-        }
-        run.radiance_lum = c.radiance_lum + if ended { 0.0 } else { run.radiance_lum };
-        run.lit_lum = c.lit_lum + if ended { 0.0 } else { run.lit_lum };
-        run.count = c.count.saturating_add(if ended { 0 } else { run.count });
+    for (i, (c, &slot)) in clusters.iter().zip(slots).enumerate() {
+        let slot = slot as usize;
+        let key = (c.column << 8) | slot as u32;
+        // All ones where this cluster continues the run, as bits, so that nothing
+        // branches on it.
+        let same = 0u32.wrapping_sub((key == run_key) as u32);
+        let g = f32::from_bits(run_g.to_bits() & !same);
+        weigh(
+            target,
+            &run,
+            run_slot,
+            g,
+            &mut window_sums[i % BANKS][run_slot],
+        );
+        run.sums = c.sums + (run.sums & f32x4::splat(f32::from_bits(same)));
+        run.radiance_lum = c.radiance_lum + f32::from_bits(run.radiance_lum.to_bits() & same);
+        run.lit_lum = c.lit_lum + f32::from_bits(run.lit_lum.to_bits() & same);
         run_slot = slot;
         run_key = key;
-        run_g = geometry[(column as isize - first_column) as usize];
+        run_g = geometry[(c.column as isize - first_column) as usize];
     }
     weigh(target, &run, run_slot, run_g, &mut window_sums[0][run_slot]);
 }
@@ -379,9 +379,9 @@ fn gather_row(
 /// Adds what one window pixel gives one slot, weighed by W = g · W_pois (Eqn. 9), to
 /// that slot's sums.
 #[inline(always)]
-fn weigh(target: &Target, e: &Entry, slot: usize, g: f32, sums: &mut [f32; 4]) {
-    let n_p = target.n_p[slot];
-    let weight = g * target.poisson.weight(n_p, e.count); // Eqn. 9
+fn weigh(target: &Target, run: &WindowCluster, slot: usize, g: f32, sums: &mut f32x4) {
+    let count = run.sums.to_array()[3];
+    let weight = g * target.poisson.weight(target.n_p[slot], count as u32); // Eqn. 9
     // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
     // Deviation from paper: Eqn. 13 takes f̂_s from the neighbour c. Where p has samples
     // in this band we take p's own f̂_s instead (applied once, at the end), so that
@@ -394,17 +394,13 @@ fn weigh(target: &Target, e: &Entry, slot: usize, g: f32, sums: &mut [f32; 4]) {
     // p, or p's own), and multiplying a bright band by it spread fireflies over the
     // window (spheres 64², 1 spp: relMSE 118 with f̂_s^c, 0.32 with the smaller; 16 spp:
     // 0.174 and 0.024).
-    let f_s_c = f_s_of(e.radiance_lum, e.lit_lum);
-    let f_gap = if target.f_s_p_all > 0.0 {
-        f_s_c.min(target.f_s_p_all)
-    } else {
+    let f_s_c = f_s_of(run.radiance_lum, run.lit_lum);
+    let f_gap = if f_s_c < target.f_s_cap {
         f_s_c
+    } else {
+        target.f_s_cap
     };
-    // 1 in p's bands, f_gap in gaps, without a branch.
-    let in_band = (n_p > 0) as u32 as f32;
+    let in_band = target.in_band[slot];
     let wf = weight * (in_band + (1.0 - in_band) * f_gap);
-    for ch in 0..3 {
-        sums[ch] += wf * e.irradiance[ch]; // Eqn. 13, times T_p at the end
-    }
-    sums[3] += weight * e.count as f32;
+    *sums += run.sums * f32x4::new([wf, wf, wf, weight]); // Eqn. 13, times T_p at the end
 }

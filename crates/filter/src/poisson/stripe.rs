@@ -3,34 +3,33 @@
 //! clusters of a window row are one contiguous run.
 
 use piaf_format::{ClusterStatistics, luminance};
+use wide::f32x4;
 
 use super::{BLACK, Layer};
 
-/// One usable window cluster, in 32 bytes: its luminance interval, Σ Î, the count N, and
-/// the luminances f̂_s of a gap is made of (Eqn. 12).
+/// What the filter adds up of one usable window cluster, in 32 bytes: Σ Î and the count
+/// N, the luminances f̂_s of a gap is made of (Eqn. 12), and the pixel's column.
 #[derive(Debug, Clone, Copy, Default)]
 #[repr(C)]
 pub(super) struct WindowCluster {
-    pub min: f32,
-    pub max: f32,
-    pub irradiance: [f32; 3],
+    /// Σ Î in lanes 0–2 and N in lane 3 (exact below 2^24 samples).
+    pub sums: f32x4,
     /// lum(R̂).
     pub radiance_lum: f32,
     /// lum(Î · T_c), with the texture of the cluster's pixel.
     pub lit_lum: f32,
-    pub count: u32,
+    /// The image column of the cluster's pixel.
+    pub column: u32,
 }
 
 impl WindowCluster {
-    fn of(c: &ClusterStatistics, texture: [f32; 3]) -> Self {
+    fn of(c: &ClusterStatistics, texture: [f32; 3], column: u32) -> Self {
         let i = c.irradiance;
         Self {
-            min: c.min,
-            max: c.max,
-            irradiance: i,
+            sums: f32x4::new([i[0], i[1], i[2], c.n_samples() as f32]),
             radiance_lum: luminance(c.radiance),
             lit_lum: luminance([i[0] * texture[0], i[1] * texture[1], i[2] * texture[2]]),
-            count: c.n_samples(),
+            column,
         }
     }
 }
@@ -40,11 +39,13 @@ impl WindowCluster {
 pub(super) struct Stripe {
     width: usize,
     y0: usize,
-    /// The clusters of the stripe's pixel i (row-major) are `clusters[offsets[i]..offsets[i + 1]]`.
+    /// The clusters of the stripe's pixel i (row-major) are `offsets[i]..offsets[i + 1]`
+    /// in the three arrays below.
     offsets: Vec<u32>,
+    /// Each cluster's luminance interval, apart, for the band search to vectorise.
+    min: Vec<f32>,
+    max: Vec<f32>,
     clusters: Vec<WindowCluster>,
-    /// The image column of each cluster's pixel.
-    columns: Vec<u16>,
 }
 
 impl Stripe {
@@ -56,8 +57,9 @@ impl Stripe {
         self.width = width;
         self.y0 = y0;
         self.offsets.clear();
+        self.min.clear();
+        self.max.clear();
         self.clusters.clear();
-        self.columns.clear();
         self.offsets.push(0);
         for p in y0 * width..y1 * width {
             let texture = layer.texture[p];
@@ -71,22 +73,31 @@ impl Stripe {
                             .all(|v| v.is_finite())
                 });
                 for c in usable {
-                    self.clusters.push(WindowCluster::of(c, texture));
-                    // Widths are at most 65 536, so a column fits 16 bits.
-                    self.columns.push((p % width) as u16);
+                    self.min.push(c.min);
+                    self.max.push(c.max);
+                    self.clusters
+                        .push(WindowCluster::of(c, texture, (p % width) as u32));
                 }
             }
             // Fewer than 2^32 clusters: the capture's own index is u32.
             self.offsets.push(self.clusters.len() as u32);
         }
+        // So that every row's luminances can be read four at a time.
+        self.min.extend([0.0; 3]);
+        self.max.extend([0.0; 3]);
     }
 
-    /// The clusters of row `y` in columns `x0..=x1`, and their columns.
+    /// The clusters of row `y` in columns `x0..=x1`: their minima and maxima, padded with
+    /// the clusters after them to a multiple of four, and their sums.
     #[inline]
-    pub fn row(&self, y: usize, x0: usize, x1: usize) -> (&[WindowCluster], &[u16]) {
+    pub fn row(&self, y: usize, x0: usize, x1: usize) -> (&[f32], &[f32], &[WindowCluster]) {
         let first = (y - self.y0) * self.width;
-        let start = self.offsets[first + x0] as usize;
-        let end = self.offsets[first + x1 + 1] as usize;
-        (&self.clusters[start..end], &self.columns[start..end])
+        let range = self.offsets[first + x0] as usize..self.offsets[first + x1 + 1] as usize;
+        let padded = range.start..range.start + range.len().next_multiple_of(4);
+        (
+            &self.min[padded.clone()],
+            &self.max[padded],
+            &self.clusters[range],
+        )
     }
 }
