@@ -357,29 +357,23 @@ fn gather_row(
         let key = (c.column << 8) | slot as u32;
         // All ones where this cluster continues the run, as bits, so that nothing
         // branches on it.
-        let same = 0u32.wrapping_sub((key == run_key) as u32);
-        let g = f32::from_bits(run_g.to_bits() & !same);
-        weigh(
-            target,
-            &run,
-            run_slot,
-            g,
-            &mut window_sums[i % BANKS][run_slot],
-        );
-        run.sums = c.sums + (run.sums & f32x4::splat(f32::from_bits(same)));
-        run.radiance_lum = c.radiance_lum + f32::from_bits(run.radiance_lum.to_bits() & same);
-        run.lit_lum = c.lit_lum + f32::from_bits(run.lit_lum.to_bits() & same);
+        let same = f32x4::splat(f32::from_bits(0u32.wrapping_sub((key == run_key) as u32)));
+        let weighed = weigh(target, &run, run_slot, run_g);
+        window_sums[i % BANKS][run_slot] += weighed & !same;
+        run.sums = c.sums + (run.sums & same);
+        let lums = c.lums + (run.lums & same);
+        run.lums = lums;
         run_slot = slot;
         run_key = key;
         run_g = geometry[(c.column as isize - first_column) as usize];
     }
-    weigh(target, &run, run_slot, run_g, &mut window_sums[0][run_slot]);
+    window_sums[0][run_slot] += weigh(target, &run, run_slot, run_g);
 }
 
-/// Adds what one window pixel gives one slot, weighed by W = g · W_pois (Eqn. 9), to
-/// that slot's sums.
+/// What one window pixel gives one slot, weighed by W = g · W_pois (Eqn. 9): Σ W·f·Î
+/// and W·N.
 #[inline(always)]
-fn weigh(target: &Target, run: &WindowCluster, slot: usize, g: f32, sums: &mut f32x4) {
+fn weigh(target: &Target, run: &WindowCluster, slot: usize, g: f32) -> f32x4 {
     let count = run.sums.to_array()[3];
     let weight = g * target.poisson.weight(target.n_p[slot], count as u32); // Eqn. 9
     // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
@@ -394,7 +388,8 @@ fn weigh(target: &Target, run: &WindowCluster, slot: usize, g: f32, sums: &mut f
     // p, or p's own), and multiplying a bright band by it spread fireflies over the
     // window (spheres 64², 1 spp: relMSE 118 with f̂_s^c, 0.32 with the smaller; 16 spp:
     // 0.174 and 0.024).
-    let f_s_c = f_s_of(run.radiance_lum, run.lit_lum);
+    let [radiance_lum, lit_lum, ..] = run.lums.to_array();
+    let f_s_c = f_s_of(radiance_lum, lit_lum);
     let f_gap = if f_s_c < target.f_s_cap {
         f_s_c
     } else {
@@ -402,5 +397,5 @@ fn weigh(target: &Target, run: &WindowCluster, slot: usize, g: f32, sums: &mut f
     };
     let in_band = target.in_band[slot];
     let wf = weight * (in_band + (1.0 - in_band) * f_gap);
-    *sums += run.sums * f32x4::new([wf, wf, wf, weight]); // Eqn. 13, times T_p at the end
+    run.sums * f32x4::new([wf, wf, wf, weight]) // Eqn. 13, times T_p at the end
 }

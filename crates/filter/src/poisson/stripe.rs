@@ -7,17 +7,16 @@ use wide::f32x4;
 
 use super::{BLACK, Layer};
 
-/// What the filter adds up of one usable window cluster, in 32 bytes: Σ Î and the count
+/// What the filter adds up of one usable window cluster, in 48 bytes: Σ Î and the count
 /// N, the luminances f̂_s of a gap is made of (Eqn. 12), and the pixel's column.
 #[derive(Debug, Clone, Copy, Default)]
 #[repr(C)]
 pub(super) struct WindowCluster {
     /// Σ Î in lanes 0–2 and N in lane 3 (exact below 2^24 samples).
     pub sums: f32x4,
-    /// lum(R̂).
-    pub radiance_lum: f32,
-    /// lum(Î · T_c), with the texture of the cluster's pixel.
-    pub lit_lum: f32,
+    /// lum(R̂) in lane 0 and lum(Î · T_c), with the texture of the cluster's pixel, in
+    /// lane 1.
+    pub lums: f32x4,
     /// The image column of the cluster's pixel.
     pub column: u32,
 }
@@ -27,8 +26,12 @@ impl WindowCluster {
         let i = c.irradiance;
         Self {
             sums: f32x4::new([i[0], i[1], i[2], c.n_samples() as f32]),
-            radiance_lum: luminance(c.radiance),
-            lit_lum: luminance([i[0] * texture[0], i[1] * texture[1], i[2] * texture[2]]),
+            lums: f32x4::new([
+                luminance(c.radiance),
+                luminance([i[0] * texture[0], i[1] * texture[1], i[2] * texture[2]]),
+                0.0,
+                0.0,
+            ]),
             column,
         }
     }
