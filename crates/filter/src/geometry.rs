@@ -48,11 +48,16 @@ impl Geometry<'_> {
     /// W_g(c) · W_n(c) between pixel p and window pixel c at offset (dx, dy): one
     /// exponential of the summed exponents.
     pub fn weight(&self, p: usize, c: usize, dx: i32, dy: i32) -> f32 {
+        (-self.exponent(p, c, dx, dy)).exp()
+    }
+
+    /// −ln W_g(c) · W_n(c): +∞ where the weight is 0.
+    pub fn exponent(&self, p: usize, c: usize, dx: i32, dy: i32) -> f32 {
         let g = &self.params;
         let (dp, dc) = (self.depth[p], self.depth[c]);
         // Depth 0 means no sample hit anything: such pixels only match each other.
         if (dp == 0.0) != (dc == 0.0) {
-            return 0.0;
+            return f32::INFINITY;
         }
         let spatial = (dx * dx + dy * dy) as f32 / (2.0 * g.spatial_sigma_px * g.spatial_sigma_px);
         let depth = if dp == 0.0 {
@@ -64,6 +69,6 @@ impl Geometry<'_> {
         let (np, nc) = (self.normal[p], self.normal[c]);
         let dn2 = (np[0] - nc[0]).powi(2) + (np[1] - nc[1]).powi(2) + (np[2] - nc[2]).powi(2);
         let normal = dn2 / (2.0 * g.normal_sigma * g.normal_sigma);
-        (-(spatial + depth + normal)).exp()
+        spatial + depth + normal
     }
 }

@@ -32,6 +32,25 @@ pub(super) struct Bands {
     hi: [f32; MAX_BANDS],
     wide_lo: [f32; MAX_BANDS],
     wide_hi: [f32; MAX_BANDS],
+    /// The same four, each in all four lanes, for the search four clusters at a time.
+    splat: [Splat; MAX_BANDS],
+}
+
+#[derive(Clone, Copy)]
+struct Splat {
+    lo: f32x4,
+    hi: f32x4,
+    wide_lo: f32x4,
+    wide_hi: f32x4,
+}
+
+impl Splat {
+    const ZERO: Self = Self {
+        lo: f32x4::ZERO,
+        hi: f32x4::ZERO,
+        wide_lo: f32x4::ZERO,
+        wide_hi: f32x4::ZERO,
+    };
 }
 
 impl Bands {
@@ -43,6 +62,7 @@ impl Bands {
             hi: [0.0; MAX_BANDS],
             wide_lo: [0.0; MAX_BANDS],
             wide_hi: [0.0; MAX_BANDS],
+            splat: [Splat::ZERO; MAX_BANDS],
         }
     }
 
@@ -57,18 +77,26 @@ impl Bands {
     /// p's next cluster [lo, hi], brighter than the ones before it, as a band; past the
     /// cap it widens the brightest band instead. Returns the band.
     pub fn push(&mut self, lo: f32, hi: f32) -> usize {
-        if self.len == MAX_BANDS {
+        let k = if self.len == MAX_BANDS {
             let last = self.len - 1;
             self.hi[last] = hi;
             self.wide_hi[last] = hi * (1.0 + self.mu);
-            return last;
-        }
-        let k = self.len;
-        self.lo[k] = lo;
-        self.hi[k] = hi;
-        self.wide_lo[k] = lo * (1.0 - self.mu);
-        self.wide_hi[k] = hi * (1.0 + self.mu);
-        self.len = k + 1;
+            last
+        } else {
+            let k = self.len;
+            self.lo[k] = lo;
+            self.hi[k] = hi;
+            self.wide_lo[k] = lo * (1.0 - self.mu);
+            self.wide_hi[k] = hi * (1.0 + self.mu);
+            self.len = k + 1;
+            k
+        };
+        self.splat[k] = Splat {
+            lo: f32x4::splat(self.lo[k]),
+            hi: f32x4::splat(self.hi[k]),
+            wide_lo: f32x4::splat(self.wide_lo[k]),
+            wide_hi: f32x4::splat(self.wide_hi[k]),
+        };
         k
     }
 
@@ -109,22 +137,29 @@ impl Bands {
         // denominator |c| for every band, so the intersection lengths compare alike);
         // ties, as for a one-sample c inside several, go to the overlap without
         // widening, negative (minus the distance) when apart. The first best is kept.
+        let bands = &self.splat[..self.len];
         let (mut below, mut meeting) = (f32x4::ZERO, f32x4::ZERO);
-        let (mut best_share, mut best_raw, mut best) =
-            (f32x4::NEG_INFINITY, f32x4::NEG_INFINITY, f32x4::ZERO);
-        for k in 0..self.len {
-            let (wide_lo, wide_hi) = (f32x4::splat(self.wide_lo[k]), f32x4::splat(self.wide_hi[k]));
-            let is_below = wide_hi.simd_lt(a);
-            let meets = wide_lo.simd_le(b) & !is_below;
+        for band in bands {
+            let is_below = band.wide_hi.simd_lt(a);
             below += is_below & one;
-            meeting += meets & one;
-            let share = b.fast_min(wide_hi) - a.fast_max(wide_lo);
-            let raw = b.fast_min(f32x4::splat(self.hi[k])) - a.fast_max(f32x4::splat(self.lo[k]));
-            let better = meets
-                & (share.simd_gt(best_share) | (share.simd_eq(best_share) & raw.simd_gt(best_raw)));
-            best_share = better.select(share, best_share);
-            best_raw = better.select(raw, best_raw);
-            best = better.select(f32x4::splat(k as f32), best);
+            meeting += (band.wide_lo.simd_le(b) & !is_below) & one;
+        }
+        // One band or none: the counts say which. Several (7 % of clusters on
+        // `spheres`): the shares decide.
+        let mut best = below;
+        if meeting.simd_gt(one).any() {
+            let (mut best_share, mut best_raw) = (f32x4::NEG_INFINITY, f32x4::NEG_INFINITY);
+            for (k, band) in bands.iter().enumerate() {
+                let meets = band.wide_lo.simd_le(b) & !band.wide_hi.simd_lt(a);
+                let share = b.fast_min(band.wide_hi) - a.fast_max(band.wide_lo);
+                let raw = b.fast_min(band.hi) - a.fast_max(band.lo);
+                let better = meets
+                    & (share.simd_gt(best_share)
+                        | (share.simd_eq(best_share) & raw.simd_gt(best_raw)));
+                best_share = better.select(share, best_share);
+                best_raw = better.select(raw, best_raw);
+                best = better.select(f32x4::splat(k as f32), best);
+            }
         }
         let two = f32x4::splat(2.0);
         let slot = meeting

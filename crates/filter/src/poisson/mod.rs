@@ -89,7 +89,8 @@ impl Scratch {
         Self {
             stripes: (0..n_layers).map(|_| Stripe::default()).collect(),
             bands: Bands::new(mu),
-            geometry: vec![0.0; window_px * window_px],
+            // Padded to a multiple of four for the exponentials.
+            geometry: vec![0.0; (window_px * window_px).next_multiple_of(4)],
             window_sums: [[f32x4::ZERO; SLOTS]; BANKS],
             slots: Vec::new(),
         }
@@ -150,19 +151,25 @@ fn run(
                 for (i, out) in rows.iter_mut().enumerate() {
                     let (x, y) = (i % w, y0 + i / w);
                     let p = y * w + x;
-                    // The window's geometry weights, shared by every layer.
-                    for (pos, g) in s.geometry.iter_mut().enumerate() {
-                        let (dx, dy) = (
-                            (pos % win) as i32 - half as i32,
-                            (pos / win) as i32 - half as i32,
-                        );
-                        let (qx, qy) = (x as i32 + dx, y as i32 + dy);
-                        let inside = qx >= 0 && qy >= 0 && (qx as usize) < w && (qy as usize) < ht;
-                        *g = if inside && (dx, dy) != (0, 0) {
-                            geometry.weight(p, qy as usize * w + qx as usize, dx, dy)
-                        } else {
-                            0.0
-                        };
+                    // The window's geometry weights, shared by every layer: the
+                    // exponents, then their exponentials four at a time.
+                    let mut pos = 0;
+                    for dy in -(half as i32)..=half as i32 {
+                        for dx in -(half as i32)..=half as i32 {
+                            let (qx, qy) = (x as i32 + dx, y as i32 + dy);
+                            let inside =
+                                qx >= 0 && qy >= 0 && (qx as usize) < w && (qy as usize) < ht;
+                            s.geometry[pos] = if inside && (dx, dy) != (0, 0) {
+                                geometry.exponent(p, qy as usize * w + qx as usize, dx, dy)
+                            } else {
+                                f32::INFINITY
+                            };
+                            pos += 1;
+                        }
+                    }
+                    s.geometry[pos..].fill(f32::INFINITY);
+                    for g in s.geometry.as_chunks_mut::<4>().0 {
+                        *g = (-f32x4::new(*g)).exp().to_array();
                     }
                     let mut sum = if with_emission { emission[p] } else { [0.0; 3] };
                     for (l, layer) in layers.iter().enumerate() {
