@@ -71,4 +71,45 @@ impl Geometry<'_> {
         let normal = dn2 / (2.0 * g.normal_sigma * g.normal_sigma);
         spatial + depth + normal
     }
+
+    /// −ln W_g · W_n for every pixel of the window of half-width `half` around pixel
+    /// (x, y) of a `width` × `height` image, row-major into `out`: +∞ for p itself and
+    /// outside the image. The same sums as [`Geometry::exponent`], with the constants
+    /// taken out of the loop.
+    pub fn window_exponents(&self, (x, y): (usize, usize), (width, height): (usize, usize), half: usize, out: &mut [f32]) {
+        let g = &self.params;
+        let (spatial_k, depth_k, normal_k) = (
+            1.0 / (2.0 * g.spatial_sigma_px * g.spatial_sigma_px),
+            1.0 / (2.0 * g.depth_sigma * g.depth_sigma),
+            1.0 / (2.0 * g.normal_sigma * g.normal_sigma),
+        );
+        let p = y * width + x;
+        let (dp, np) = (self.depth[p], self.normal[p]);
+        let (hit, inv_dp) = (dp != 0.0, 1.0 / dp);
+        let half = half as i32;
+        let mut pos = 0;
+        for dy in -half..=half {
+            let qy = y as i32 + dy;
+            for dx in -half..=half {
+                let qx = x as i32 + dx;
+                let inside = qx >= 0 && qy >= 0 && (qx as usize) < width && (qy as usize) < height;
+                out[pos] = if inside && (dx, dy) != (0, 0) {
+                    let q = qy as usize * width + qx as usize;
+                    let (dq, nq) = (self.depth[q], self.normal[q]);
+                    if hit != (dq != 0.0) {
+                        // Depth 0 means no sample hit anything: such pixels only match
+                        // each other.
+                        f32::INFINITY
+                    } else {
+                        let rel = if hit { (dp - dq) * inv_dp } else { 0.0 };
+                        let dn2 = (np[0] - nq[0]).powi(2) + (np[1] - nq[1]).powi(2) + (np[2] - nq[2]).powi(2);
+                        (dx * dx + dy * dy) as f32 * spatial_k + rel * rel * depth_k + dn2 * normal_k
+                    }
+                } else {
+                    f32::INFINITY
+                };
+                pos += 1;
+            }
+        }
+    }
 }

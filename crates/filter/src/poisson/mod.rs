@@ -153,20 +153,8 @@ fn run(
                     let p = y * w + x;
                     // The window's geometry weights, shared by every layer: the
                     // exponents, then their exponentials four at a time.
-                    let mut pos = 0;
-                    for dy in -(half as i32)..=half as i32 {
-                        for dx in -(half as i32)..=half as i32 {
-                            let (qx, qy) = (x as i32 + dx, y as i32 + dy);
-                            let inside =
-                                qx >= 0 && qy >= 0 && (qx as usize) < w && (qy as usize) < ht;
-                            s.geometry[pos] = if inside && (dx, dy) != (0, 0) {
-                                geometry.exponent(p, qy as usize * w + qx as usize, dx, dy)
-                            } else {
-                                f32::INFINITY
-                            };
-                            pos += 1;
-                        }
-                    }
+                    let pos = win * win;
+                    geometry.window_exponents((x, y), (w, ht), half, &mut s.geometry[..pos]);
                     s.geometry[pos..].fill(f32::INFINITY);
                     for g in s.geometry.as_chunks_mut::<4>().0 {
                         *g = (-f32x4::new(*g)).exp().to_array();
