@@ -76,7 +76,13 @@ impl Geometry<'_> {
     /// (x, y) of a `width` × `height` image, row-major into `out`: +∞ for p itself and
     /// outside the image. The same sums as [`Geometry::exponent`], with the constants
     /// taken out of the loop.
-    pub fn window_exponents(&self, (x, y): (usize, usize), (width, height): (usize, usize), half: usize, out: &mut [f32]) {
+    pub fn window_exponents(
+        &self,
+        (x, y): (usize, usize),
+        (width, height): (usize, usize),
+        half: usize,
+        out: &mut [f32],
+    ) {
         let g = &self.params;
         let (spatial_k, depth_k, normal_k) = (
             1.0 / (2.0 * g.spatial_sigma_px * g.spatial_sigma_px),
@@ -102,8 +108,12 @@ impl Geometry<'_> {
                         f32::INFINITY
                     } else {
                         let rel = if hit { (dp - dq) * inv_dp } else { 0.0 };
-                        let dn2 = (np[0] - nq[0]).powi(2) + (np[1] - nq[1]).powi(2) + (np[2] - nq[2]).powi(2);
-                        (dx * dx + dy * dy) as f32 * spatial_k + rel * rel * depth_k + dn2 * normal_k
+                        let dn2 = (np[0] - nq[0]).powi(2)
+                            + (np[1] - nq[1]).powi(2)
+                            + (np[2] - nq[2]).powi(2);
+                        (dx * dx + dy * dy) as f32 * spatial_k
+                            + rel * rel * depth_k
+                            + dn2 * normal_k
                     }
                 } else {
                     f32::INFINITY

@@ -40,6 +40,10 @@ const BLACK: f32 = 1e-6;
 /// Image rows per stripe: each stripe also copies the window's rows above and below it.
 const STRIPE_ROWS: usize = 16;
 
+/// Arrays indexed by slot in the inner loop have this many entries, a power of two
+/// above `SLOTS`, so that a masked index needs no bounds check.
+const SLOT_INDEX: usize = 128;
+
 /// Independent accumulators per slot, so that consecutive window pixels adding to one
 /// slot do not wait on each other's sums.
 const BANKS: usize = 4;
@@ -79,9 +83,10 @@ struct Scratch {
     geometry: Vec<f32>,
     /// Per bank and slot: Σ W·f·Î and Σ W·N over the window, f = 1 in p's bands (p's
     /// f̂_s is applied once at the end) and the gap's f̂_s in gaps.
-    window_sums: [[f32x4; SLOTS]; BANKS],
+    window_sums: [[f32x4; SLOT_INDEX]; BANKS],
     /// The slot of each cluster of the current window row.
     slots: Vec<u8>,
+    slot_table: SlotTable,
 }
 
 impl Scratch {
@@ -91,8 +96,13 @@ impl Scratch {
             bands: Bands::new(mu),
             // Padded to a multiple of four for the exponentials.
             geometry: vec![0.0; (window_px * window_px).next_multiple_of(4)],
-            window_sums: [[f32x4::ZERO; SLOTS]; BANKS],
+            window_sums: [[f32x4::ZERO; SLOT_INDEX]; BANKS],
             slots: Vec::new(),
+            slot_table: SlotTable {
+                n_p: [0; SLOT_INDEX],
+                weight_row: [0; SLOT_INDEX],
+                in_band: [0.0; SLOT_INDEX],
+            },
         }
     }
 }
@@ -102,12 +112,22 @@ struct Target<'a> {
     x: usize,
     half: usize,
     poisson: &'a PoissonFilter,
-    /// N_p of each slot: p's count in a band, 0 in a gap.
-    n_p: [u32; SLOTS],
-    /// 1 in the slots of p's bands where p's own f̂_s applies (N_p > 0), else 0.
-    in_band: [f32; SLOTS],
+    slots: &'a SlotTable,
+    /// The weight table, W(n_p, n_c) at `n_p * side + n_c`, and its side.
+    table: &'a [f32],
+    side: usize,
     /// p's f̂_s over all its samples, the bound of a gap's f̂_s; +∞ where p has none.
     f_s_cap: f32,
+}
+
+/// What the weights of each slot need, filled for the slots of the current target.
+struct SlotTable {
+    /// N_p: p's count in a band, 0 in a gap.
+    n_p: [u32; SLOT_INDEX],
+    /// Where W(N_p, ·) starts in the weight table; past its end when N_p is beyond it.
+    weight_row: [usize; SLOT_INDEX],
+    /// 1 in p's bands where p's own f̂_s applies (N_p > 0), else 0.
+    in_band: [f32; SLOT_INDEX],
 }
 
 fn run(
@@ -250,12 +270,24 @@ fn filter_pixel_layer(
         }
     }
     let f_s_p_all = f_s_of(luminance(all_r), lit(all_i));
+    let (table, side) = poisson.table();
+    for (slot, &n) in n_p.iter().enumerate().take(n_slots) {
+        let t = &mut s.slot_table;
+        t.n_p[slot] = n;
+        t.weight_row[slot] = if (n as usize) < side {
+            n as usize * side
+        } else {
+            table.len()
+        };
+        t.in_band[slot] = (n > 0) as u32 as f32;
+    }
     let target = Target {
         x,
         half,
         poisson,
-        n_p,
-        in_band: n_p.map(|n| (n > 0) as u32 as f32),
+        slots: &s.slot_table,
+        table,
+        side,
         f_s_cap: if f_s_p_all > 0.0 {
             f_s_p_all
         } else {
@@ -341,7 +373,7 @@ fn gather_row(
     slots: &[u8],
     clusters: &[WindowCluster],
     geometry: &[f32],
-    window_sums: &mut [[f32x4; SLOTS]; BANKS],
+    window_sums: &mut [[f32x4; SLOT_INDEX]; BANKS],
 ) {
     let mut run = WindowCluster::default();
     let (mut run_slot, mut run_key, mut run_g) = (0usize, u32::MAX, 0.0f32);
@@ -352,25 +384,33 @@ fn gather_row(
         let key = (c.column << 8) | slot as u32;
         // All ones where this cluster continues the run, as bits, so that nothing
         // branches on it.
-        let same = f32x4::splat(f32::from_bits(0u32.wrapping_sub((key == run_key) as u32)));
+        let same_bits = 0u32.wrapping_sub((key == run_key) as u32);
+        let same = f32x4::splat(f32::from_bits(same_bits));
         let weighed = weigh(target, &run, run_slot, run_g);
-        window_sums[i % BANKS][run_slot] += weighed & !same;
+        window_sums[i % BANKS][run_slot & (SLOT_INDEX - 1)] += weighed & !same;
         run.sums = c.sums + (run.sums & same);
         let lums = c.lums + (run.lums & same);
         run.lums = lums;
+        run.count = c.count.wrapping_add(run.count & same_bits);
         run_slot = slot;
         run_key = key;
         run_g = geometry[(c.column as isize - first_column) as usize];
     }
-    window_sums[0][run_slot] += weigh(target, &run, run_slot, run_g);
+    window_sums[0][run_slot & (SLOT_INDEX - 1)] += weigh(target, &run, run_slot, run_g);
 }
 
 /// What one window pixel gives one slot, weighed by W = g · W_pois (Eqn. 9): Σ W·f·Î
 /// and W·N.
 #[inline(always)]
 fn weigh(target: &Target, run: &WindowCluster, slot: usize, g: f32) -> f32x4 {
-    let count = run.sums.to_array()[3];
-    let weight = g * target.poisson.weight(target.n_p[slot], count as u32); // Eqn. 9
+    let slot = slot & (SLOT_INDEX - 1);
+    let count = run.count as usize;
+    let at = target.slots.weight_row[slot] + count;
+    let w_pois = match target.table.get(at) {
+        Some(&w) if count < target.side => w,
+        _ => target.poisson.weight(target.slots.n_p[slot], run.count),
+    };
+    let weight = g * w_pois; // Eqn. 9
     // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
     // Deviation from paper: Eqn. 13 takes f̂_s from the neighbour c. Where p has samples
     // in this band we take p's own f̂_s instead (applied once, at the end), so that
@@ -390,7 +430,7 @@ fn weigh(target: &Target, run: &WindowCluster, slot: usize, g: f32) -> f32x4 {
     } else {
         target.f_s_cap
     };
-    let in_band = target.in_band[slot];
+    let in_band = target.slots.in_band[slot];
     let wf = weight * (in_band + (1.0 - in_band) * f_gap);
     run.sums * f32x4::new([wf, wf, wf, weight]) // Eqn. 13, times T_p at the end
 }

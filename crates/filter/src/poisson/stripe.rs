@@ -7,7 +7,7 @@ use wide::f32x4;
 
 use super::{BLACK, Layer};
 
-/// What the filter adds up of one usable window cluster, in 48 bytes: Σ Î and the count
+/// What the filter adds up of one usable window cluster, in 48 bytes (with padding): Σ Î and the count
 /// N, the luminances f̂_s of a gap is made of (Eqn. 12), and the pixel's column.
 #[derive(Debug, Clone, Copy, Default)]
 #[repr(C)]
@@ -19,6 +19,8 @@ pub(super) struct WindowCluster {
     pub lums: f32x4,
     /// The image column of the cluster's pixel.
     pub column: u32,
+    /// N again, as an integer, for the Poisson weight.
+    pub count: u32,
 }
 
 impl WindowCluster {
@@ -33,6 +35,7 @@ impl WindowCluster {
                 0.0,
             ]),
             column,
+            count: c.n_samples(),
         }
     }
 }

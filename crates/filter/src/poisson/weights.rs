@@ -61,6 +61,11 @@ impl PoissonFilter {
         self.weight_exact(n_p, n_c)
     }
 
+    /// The weight table, W(n_p, n_c) at `n_p * side + n_c`, and its side.
+    pub(super) fn table(&self) -> (&[f32], usize) {
+        (&self.table, self.side)
+    }
+
     #[cold]
     #[inline(never)]
     fn weight_exact(&self, n_p: u32, n_c: u32) -> f32 {
