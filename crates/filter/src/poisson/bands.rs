@@ -1,7 +1,10 @@
-//! The kernel clusters of one target pixel layer (Algorithm 2, step 1) and the search
-//! that puts a window cluster in one of them or in a gap between them.
+//! The kernel clusters of a target pixel layer (Algorithm 2, step 1) and the search
+//! that puts a window cluster in one of them or in a gap between them, for four target
+//! pixels at once.
 
-use wide::f32x4;
+use wide::{f32x4, i32x4};
+
+use super::LANES;
 
 /// Most bands per pixel layer; p's clusters past it widen the brightest band.
 pub(super) const MAX_BANDS: usize = 32;
@@ -11,7 +14,7 @@ pub(super) const MAX_BANDS: usize = 32;
 pub(super) const SLOTS: usize = 2 * MAX_BANDS + 1;
 
 /// The kernel clusters of one target pixel layer (Algorithm 2, step 1): p's own
-/// clusters as disjoint luminance bands, darkest first, with what p has in each.
+/// clusters as disjoint luminance bands, darkest first.
 ///
 /// Deviation from paper: Algorithm 2 also makes a kernel cluster of every window
 /// cluster that overlaps none, and later window clusters may join those. Its result
@@ -32,25 +35,6 @@ pub(super) struct Bands {
     hi: [f32; MAX_BANDS],
     wide_lo: [f32; MAX_BANDS],
     wide_hi: [f32; MAX_BANDS],
-    /// The same four, each in all four lanes, for the search four clusters at a time.
-    splat: [Splat; MAX_BANDS],
-}
-
-#[derive(Clone, Copy)]
-struct Splat {
-    lo: f32x4,
-    hi: f32x4,
-    wide_lo: f32x4,
-    wide_hi: f32x4,
-}
-
-impl Splat {
-    const ZERO: Self = Self {
-        lo: f32x4::ZERO,
-        hi: f32x4::ZERO,
-        wide_lo: f32x4::ZERO,
-        wide_hi: f32x4::ZERO,
-    };
 }
 
 impl Bands {
@@ -62,7 +46,6 @@ impl Bands {
             hi: [0.0; MAX_BANDS],
             wide_lo: [0.0; MAX_BANDS],
             wide_hi: [0.0; MAX_BANDS],
-            splat: [Splat::ZERO; MAX_BANDS],
         }
     }
 
@@ -77,67 +60,86 @@ impl Bands {
     /// p's next cluster [lo, hi], brighter than the ones before it, as a band; past the
     /// cap it widens the brightest band instead. Returns the band.
     pub fn push(&mut self, lo: f32, hi: f32) -> usize {
-        let k = if self.len == MAX_BANDS {
+        if self.len == MAX_BANDS {
             let last = self.len - 1;
             self.hi[last] = hi;
             self.wide_hi[last] = hi * (1.0 + self.mu);
-            last
-        } else {
-            let k = self.len;
-            self.lo[k] = lo;
-            self.hi[k] = hi;
-            self.wide_lo[k] = lo * (1.0 - self.mu);
-            self.wide_hi[k] = hi * (1.0 + self.mu);
-            self.len = k + 1;
-            k
-        };
-        self.splat[k] = Splat {
-            lo: f32x4::splat(self.lo[k]),
-            hi: f32x4::splat(self.hi[k]),
-            wide_lo: f32x4::splat(self.wide_lo[k]),
-            wide_hi: f32x4::splat(self.wide_hi[k]),
-        };
+            return last;
+        }
+        let k = self.len;
+        self.lo[k] = lo;
+        self.hi[k] = hi;
+        self.wide_lo[k] = lo * (1.0 - self.mu);
+        self.wide_hi[k] = hi * (1.0 + self.mu);
+        self.len = k + 1;
         k
     }
+}
 
-    /// The slot of every window cluster with luminances `min[i]..=max[i]`: the band it
-    /// overlaps most (Eqn. 7), else the gap it lies in. Always below [`SLOTS`],
-    /// whatever the luminances.
-    ///
-    /// Ties in the widened share (a window cluster inside several widened bands) go to
-    /// the band it overlaps most without widening, or, overlapping none, lies nearest
-    /// to. Then the slots of a pixel's clusters, sorted and disjoint, never descend
-    /// (`slots_of_sorted_clusters_ascend`), so that what a pixel gives one slot is one
-    /// run of its clusters.
-    #[inline(never)]
-    pub fn slots_of(&self, min: &[f32], max: &[f32], slots: &mut Vec<u8>) {
-        // Four at a time; a last partial four is padded (its slots are not used).
-        let (min4, min_rest) = min.as_chunks::<4>();
-        let (max4, max_rest) = max.as_chunks::<4>();
-        slots.resize(4 * min4.len() + 4 * (!min_rest.is_empty()) as usize, 0);
-        let (out4, _) = slots.as_chunks_mut::<4>();
-        for ((a, b), out) in min4.iter().zip(max4).zip(out4.iter_mut()) {
-            *out = self.slots4(f32x4::new(*a), f32x4::new(*b));
-        }
-        if !min_rest.is_empty() {
-            let (mut a, mut b) = ([0.0; 4], [0.0; 4]);
-            a[..min_rest.len()].copy_from_slice(min_rest);
-            b[..max_rest.len()].copy_from_slice(max_rest);
-            out4[min4.len()] = self.slots4(f32x4::new(a), f32x4::new(b));
+/// Band k of four targets, target t in lane t.
+#[derive(Clone, Copy)]
+struct LaneBand {
+    lo: f32x4,
+    hi: f32x4,
+    wide_lo: f32x4,
+    wide_hi: f32x4,
+}
+
+/// The bands of four target pixels side by side, so that one window cluster is put in
+/// a slot of each at once. A target with fewer bands is padded with bands at +∞, which
+/// nothing lies above or meets.
+pub(super) struct LaneBands {
+    len: usize,
+    bands: [LaneBand; MAX_BANDS],
+}
+
+impl LaneBands {
+    pub fn new() -> Self {
+        let zero = f32x4::ZERO;
+        Self {
+            len: 0,
+            bands: [LaneBand {
+                lo: zero,
+                hi: zero,
+                wide_lo: zero,
+                wide_hi: zero,
+            }; MAX_BANDS],
         }
     }
 
-    /// Four clusters at once, without branches, over p's bands in order.
+    pub fn set(&mut self, targets: [&Bands; LANES]) {
+        self.len = targets.iter().map(|b| b.len).max().unwrap_or(0);
+        for (k, band) in self.bands[..self.len].iter_mut().enumerate() {
+            let lane = |f: &dyn Fn(&Bands) -> f32, pad: f32| {
+                f32x4::new(targets.map(|b| if k < b.len { f(b) } else { pad }))
+            };
+            *band = LaneBand {
+                lo: lane(&|b| b.lo[k], 0.0),
+                hi: lane(&|b| b.hi[k], 0.0),
+                wide_lo: lane(&|b| b.wide_lo[k], f32::INFINITY),
+                wide_hi: lane(&|b| b.wide_hi[k], f32::INFINITY),
+            };
+        }
+    }
+
+    /// The slot, in each target, of a window cluster with luminances [a, b]: the band
+    /// it overlaps most (Eqn. 7), else the gap it lies in. Always below [`SLOTS`],
+    /// whatever a and b.
+    ///
+    /// The widened bands that meet [a, b] (closed) are consecutive: after every band
+    /// whose widened top is below a, up to the last whose widened bottom is at or below
+    /// b. Among them, the one it overlaps most (Eqn. 7's shares have the same
+    /// denominator |c| for every band, so the intersection lengths compare alike); ties,
+    /// as for a one-sample c inside several, go to the overlap without widening,
+    /// negative (minus the distance) when apart, and then to the first. Then the slots
+    /// of a pixel's clusters, sorted and disjoint, never descend
+    /// (`slots_of_sorted_clusters_ascend`), so that what a pixel gives one slot is one
+    /// run of its clusters.
     #[inline(always)]
-    fn slots4(&self, a: f32x4, b: f32x4) -> [u8; 4] {
+    pub fn slots(&self, a: f32, b: f32) -> i32x4 {
+        let (a, b) = (f32x4::splat(a), f32x4::splat(b));
         let one = f32x4::ONE;
-        // The widened bands that meet [a, b] (closed) are consecutive: after every band
-        // whose widened top is below a, up to the last whose widened bottom is at or
-        // below b. Among them, the one it overlaps most (Eqn. 7's shares have the same
-        // denominator |c| for every band, so the intersection lengths compare alike);
-        // ties, as for a one-sample c inside several, go to the overlap without
-        // widening, negative (minus the distance) when apart. The first best is kept.
-        let bands = &self.splat[..self.len];
+        let bands = &self.bands[..self.len];
         let (mut below, mut meeting) = (f32x4::ZERO, f32x4::ZERO);
         for band in bands {
             let is_below = band.wide_hi.simd_lt(a);
@@ -166,15 +168,7 @@ impl Bands {
             .simd_eq(f32x4::ZERO)
             .select(two * below, two * best + one);
         // Below 2 · MAX_BANDS + 1; a NaN luminance (never in a stripe) gives slot 0.
-        slot.fast_trunc_int().to_array().map(|s| s as u8)
-    }
-
-    /// The slot of one window cluster [a, b] (as [`Bands::slots_of`]).
-    #[cfg(test)]
-    pub fn slot_of(&self, a: f32, b: f32) -> usize {
-        let mut slots = Vec::new();
-        self.slots_of(&[a], &[b], &mut slots);
-        slots[0] as usize
+        slot.fast_trunc_int() & i32x4::splat(0x7f)
     }
 }
 
@@ -182,6 +176,15 @@ impl Bands {
 mod tests {
     use super::*;
     use piaf_format::overlap;
+
+    impl Bands {
+        /// The slot of one window cluster [a, b] (as [`LaneBands::slots`]).
+        fn slot_of(&self, a: f32, b: f32) -> usize {
+            let mut lanes = LaneBands::new();
+            lanes.set([self; LANES]);
+            lanes.slots(a, b).to_array()[0] as usize
+        }
+    }
 
     fn random() -> impl FnMut() -> f32 {
         let mut state = 12345u64;

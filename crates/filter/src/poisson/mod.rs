@@ -15,24 +15,29 @@
 //!    `FilterParams::mixture_prior` the bands are mixed by p's own counts instead,
 //!    shrunk toward the window's.
 //!
-//! The image is the sum of the filtered layers plus the emission buffer. Rows are
-//! filtered in stripes; each stripe first copies the window clusters it needs into a
-//! compact layout (`stripe`), so that the inner loop runs over one contiguous run of
-//! clusters per window row without branching on pixels or slots.
+//! The image is the sum of the filtered layers plus the emission buffer.
+//!
+//! How it is laid out for speed: rows are filtered in stripes, each of which first
+//! copies the window clusters it needs into a compact layout (`stripe`); four
+//! neighbouring target pixels are filtered together, one per SIMD lane (`gather`), so
+//! that each window row's clusters are read and put in slots once for all four.
 
 mod bands;
+mod gather;
 mod stripe;
+mod target;
 mod weights;
 
-use piaf_format::{Capture, LayerClusters, luminance};
+use piaf_format::{Capture, LayerClusters};
 use rayon::prelude::*;
+use wide::f32x4;
 
 use crate::geometry::Geometry;
 use crate::{FilterError, FilterParams};
-use bands::{Bands, MAX_BANDS, SLOTS};
-use stripe::{Stripe, WindowCluster};
+use bands::LaneBands;
+use stripe::Stripe;
+use target::Target;
 pub use weights::PoissonFilter;
-use wide::f32x4;
 
 /// Texture values at or below this carry no information about illumination.
 const BLACK: f32 = 1e-6;
@@ -40,13 +45,12 @@ const BLACK: f32 = 1e-6;
 /// Image rows per stripe: each stripe also copies the window's rows above and below it.
 const STRIPE_ROWS: usize = 16;
 
-/// Arrays indexed by slot in the inner loop have this many entries, a power of two
-/// above `SLOTS`, so that a masked index needs no bounds check.
-const SLOT_INDEX: usize = 128;
+/// Target pixels filtered together, one per SIMD lane.
+const LANES: usize = 4;
 
-/// Independent accumulators per slot, so that consecutive window pixels adding to one
-/// slot do not wait on each other's sums.
-const BANKS: usize = 4;
+/// Arrays indexed by slot in the inner loop have this many entries, a power of two
+/// above `bands::SLOTS`, so that a masked index needs no bounds check.
+const SLOT_INDEX: usize = 128;
 
 /// The Poisson-filtered image: every layer filtered, plus the emission buffer.
 pub fn poisson_filter(
@@ -78,56 +82,26 @@ struct Layer<'a> {
 struct Scratch {
     /// The window clusters of each layer for the current stripe.
     stripes: Vec<Stripe>,
-    bands: Bands,
-    /// W_g · W_n of each window position, row-major; 0 for p itself and outside.
-    geometry: Vec<f32>,
-    /// Per bank and slot: Σ W·f·Î and Σ W·N over the window, f = 1 in p's bands (p's
-    /// f̂_s is applied once at the end) and the gap's f̂_s in gaps.
-    window_sums: [[f32x4; SLOT_INDEX]; BANKS],
-    /// The slot of each cluster of the current window row.
-    slots: Vec<u8>,
-    slot_table: SlotTable,
+    targets: [Target; LANES],
+    lanes: LaneBands,
+    /// Per target: W_g · W_n of each window position, row-major.
+    geometry: [Vec<f32>; LANES],
+    /// The same for the four targets side by side: for window row dy, entry
+    /// dy · (σ + LANES − 1) + i holds lane t's weight for column x0 − half + i.
+    lane_geometry: Vec<f32x4>,
 }
 
 impl Scratch {
     fn new(n_layers: usize, window_px: usize, mu: f32) -> Self {
+        let window = (window_px * window_px).next_multiple_of(4);
         Self {
             stripes: (0..n_layers).map(|_| Stripe::default()).collect(),
-            bands: Bands::new(mu),
-            // Padded to a multiple of four for the exponentials.
-            geometry: vec![0.0; (window_px * window_px).next_multiple_of(4)],
-            window_sums: [[f32x4::ZERO; SLOT_INDEX]; BANKS],
-            slots: Vec::new(),
-            slot_table: SlotTable {
-                n_p: [0; SLOT_INDEX],
-                weight_row: [0; SLOT_INDEX],
-                in_band: [0.0; SLOT_INDEX],
-            },
+            targets: std::array::from_fn(|_| Target::new(mu)),
+            lanes: LaneBands::new(),
+            geometry: std::array::from_fn(|_| vec![0.0; window]),
+            lane_geometry: vec![f32x4::ZERO; window_px * (window_px + LANES - 1)],
         }
     }
-}
-
-/// What stays fixed over one target pixel layer while its window is gathered.
-struct Target<'a> {
-    x: usize,
-    half: usize,
-    poisson: &'a PoissonFilter,
-    slots: &'a SlotTable,
-    /// The weight table, W(n_p, n_c) at `n_p * side + n_c`, and its side.
-    table: &'a [f32],
-    side: usize,
-    /// p's f̂_s over all its samples, the bound of a gap's f̂_s; +∞ where p has none.
-    f_s_cap: f32,
-}
-
-/// What the weights of each slot need, filled for the slots of the current target.
-struct SlotTable {
-    /// N_p: p's count in a band, 0 in a gap.
-    n_p: [u32; SLOT_INDEX],
-    /// Where W(N_p, ·) starts in the weight table; past its end when N_p is beyond it.
-    weight_row: [usize; SLOT_INDEX],
-    /// 1 in p's bands where p's own f̂_s applies (N_p > 0), else 0.
-    in_band: [f32; SLOT_INDEX],
 }
 
 fn run(
@@ -168,39 +142,112 @@ fn run(
                 for (layer, held) in layers.iter().zip(&mut s.stripes) {
                     held.fill(layer, w, y0.saturating_sub(half), (y1 + half).min(ht));
                 }
-                for (i, out) in rows.iter_mut().enumerate() {
-                    let (x, y) = (i % w, y0 + i / w);
-                    let p = y * w + x;
-                    // The window's geometry weights, shared by every layer: the
-                    // exponents, then their exponentials four at a time.
-                    let pos = win * win;
-                    geometry.window_exponents((x, y), (w, ht), half, &mut s.geometry[..pos]);
-                    s.geometry[pos..].fill(f32::INFINITY);
-                    for g in s.geometry.as_chunks_mut::<4>().0 {
-                        *g = (-f32x4::new(*g)).exp().to_array();
-                    }
-                    let mut sum = if with_emission { emission[p] } else { [0.0; 3] };
-                    for (l, layer) in layers.iter().enumerate() {
-                        let v = filter_pixel_layer(
-                            layer,
-                            l,
-                            (x, y),
-                            (w, ht),
+                for y in y0..y1 {
+                    for x0 in (0..w).step_by(LANES) {
+                        let out = &mut rows[(y - y0) * w + x0..][..LANES.min(w - x0)];
+                        let context = Context {
+                            layers: &layers,
+                            size: (w, ht),
                             half,
-                            s,
-                            &poisson,
-                            params.mixture_prior,
-                        )
-                        .unwrap_or_else(|| path_traced(layer, p, sample_count[p]));
-                        for ch in 0..3 {
-                            sum[ch] += v[ch];
+                            poisson: &poisson,
+                            geometry: &geometry,
+                            sample_count,
+                            mixture_prior: params.mixture_prior,
+                        };
+                        filter_pixels(&context, (x0, y), s, out);
+                        if with_emission {
+                            for (out, e) in out.iter_mut().zip(&emission[y * w + x0..]) {
+                                for ch in 0..3 {
+                                    out[ch] += e[ch];
+                                }
+                            }
                         }
                     }
-                    *out = sum;
                 }
             },
         );
     Ok(image)
+}
+
+/// What stays the same over the whole image.
+struct Context<'a> {
+    layers: &'a [Layer<'a>],
+    size: (usize, usize),
+    half: usize,
+    poisson: &'a PoissonFilter,
+    geometry: &'a Geometry<'a>,
+    sample_count: &'a [u32],
+    mixture_prior: Option<f32>,
+}
+
+/// Filters pixels (x0 + t, y), for the lanes t inside the image (`out.len()` of them),
+/// every layer summed, into `out`.
+fn filter_pixels(context: &Context, (x0, y): (usize, usize), s: &mut Scratch, out: &mut [[f32; 3]]) {
+    let Context {
+        layers,
+        size: (w, ht),
+        half,
+        poisson,
+        geometry,
+        sample_count,
+        mixture_prior,
+    } = *context;
+    let win = 2 * half + 1;
+    let lane_row = win + LANES - 1;
+    let pixel = |t: usize| (x0 + t < w).then(|| y * w + x0 + t);
+    // The windows' geometry weights, shared by every layer: the exponents, their
+    // exponentials four at a time, then side by side.
+    for (t, g) in s.geometry.iter_mut().enumerate() {
+        g.fill(f32::INFINITY);
+        if pixel(t).is_some() {
+            geometry.window_exponents((x0 + t, y), (w, ht), half, &mut g[..win * win]);
+        }
+        for four in g.as_chunks_mut::<4>().0 {
+            *four = (-f32x4::new(*four)).exp().to_array();
+        }
+    }
+    for dy in 0..win {
+        for i in 0..lane_row {
+            // Lane t's window starts t columns later.
+            s.lane_geometry[dy * lane_row + i] = f32x4::new(std::array::from_fn(|t| {
+                i.checked_sub(t)
+                    .filter(|&dx| dx < win)
+                    .map_or(0.0, |dx| s.geometry[t][dy * win + dx])
+            }));
+        }
+    }
+    out.fill([0.0; 3]);
+    for (l, layer) in layers.iter().enumerate() {
+        for (t, target) in s.targets.iter_mut().enumerate() {
+            target.start(layer, pixel(t), poisson);
+        }
+        s.lanes.set(std::array::from_fn(|t| &s.targets[t].bands));
+        let caps = f32x4::new(std::array::from_fn(|t| s.targets[t].f_s_cap));
+        let held = &s.stripes[l];
+        // The columns the four windows cover together.
+        let (cx0, cx1) = (x0.saturating_sub(half), (x0 + LANES - 1 + half).min(w - 1));
+        for qy in y.saturating_sub(half)..(y + half + 1).min(ht) {
+            let dy = qy + half - y;
+            gather::gather_row(
+                &s.lanes,
+                &mut s.targets,
+                poisson,
+                held.row(qy, cx0, cx1),
+                &s.lane_geometry[dy * lane_row..(dy + 1) * lane_row],
+                x0 as isize - half as isize,
+                caps,
+            );
+        }
+        for (t, out) in out.iter_mut().enumerate() {
+            let p = y * w + x0 + t;
+            let v = s.targets[t]
+                .finish(mixture_prior)
+                .unwrap_or_else(|| path_traced(layer, p, sample_count[p]));
+            for ch in 0..3 {
+                out[ch] += v[ch];
+            }
+        }
+    }
 }
 
 /// Eqn. 12 as a scalar, from luminances: f̂_s = lum(R̂) / lum(Î · T); 0 where Î · T is
@@ -225,212 +272,3 @@ fn path_traced(layer: &Layer, p: usize, spp: u32) -> [f32; 3] {
     raw
 }
 
-/// The filtered radiance of pixel p = (x, y) in one layer, in one pass over the window:
-/// p's clusters make the bands, so N_p and p's f̂_s are known before any neighbour is
-/// weighed. `None` where nothing usable remains (every cluster an outlier, every
-/// neighbour black).
-#[allow(clippy::too_many_arguments)]
-fn filter_pixel_layer(
-    layer: &Layer,
-    layer_index: usize,
-    (x, y): (usize, usize),
-    (w, ht): (usize, usize),
-    half: usize,
-    s: &mut Scratch,
-    poisson: &PoissonFilter,
-    mixture_prior: Option<f32>,
-) -> Option<[f32; 3]> {
-    let p = y * w + x;
-    let bands = &mut s.bands;
-    bands.clear();
-    // Step 1, p's part: a band per cluster of p. p's clusters are sorted and disjoint;
-    // past the cap (max_clusters may be up to 255) the brightest share the last band.
-    let t_p = layer.texture[p];
-    let mut own_radiance = [[0.0f32; 3]; MAX_BANDS];
-    let mut own_irradiance = [[0.0f32; 3]; MAX_BANDS];
-    let mut n_p = [0u32; SLOTS];
-    for c in layer.clusters.of(p).iter().filter(|c| !c.is_outlier()) {
-        let k = bands.push(c.min, c.max);
-        for ch in 0..3 {
-            own_radiance[k][ch] += c.radiance[ch];
-            own_irradiance[k][ch] += c.irradiance[ch];
-        }
-        n_p[2 * k + 1] = n_p[2 * k + 1].saturating_add(c.n_samples());
-    }
-    let n_bands = bands.len();
-    let n_slots = 2 * n_bands + 1;
-    let lit = |i: [f32; 3]| luminance([i[0] * t_p[0], i[1] * t_p[1], i[2] * t_p[2]]);
-    let mut f_s_band = [0.0f32; MAX_BANDS];
-    let (mut all_r, mut all_i) = ([0.0f32; 3], [0.0f32; 3]);
-    for k in 0..n_bands {
-        f_s_band[k] = f_s_of(luminance(own_radiance[k]), lit(own_irradiance[k]));
-        for ch in 0..3 {
-            all_r[ch] += own_radiance[k][ch];
-            all_i[ch] += own_irradiance[k][ch];
-        }
-    }
-    let f_s_p_all = f_s_of(luminance(all_r), lit(all_i));
-    let (table, side) = poisson.table();
-    for (slot, &n) in n_p.iter().enumerate().take(n_slots) {
-        let t = &mut s.slot_table;
-        t.n_p[slot] = n;
-        t.weight_row[slot] = if (n as usize) < side {
-            n as usize * side
-        } else {
-            table.len()
-        };
-        t.in_band[slot] = (n > 0) as u32 as f32;
-    }
-    let target = Target {
-        x,
-        half,
-        poisson,
-        slots: &s.slot_table,
-        table,
-        side,
-        f_s_cap: if f_s_p_all > 0.0 {
-            f_s_p_all
-        } else {
-            f32::INFINITY
-        },
-    };
-    // Step 1, the window's part, and steps 2–4 as each window pixel is done.
-    for bank in &mut s.window_sums {
-        bank[..n_slots].fill(f32x4::ZERO);
-    }
-    let win = 2 * half + 1;
-    let held = &s.stripes[layer_index];
-    for qy in y.saturating_sub(half)..(y + half + 1).min(ht) {
-        let (x0, x1) = (x.saturating_sub(half), (x + half).min(w - 1));
-        let (min, max, clusters) = held.row(qy, x0, x1);
-        let dy = qy + half - y;
-        let geometry = &s.geometry[dy * win..(dy + 1) * win];
-        bands.slots_of(min, max, &mut s.slots);
-        gather_row(&target, &s.slots, clusters, geometry, &mut s.window_sums);
-    }
-    // Step 4: per slot, Σ W·R̂_cp and Σ W·N_c.
-    let mut num = [[0.0f64; 3]; SLOTS];
-    let mut den = [0.0f64; SLOTS];
-    for slot in 0..n_slots {
-        let sums = s
-            .window_sums
-            .iter()
-            .fold(f32x4::ZERO, |acc, bank| acc + bank[slot])
-            .to_array();
-        let k = slot / 2;
-        // Deviation from paper, see `gather_row`: in p's bands, p's own f̂_s.
-        let (f_s, own) = if slot % 2 == 1 {
-            let f_s = if n_p[slot] > 0 { f_s_band[k] } else { 1.0 };
-            (f_s, own_radiance[k])
-        } else {
-            (1.0, [0.0; 3])
-        };
-        for ch in 0..3 {
-            // p's own samples, weight 1, need no reconstruction.
-            num[slot][ch] = own[ch] as f64 + (sums[ch] * f_s * t_p[ch]) as f64; // Eqn. 13
-        }
-        den[slot] = n_p[slot] as f64 + sums[3] as f64;
-    }
-    let (num, den) = (&num[..n_slots], &den[..n_slots]);
-    let total_den: f64 = den.iter().sum();
-    if total_den <= 0.0 {
-        return None;
-    }
-    let Some(tau) = mixture_prior.map(f64::from) else {
-        // Σ W·R̂_cp / Σ W·N_c, a weighted mean over samples (ALGORITHM.md §4.5).
-        let mut out = [0.0f64; 3];
-        for b in num {
-            for ch in 0..3 {
-                out[ch] += b[ch];
-            }
-        }
-        return Some(out.map(|v| (v / total_den) as f32));
-    };
-    let n_p_all: f64 = n_p[..n_slots].iter().map(|&c| c as f64).sum();
-    let mut out = [0.0f64; 3];
-    for slot in 0..n_slots {
-        if den[slot] <= 0.0 {
-            continue;
-        }
-        let share = (n_p[slot] as f64 + tau * den[slot] / total_den) / (n_p_all + tau);
-        for ch in 0..3 {
-            out[ch] += share * num[slot][ch] / den[slot];
-        }
-    }
-    Some(out.map(|v| v as f32))
-}
-
-/// Steps 1–3 for one window row: the sums per (window pixel, slot), weighed and added to
-/// `window_sums`.
-///
-/// A pixel's clusters are sorted and their slots never descend, so what a pixel gives
-/// a slot is one run of consecutive clusters. The loop has no branch on where a run
-/// ends: every cluster weighs the run before it, with weight 0 unless that run has just
-/// ended.
-#[inline(never)]
-fn gather_row(
-    target: &Target,
-    slots: &[u8],
-    clusters: &[WindowCluster],
-    geometry: &[f32],
-    window_sums: &mut [[f32x4; SLOT_INDEX]; BANKS],
-) {
-    let mut run = WindowCluster::default();
-    let (mut run_slot, mut run_key, mut run_g) = (0usize, u32::MAX, 0.0f32);
-    // The window position of column x − half is 0.
-    let first_column = target.x as isize - target.half as isize;
-    for (i, (c, &slot)) in clusters.iter().zip(slots).enumerate() {
-        let slot = slot as usize;
-        let key = (c.column << 8) | slot as u32;
-        // All ones where this cluster continues the run, as bits, so that nothing
-        // branches on it.
-        let same_bits = 0u32.wrapping_sub((key == run_key) as u32);
-        let same = f32x4::splat(f32::from_bits(same_bits));
-        let weighed = weigh(target, &run, run_slot, run_g);
-        window_sums[i % BANKS][run_slot & (SLOT_INDEX - 1)] += weighed & !same;
-        run.sums = c.sums + (run.sums & same);
-        let lums = c.lums + (run.lums & same);
-        run.lums = lums;
-        run.count = c.count.wrapping_add(run.count & same_bits);
-        run_slot = slot;
-        run_key = key;
-        run_g = geometry[(c.column as isize - first_column) as usize];
-    }
-    window_sums[0][run_slot & (SLOT_INDEX - 1)] += weigh(target, &run, run_slot, run_g);
-}
-
-/// What one window pixel gives one slot, weighed by W = g · W_pois (Eqn. 9): Σ W·f·Î
-/// and W·N.
-#[inline(always)]
-fn weigh(target: &Target, run: &WindowCluster, slot: usize, g: f32) -> f32x4 {
-    let slot = slot & (SLOT_INDEX - 1);
-    let count = run.count as usize;
-    let at = target.slots.weight_row[slot] + count;
-    let w_pois = match target.table.get(at) {
-        Some(&w) if count < target.side => w,
-        _ => target.poisson.weight(target.slots.n_p[slot], run.count),
-    };
-    let weight = g * w_pois; // Eqn. 9
-    // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
-    // Deviation from paper: Eqn. 13 takes f̂_s from the neighbour c. Where p has samples
-    // in this band we take p's own f̂_s instead (applied once, at the end), so that
-    // only irradiance crosses pixels: on glossy surfaces f_s changes faster than the
-    // window (highlights), and the neighbour's f̂_s smeared highlights into blobs
-    // (spheres at 16 spp: relMSE 3.97 with f̂_s^c). On diffuse surfaces the two are the
-    // same number, 1/π.
-    // Where p has no samples (a gap) we take the smaller of f̂_s^c and p's f̂_s over all
-    // its samples: either alone can be a glossy peak's (a one-sample highlight next to
-    // p, or p's own), and multiplying a bright band by it spread fireflies over the
-    // window (spheres 64², 1 spp: relMSE 118 with f̂_s^c, 0.32 with the smaller; 16 spp:
-    // 0.174 and 0.024).
-    let [radiance_lum, lit_lum, ..] = run.lums.to_array();
-    let f_s_c = f_s_of(radiance_lum, lit_lum);
-    let f_gap = if f_s_c < target.f_s_cap {
-        f_s_c
-    } else {
-        target.f_s_cap
-    };
-    let in_band = target.slots.in_band[slot];
-    let wf = weight * (in_band + (1.0 - in_band) * f_gap);
-    run.sums * f32x4::new([wf, wf, wf, weight]) // Eqn. 13, times T_p at the end
-}

@@ -5,6 +5,7 @@
 use piaf_format::{ClusterStatistics, luminance};
 use wide::f32x4;
 
+use super::gather::RowClusters;
 use super::{BLACK, Layer};
 
 /// What the filter adds up of one usable window cluster, in 48 bytes (with padding): Σ Î and the count
@@ -88,22 +89,17 @@ impl Stripe {
             // Fewer than 2^32 clusters: the capture's own index is u32.
             self.offsets.push(self.clusters.len() as u32);
         }
-        // So that every row's luminances can be read four at a time.
-        self.min.extend([0.0; 3]);
-        self.max.extend([0.0; 3]);
     }
 
-    /// The clusters of row `y` in columns `x0..=x1`: their minima and maxima, padded with
-    /// the clusters after them to a multiple of four, and their sums.
+    /// The clusters of row `y` in columns `x0..=x1`.
     #[inline]
-    pub fn row(&self, y: usize, x0: usize, x1: usize) -> (&[f32], &[f32], &[WindowCluster]) {
+    pub fn row(&self, y: usize, x0: usize, x1: usize) -> RowClusters<'_> {
         let first = (y - self.y0) * self.width;
         let range = self.offsets[first + x0] as usize..self.offsets[first + x1 + 1] as usize;
-        let padded = range.start..range.start + range.len().next_multiple_of(4);
-        (
-            &self.min[padded.clone()],
-            &self.max[padded],
-            &self.clusters[range],
-        )
+        RowClusters {
+            min: &self.min[range.clone()],
+            max: &self.max[range.clone()],
+            clusters: &self.clusters[range],
+        }
     }
 }

@@ -1,0 +1,134 @@
+//! Steps 1–3 over one window row for four neighbouring target pixels at once: each
+//! window cluster's slot in each target, what each (window pixel, slot) gives, weighed
+//! (Eqns. 8, 9, 12, 13) and added to the targets' window sums.
+//!
+//! Target t sits in lane t, so that the loop over the row's clusters runs once for all
+//! four: the clusters are read and put in slots once, and the weights are computed four
+//! at a time. The row spans the four windows together; a cluster outside a target's own
+//! window has geometry weight 0 there.
+
+use bytemuck::cast;
+use wide::{f32x4, i32x4};
+
+use super::bands::LaneBands;
+use super::stripe::WindowCluster;
+use super::target::Target;
+use super::{BLACK, LANES, PoissonFilter, SLOT_INDEX};
+
+/// One window row: its clusters' luminance intervals and sums, in the columns that
+/// the four targets' windows cover together, the first of which is `first_column`.
+pub(super) struct RowClusters<'a> {
+    pub min: &'a [f32],
+    pub max: &'a [f32],
+    pub clusters: &'a [WindowCluster],
+}
+
+/// What each target has so far of the run of clusters it is in, lane t for target t. A
+/// pixel's clusters are sorted and their slots never descend, so what a pixel gives a
+/// slot is one run of consecutive clusters.
+struct Runs {
+    irradiance: [f32x4; 3],
+    count: f32x4,
+    radiance_lum: f32x4,
+    lit_lum: f32x4,
+    counts: i32x4,
+    slots: i32x4,
+    /// W_g · W_n of the run's pixel (Eqn. 9).
+    geometry: f32x4,
+}
+
+/// Adds one window row to the four targets' window sums. `geometry[i]` holds the four
+/// targets' W_g · W_n for column `first_column + i` of the row (0 outside a window);
+/// `caps` their bounds of a gap's f̂_s.
+pub(super) fn gather_row(
+    lanes: &LaneBands,
+    targets: &mut [Target; LANES],
+    poisson: &PoissonFilter,
+    row: RowClusters,
+    geometry: &[f32x4],
+    first_column: isize,
+    caps: f32x4,
+) {
+    let mut runs = Runs {
+        irradiance: [f32x4::ZERO; 3],
+        count: f32x4::ZERO,
+        radiance_lum: f32x4::ZERO,
+        lit_lum: f32x4::ZERO,
+        counts: i32x4::ZERO,
+        slots: i32x4::ZERO,
+        geometry: f32x4::ZERO,
+    };
+    let mut run_column = u32::MAX;
+    for ((&a, &b), c) in row.min.iter().zip(row.max).zip(row.clusters) {
+        let slots = lanes.slots(a, b);
+        let same_column = i32x4::splat(-((c.column == run_column) as i32));
+        let same: i32x4 = slots.simd_eq(runs.slots) & same_column;
+        weigh(&runs, !same, targets, poisson, caps);
+        let keep: f32x4 = cast(same);
+        let [i0, i1, i2, n] = c.sums.to_array();
+        for (run, v) in runs.irradiance.iter_mut().zip([i0, i1, i2]) {
+            *run = f32x4::splat(v) + (*run & keep);
+        }
+        let [radiance_lum, lit_lum, ..] = c.lums.to_array();
+        runs.count = f32x4::splat(n) + (runs.count & keep);
+        runs.radiance_lum = f32x4::splat(radiance_lum) + (runs.radiance_lum & keep);
+        runs.lit_lum = f32x4::splat(lit_lum) + (runs.lit_lum & keep);
+        runs.counts = i32x4::splat(c.count as i32) + (runs.counts & same);
+        runs.slots = slots;
+        runs.geometry = geometry[(c.column as isize - first_column) as usize];
+        run_column = c.column;
+    }
+    weigh(&runs, i32x4::splat(-1), targets, poisson, caps);
+}
+
+/// Adds, in the lanes where `ended` is set, what a window pixel gives its run's slot,
+/// weighed by W = g · W_pois (Eqn. 9), to that target's sums of the slot.
+#[inline(always)]
+fn weigh(
+    runs: &Runs,
+    ended: i32x4,
+    targets: &mut [Target; LANES],
+    poisson: &PoissonFilter,
+    caps: f32x4,
+) {
+    let (table, side) = poisson.table();
+    let (slots, counts) = (runs.slots.to_array(), runs.counts.to_array());
+    let mut w_pois = [0.0f32; LANES];
+    let mut in_band = [0.0f32; LANES];
+    for t in 0..LANES {
+        let (target, slot) = (&targets[t], slots[t] as usize & (SLOT_INDEX - 1));
+        let count = counts[t] as u32;
+        w_pois[t] = match table.get(target.weight_row[slot] + count as usize) {
+            Some(&w) if (count as usize) < side => w,
+            _ => poisson.weight(target.n_p[slot], count),
+        };
+        in_band[t] = target.in_band[slot];
+    }
+    let weight = runs.geometry * f32x4::new(w_pois) & cast::<i32x4, f32x4>(ended); // Eqn. 9
+    // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
+    // Deviation from paper: Eqn. 13 takes f̂_s from the neighbour c. Where p has samples
+    // in this band we take p's own f̂_s instead (applied once, at the end), so that only
+    // irradiance crosses pixels: on glossy surfaces f_s changes faster than the window
+    // (highlights), and the neighbour's f̂_s smeared highlights into blobs (spheres at
+    // 16 spp: relMSE 3.97 with f̂_s^c). On diffuse surfaces the two are the same number,
+    // 1/π.
+    // Where p has no samples (a gap) we take the smaller of f̂_s^c and p's f̂_s over all
+    // its samples: either alone can be a glossy peak's (a one-sample highlight next to
+    // p, or p's own), and multiplying a bright band by it spread fireflies over the
+    // window (spheres 64², 1 spp: relMSE 118 with f̂_s^c, 0.32 with the smaller; 16 spp:
+    // 0.174 and 0.024).
+    let black = f32x4::splat(BLACK);
+    let f_s_c = (runs.radiance_lum / runs.lit_lum.fast_max(black)) & runs.lit_lum.simd_gt(black);
+    let in_band = f32x4::new(in_band);
+    let wf = weight * (in_band + (f32x4::ONE - in_band) * f_s_c.fast_min(caps));
+    // Eqn. 13, times T_p at the end; one vector per target.
+    let weighed = f32x4::transpose([
+        wf * runs.irradiance[0],
+        wf * runs.irradiance[1],
+        wf * runs.irradiance[2],
+        weight * runs.count,
+    ]);
+    for t in 0..LANES {
+        targets[t].window_sums[slots[t] as usize & (SLOT_INDEX - 1)] += weighed[t];
+    }
+}

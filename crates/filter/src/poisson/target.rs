@@ -1,0 +1,159 @@
+//! One target pixel layer: p's own clusters as bands (step 1, p's part), what the
+//! weights of each slot need, the window's weighed sums per slot (filled by `gather`),
+//! and the filtered value made of them (step 4).
+
+use piaf_format::luminance;
+use wide::f32x4;
+
+use super::bands::{Bands, MAX_BANDS, SLOTS};
+use super::{Layer, PoissonFilter, SLOT_INDEX, f_s_of};
+
+pub(super) struct Target {
+    pub bands: Bands,
+    /// Slots in use: 2 · bands + 1.
+    n_slots: usize,
+    /// T_p.
+    texture: [f32; 3],
+    /// Per band: p's own Σ R̂, and p's own f̂_s (0 where p's Î · T is black).
+    own_radiance: [[f32; 3]; MAX_BANDS],
+    f_s_band: [f32; MAX_BANDS],
+    /// Per slot: N_p, p's count in a band, 0 in a gap.
+    pub n_p: [u32; SLOT_INDEX],
+    /// Per slot: where W(N_p, ·) starts in the weight table; past its end when N_p is
+    /// beyond the table.
+    pub weight_row: [usize; SLOT_INDEX],
+    /// Per slot: 1 in p's bands where p's own f̂_s applies (N_p > 0), else 0.
+    pub in_band: [f32; SLOT_INDEX],
+    /// p's f̂_s over all its samples, the bound of a gap's f̂_s; +∞ where p has none.
+    pub f_s_cap: f32,
+    /// Per slot: Σ W·f·Î and Σ W·N over the window, f = 1 in p's bands (p's f̂_s is
+    /// applied in `finish`) and the gap's f̂_s in gaps.
+    pub window_sums: [f32x4; SLOT_INDEX],
+}
+
+impl Target {
+    pub fn new(mu: f32) -> Self {
+        Self {
+            bands: Bands::new(mu),
+            n_slots: 1,
+            texture: [0.0; 3],
+            own_radiance: [[0.0; 3]; MAX_BANDS],
+            f_s_band: [0.0; MAX_BANDS],
+            n_p: [0; SLOT_INDEX],
+            weight_row: [0; SLOT_INDEX],
+            in_band: [0.0; SLOT_INDEX],
+            f_s_cap: f32::INFINITY,
+            window_sums: [f32x4::ZERO; SLOT_INDEX],
+        }
+    }
+
+    /// Step 1, p's part, for pixel `p` of `layer`: a band per cluster of p, or, with
+    /// `None` (a lane past the image's edge), no bands. p's clusters are sorted and
+    /// disjoint; past the cap (max_clusters may be up to 255) the brightest share the
+    /// last band.
+    pub fn start(&mut self, layer: &Layer, p: Option<usize>, poisson: &PoissonFilter) {
+        self.bands.clear();
+        let mut own_irradiance = [[0.0f32; 3]; MAX_BANDS];
+        let mut n_p = [0u32; SLOTS];
+        self.texture = p.map_or([0.0; 3], |p| layer.texture[p]);
+        let own = p.map_or(&[][..], |p| layer.clusters.of(p));
+        for c in own.iter().filter(|c| !c.is_outlier()) {
+            let k = self.bands.push(c.min, c.max);
+            if n_p[2 * k + 1] == 0 {
+                self.own_radiance[k] = [0.0; 3];
+            }
+            for ch in 0..3 {
+                self.own_radiance[k][ch] += c.radiance[ch];
+                own_irradiance[k][ch] += c.irradiance[ch];
+            }
+            n_p[2 * k + 1] = n_p[2 * k + 1].saturating_add(c.n_samples());
+        }
+        let n_bands = self.bands.len();
+        self.n_slots = 2 * n_bands + 1;
+        let t_p = self.texture;
+        let lit = |i: [f32; 3]| luminance([i[0] * t_p[0], i[1] * t_p[1], i[2] * t_p[2]]);
+        let (mut all_r, mut all_i) = ([0.0f32; 3], [0.0f32; 3]);
+        for k in 0..n_bands {
+            self.f_s_band[k] = f_s_of(luminance(self.own_radiance[k]), lit(own_irradiance[k]));
+            for ch in 0..3 {
+                all_r[ch] += self.own_radiance[k][ch];
+                all_i[ch] += own_irradiance[k][ch];
+            }
+        }
+        let f_s_p_all = f_s_of(luminance(all_r), lit(all_i));
+        self.f_s_cap = if f_s_p_all > 0.0 {
+            f_s_p_all
+        } else {
+            f32::INFINITY
+        };
+        let (table, side) = poisson.table();
+        for (slot, &n) in n_p.iter().enumerate().take(self.n_slots) {
+            self.n_p[slot] = n;
+            self.weight_row[slot] = if (n as usize) < side {
+                n as usize * side
+            } else {
+                table.len()
+            };
+            self.in_band[slot] = (n > 0) as u32 as f32;
+        }
+        self.window_sums[..self.n_slots].fill(f32x4::ZERO);
+    }
+
+    /// Step 4: the pixel's layer radiance from p's own samples and the window's sums;
+    /// `None` where nothing usable remains (every cluster an outlier, every neighbour
+    /// black).
+    pub fn finish(&self, mixture_prior: Option<f32>) -> Option<[f32; 3]> {
+        let n_slots = self.n_slots;
+        let t_p = self.texture;
+        // Per slot, Σ W·R̂_cp and Σ W·N_c.
+        let mut num = [[0.0f64; 3]; SLOTS];
+        let mut den = [0.0f64; SLOTS];
+        for slot in 0..n_slots {
+            let sums = self.window_sums[slot].to_array();
+            let k = slot / 2;
+            // Deviation from paper, see `gather`: in p's bands, p's own f̂_s.
+            let (f_s, own) = if slot % 2 == 1 {
+                let f_s = if self.n_p[slot] > 0 {
+                    self.f_s_band[k]
+                } else {
+                    1.0
+                };
+                (f_s, self.own_radiance[k])
+            } else {
+                (1.0, [0.0; 3])
+            };
+            for ch in 0..3 {
+                // p's own samples, weight 1, need no reconstruction.
+                num[slot][ch] = own[ch] as f64 + (sums[ch] * f_s * t_p[ch]) as f64; // Eqn. 13
+            }
+            den[slot] = self.n_p[slot] as f64 + sums[3] as f64;
+        }
+        let (num, den) = (&num[..n_slots], &den[..n_slots]);
+        let total_den: f64 = den.iter().sum();
+        if total_den <= 0.0 {
+            return None;
+        }
+        let Some(tau) = mixture_prior.map(f64::from) else {
+            // Σ W·R̂_cp / Σ W·N_c, a weighted mean over samples (ALGORITHM.md §4.5).
+            let mut out = [0.0f64; 3];
+            for b in num {
+                for ch in 0..3 {
+                    out[ch] += b[ch];
+                }
+            }
+            return Some(out.map(|v| (v / total_den) as f32));
+        };
+        let n_p_all: f64 = self.n_p[..n_slots].iter().map(|&c| c as f64).sum();
+        let mut out = [0.0f64; 3];
+        for slot in 0..n_slots {
+            if den[slot] <= 0.0 {
+                continue;
+            }
+            let share = (self.n_p[slot] as f64 + tau * den[slot] / total_den) / (n_p_all + tau);
+            for ch in 0..3 {
+                out[ch] += share * num[slot][ch] / den[slot];
+            }
+        }
+        Some(out.map(|v| v as f32))
+    }
+}
