@@ -298,7 +298,7 @@ fn a_firefly_is_flagged_and_a_caustic_is_kept() {
 /// The bundled `bars` and `spheres` at 16 spp against a 1024-spp render of another seed
 /// (128 × 128 to keep the suite fast). Asserted: the Poisson filter beats the unfiltered
 /// image on both, and the cross-bilateral filter on `spheres`. On `bars` it does not beat
-/// the cross-bilateral filter (measured 0.0284 against 0.0251); that result is reported
+/// the cross-bilateral filter (measured 0.0296 against 0.0248); that result is reported
 /// in the closing note and printed here, not asserted away.
 #[test]
 fn poisson_filter_on_rendered_bars_and_spheres_at_16_spp() {

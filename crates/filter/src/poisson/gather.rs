@@ -104,7 +104,7 @@ fn weigh(
         };
         in_band[t] = target.in_band[slot];
     }
-    let weight = runs.geometry * f32x4::new(w_pois) & cast::<i32x4, f32x4>(ended); // Eqn. 9
+    let weight = (runs.geometry * f32x4::new(w_pois)) & cast::<i32x4, f32x4>(ended); // Eqn. 9
     // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
     // Deviation from paper: Eqn. 13 takes f̂_s from the neighbour c. Where p has samples
     // in this band we take p's own f̂_s instead (applied once, at the end), so that only

@@ -182,7 +182,12 @@ struct Context<'a> {
 
 /// Filters pixels (x0 + t, y), for the lanes t inside the image (`out.len()` of them),
 /// every layer summed, into `out`.
-fn filter_pixels(context: &Context, (x0, y): (usize, usize), s: &mut Scratch, out: &mut [[f32; 3]]) {
+fn filter_pixels(
+    context: &Context,
+    (x0, y): (usize, usize),
+    s: &mut Scratch,
+    out: &mut [[f32; 3]],
+) {
     let Context {
         layers,
         size: (w, ht),
@@ -271,4 +276,3 @@ fn path_traced(layer: &Layer, p: usize, spp: u32) -> [f32; 3] {
     }
     raw
 }
-

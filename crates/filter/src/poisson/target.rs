@@ -62,10 +62,8 @@ impl Target {
             if n_p[2 * k + 1] == 0 {
                 self.own_radiance[k] = [0.0; 3];
             }
-            for ch in 0..3 {
-                self.own_radiance[k][ch] += c.radiance[ch];
-                own_irradiance[k][ch] += c.irradiance[ch];
-            }
+            add(&mut self.own_radiance[k], c.radiance);
+            add(&mut own_irradiance[k], c.irradiance);
             n_p[2 * k + 1] = n_p[2 * k + 1].saturating_add(c.n_samples());
         }
         let n_bands = self.bands.len();
@@ -73,12 +71,11 @@ impl Target {
         let t_p = self.texture;
         let lit = |i: [f32; 3]| luminance([i[0] * t_p[0], i[1] * t_p[1], i[2] * t_p[2]]);
         let (mut all_r, mut all_i) = ([0.0f32; 3], [0.0f32; 3]);
-        for k in 0..n_bands {
-            self.f_s_band[k] = f_s_of(luminance(self.own_radiance[k]), lit(own_irradiance[k]));
-            for ch in 0..3 {
-                all_r[ch] += self.own_radiance[k][ch];
-                all_i[ch] += own_irradiance[k][ch];
-            }
+        let own = self.own_radiance.iter().zip(&own_irradiance);
+        for ((&r, &i), f_s) in own.zip(&mut self.f_s_band).take(n_bands) {
+            *f_s = f_s_of(luminance(r), lit(i));
+            add(&mut all_r, r);
+            add(&mut all_i, i);
         }
         let f_s_p_all = f_s_of(luminance(all_r), lit(all_i));
         self.f_s_cap = if f_s_p_all > 0.0 {
@@ -155,5 +152,11 @@ impl Target {
             }
         }
         Some(out.map(|v| v as f32))
+    }
+}
+
+fn add(acc: &mut [f32; 3], v: [f32; 3]) {
+    for (a, v) in acc.iter_mut().zip(v) {
+        *a += v;
     }
 }
