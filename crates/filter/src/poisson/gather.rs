@@ -95,12 +95,19 @@ fn weigh(
     let (slots, counts) = (runs.slots.to_array(), runs.counts.to_array());
     let mut w_pois = [0.0f32; LANES];
     let mut in_band = [0.0f32; LANES];
+    // Every count and N_p inside the table: one load per target (always, below 257
+    // spp). Else from ln n!.
+    let in_table = (runs.counts.simd_lt(i32x4::splat(side as i32))
+        & !runs.counts.simd_lt(i32x4::ZERO))
+    .to_bitmask()
+        == (1 << LANES) - 1
+        && targets.iter().all(|t| t.in_table);
     for t in 0..LANES {
         let (target, slot) = (&targets[t], slots[t] as usize & (SLOT_INDEX - 1));
-        let count = counts[t] as u32;
-        w_pois[t] = match table.get(target.weight_row[slot] + count as usize) {
-            Some(&w) if (count as usize) < side => w,
-            _ => poisson.weight(target.n_p[slot], count),
+        w_pois[t] = if in_table {
+            table[target.weight_row[slot] + counts[t] as usize]
+        } else {
+            poisson.weight(target.n_p[slot], counts[t] as u32)
         };
         in_band[t] = target.in_band[slot];
     }

@@ -1,16 +1,18 @@
 //! The illumination-aware Poisson filter (§5, Algorithm 2), per layer and pixel p, in one
 //! pass over the window:
 //!
-//! 1. Kernel clusters: p's clusters are the bands; every cluster of every window pixel c
-//!    goes to the band it overlaps most (Eqn. 7), or to the gap between bands it lies
-//!    in (a deviation, see `bands`). What one window pixel gives one band or gap
-//!    (Î, N) is summed, then weighed at once: N_p and p's f̂_s are known from the start.
+//! 1. Kernel clusters (`target`, `bands`): p's clusters are the bands; every cluster of
+//!    every window pixel c goes to the band it overlaps most (Eqn. 7), or to the gap
+//!    between bands it lies in (a deviation, see `bands`). What one window pixel gives
+//!    one band or gap (Î, N) is summed, then weighed at once (`gather`): N_p and p's
+//!    f̂_s are known from the start.
 //! 2. W(c) = W_g(c) · W_n(c) · W_pois(c) (Eqn. 9) with the Poisson weight (Eqn. 8)
 //!    W_pois(c) = P(X = N_p | λ = N_c) / P(X = N_c | λ = N_c), from a table or ln n!.
 //! 3. R̂_cp = Î_c · f̂_s · T_p (Eqns. 12–13): the neighbour's irradiance with p's
 //!    texture (and p's own f̂_s, or the smaller of two; see the deviations noted in
-//!    `filter_pixel_layer` and docs/filter.md).
-//! 4. The pixel's layer radiance is Σ_K Σ_c W·R̂_cp / Σ_K Σ_c W·N_c (ALGORITHM.md §4.5),
+//!    `gather` and docs/filter.md).
+//! 4. The pixel's layer radiance (`target`) is Σ_K Σ_c W·R̂_cp / Σ_K Σ_c W·N_c
+//!    (ALGORITHM.md §4.5),
 //!    a weighted mean over samples: with a 1×1 window it is the path-traced layer. With
 //!    `FilterParams::mixture_prior` the bands are mixed by p's own counts instead,
 //!    shrunk toward the window's.

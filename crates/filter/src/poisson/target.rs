@@ -19,9 +19,10 @@ pub(super) struct Target {
     f_s_band: [f32; MAX_BANDS],
     /// Per slot: N_p, p's count in a band, 0 in a gap.
     pub n_p: [u32; SLOT_INDEX],
-    /// Per slot: where W(N_p, ·) starts in the weight table; past its end when N_p is
-    /// beyond the table.
+    /// Per slot: where W(N_p, ·) starts in the weight table (0 when N_p is beyond it).
     pub weight_row: [usize; SLOT_INDEX],
+    /// Whether every N_p is inside the weight table.
+    pub in_table: bool,
     /// Per slot: 1 in p's bands where p's own f̂_s applies (N_p > 0), else 0.
     pub in_band: [f32; SLOT_INDEX],
     /// p's f̂_s over all its samples, the bound of a gap's f̂_s; +∞ where p has none.
@@ -41,6 +42,7 @@ impl Target {
             f_s_band: [0.0; MAX_BANDS],
             n_p: [0; SLOT_INDEX],
             weight_row: [0; SLOT_INDEX],
+            in_table: true,
             in_band: [0.0; SLOT_INDEX],
             f_s_cap: f32::INFINITY,
             window_sums: [f32x4::ZERO; SLOT_INDEX],
@@ -83,13 +85,14 @@ impl Target {
         } else {
             f32::INFINITY
         };
-        let (table, side) = poisson.table();
+        let (_, side) = poisson.table();
+        self.in_table = n_p.iter().all(|&n| (n as usize) < side);
         for (slot, &n) in n_p.iter().enumerate().take(self.n_slots) {
             self.n_p[slot] = n;
             self.weight_row[slot] = if (n as usize) < side {
                 n as usize * side
             } else {
-                table.len()
+                0
             };
             self.in_band[slot] = (n > 0) as u32 as f32;
         }

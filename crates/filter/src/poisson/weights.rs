@@ -1,8 +1,10 @@
 //! The Poisson weight of Eqn. 8, normalised by its maximum, from a table for small
 //! counts and from ln n! beyond.
 
-/// Counts up to this get their Poisson weights from a table.
-const WEIGHT_TABLE: usize = 128;
+/// Counts below this get their Poisson weights from a table: every count of a
+/// 1024-spp render, in 4.2 MB at most (the table is as large as the capture's highest
+/// count needs).
+const WEIGHT_TABLE: usize = 1025;
 
 /// ln n! for the Poisson weights: a table for small n, Stirling's series beyond; and the
 /// weights themselves for counts up to `WEIGHT_TABLE`.
