@@ -1,6 +1,8 @@
 //! The weights both filters share (Eqn. 9's W_g and W_n): a spatial Gaussian and the
 //! geometry weights from the first-hit normal and depth buffers.
 
+use wide::f32x4;
+
 /// Widths of the shared weights.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GeometryParams {
@@ -72,53 +74,64 @@ impl Geometry<'_> {
         spatial + depth + normal
     }
 
-    /// −ln W_g · W_n for every pixel of the window of half-width `half` around pixel
-    /// (x, y) of a `width` × `height` image, row-major into `out`: +∞ for p itself and
-    /// outside the image. The same sums as [`Geometry::exponent`], with the constants
-    /// taken out of the loop.
-    pub fn window_exponents(
+    /// W_g · W_n for four neighbouring targets (x0 + t, y), lane t, over the columns
+    /// their windows of half-width `half` cover together: entry dy · (2 · half + 4) + i
+    /// of `out` is for window row dy and column x0 − half + i, 0 outside a target's
+    /// window, for the target itself and outside the image. The same sums as
+    /// [`Geometry::exponent`], four at a time.
+    pub fn lane_window(
         &self,
-        (x, y): (usize, usize),
+        (x0, y): (usize, usize),
         (width, height): (usize, usize),
         half: usize,
-        out: &mut [f32],
+        out: &mut [f32x4],
     ) {
         let g = &self.params;
         let (spatial_k, depth_k, normal_k) = (
-            1.0 / (2.0 * g.spatial_sigma_px * g.spatial_sigma_px),
-            1.0 / (2.0 * g.depth_sigma * g.depth_sigma),
-            1.0 / (2.0 * g.normal_sigma * g.normal_sigma),
+            f32x4::splat(1.0 / (2.0 * g.spatial_sigma_px * g.spatial_sigma_px)),
+            f32x4::splat(1.0 / (2.0 * g.depth_sigma * g.depth_sigma)),
+            f32x4::splat(1.0 / (2.0 * g.normal_sigma * g.normal_sigma)),
         );
-        let p = y * width + x;
-        let (dp, np) = (self.depth[p], self.normal[p]);
-        let (hit, inv_dp) = (dp != 0.0, 1.0 / dp);
-        let half = half as i32;
-        let mut pos = 0;
-        for dy in -half..=half {
-            let qy = y as i32 + dy;
-            for dx in -half..=half {
-                let qx = x as i32 + dx;
-                let inside = qx >= 0 && qy >= 0 && (qx as usize) < width && (qy as usize) < height;
-                out[pos] = if inside && (dx, dy) != (0, 0) {
-                    let q = qy as usize * width + qx as usize;
-                    let (dq, nq) = (self.depth[q], self.normal[q]);
-                    if hit != (dq != 0.0) {
-                        // Depth 0 means no sample hit anything: such pixels only match
-                        // each other.
-                        f32::INFINITY
-                    } else {
-                        let rel = if hit { (dp - dq) * inv_dp } else { 0.0 };
-                        let dn2 = (np[0] - nq[0]).powi(2)
-                            + (np[1] - nq[1]).powi(2)
-                            + (np[2] - nq[2]).powi(2);
-                        (dx * dx + dy * dy) as f32 * spatial_k
-                            + rel * rel * depth_k
-                            + dn2 * normal_k
-                    }
-                } else {
-                    f32::INFINITY
-                };
-                pos += 1;
+        let lane = |f: &dyn Fn(usize) -> f32| {
+            f32x4::new(std::array::from_fn(|t| {
+                f((y * width + x0 + t).min(width * height - 1))
+            }))
+        };
+        let inside_p: [bool; 4] = std::array::from_fn(|t| x0 + t < width);
+        let dp = lane(&|p| self.depth[p]);
+        let np = [0, 1, 2].map(|ch| lane(&|p| self.normal[p][ch]));
+        let hit_p = dp.simd_ne(f32x4::ZERO);
+        let inv_dp = f32x4::ONE / dp;
+        let offsets = f32x4::new([0.0, 1.0, 2.0, 3.0]);
+        let (half_i, row) = (half as isize, 2 * half + 4);
+        for dy in -half_i..=half_i {
+            let qy = y as isize + dy;
+            for i in 0..row {
+                let qx = x0 as isize - half_i + i as isize;
+                let at = (dy + half_i) as usize * row + i;
+                if qy < 0 || qx < 0 || qy as usize >= height || qx as usize >= width {
+                    out[at] = f32x4::ZERO;
+                    continue;
+                }
+                let q = qy as usize * width + qx as usize;
+                // dx of q from each target, and which targets have q in their window
+                // (and are not q).
+                let dx = f32x4::splat((i as isize - half_i) as f32) - offsets;
+                let valid = f32x4::new(std::array::from_fn(|t| {
+                    let dx = i as isize - half_i - t as isize;
+                    let ok = inside_p[t] && dx.abs() <= half_i && (dx, dy) != (0, 0);
+                    f32::from_bits(0u32.wrapping_sub(ok as u32))
+                }));
+                let (dq, nq) = (f32x4::splat(self.depth[q]), self.normal[q]);
+                // Depth 0 means no sample hit anything: such pixels only match each
+                // other.
+                let same_kind = !(hit_p ^ dq.simd_ne(f32x4::ZERO));
+                let rel = ((dp - dq) * inv_dp) & hit_p;
+                let dn = [0, 1, 2].map(|ch| np[ch] - f32x4::splat(nq[ch]));
+                let dn2 = dn[0] * dn[0] + dn[1] * dn[1] + dn[2] * dn[2];
+                let spatial = (dx * dx + f32x4::splat((dy * dy) as f32)) * spatial_k;
+                let exponent = spatial + rel * rel * depth_k + dn2 * normal_k;
+                out[at] = (-exponent).exp() & valid & same_kind;
             }
         }
     }

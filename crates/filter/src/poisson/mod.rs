@@ -86,21 +86,17 @@ struct Scratch {
     stripes: Vec<Stripe>,
     targets: [Target; LANES],
     lanes: LaneBands,
-    /// Per target: W_g · W_n of each window position, row-major.
-    geometry: [Vec<f32>; LANES],
-    /// The same for the four targets side by side: for window row dy, entry
+    /// W_g · W_n of the four targets side by side: for window row dy, entry
     /// dy · (σ + LANES − 1) + i holds lane t's weight for column x0 − half + i.
     lane_geometry: Vec<f32x4>,
 }
 
 impl Scratch {
     fn new(n_layers: usize, window_px: usize, mu: f32) -> Self {
-        let window = (window_px * window_px).next_multiple_of(4);
         Self {
             stripes: (0..n_layers).map(|_| Stripe::default()).collect(),
             targets: std::array::from_fn(|_| Target::new(mu)),
             lanes: LaneBands::new(),
-            geometry: std::array::from_fn(|_| vec![0.0; window]),
             lane_geometry: vec![f32x4::ZERO; window_px * (window_px + LANES - 1)],
         }
     }
@@ -202,27 +198,8 @@ fn filter_pixels(
     let win = 2 * half + 1;
     let lane_row = win + LANES - 1;
     let pixel = |t: usize| (x0 + t < w).then(|| y * w + x0 + t);
-    // The windows' geometry weights, shared by every layer: the exponents, their
-    // exponentials four at a time, then side by side.
-    for (t, g) in s.geometry.iter_mut().enumerate() {
-        g.fill(f32::INFINITY);
-        if pixel(t).is_some() {
-            geometry.window_exponents((x0 + t, y), (w, ht), half, &mut g[..win * win]);
-        }
-        for four in g.as_chunks_mut::<4>().0 {
-            *four = (-f32x4::new(*four)).exp().to_array();
-        }
-    }
-    for dy in 0..win {
-        for i in 0..lane_row {
-            // Lane t's window starts t columns later.
-            s.lane_geometry[dy * lane_row + i] = f32x4::new(std::array::from_fn(|t| {
-                i.checked_sub(t)
-                    .filter(|&dx| dx < win)
-                    .map_or(0.0, |dx| s.geometry[t][dy * win + dx])
-            }));
-        }
-    }
+    // The windows' geometry weights, shared by every layer.
+    geometry.lane_window((x0, y), (w, ht), half, &mut s.lane_geometry);
     out.fill([0.0; 3]);
     for (l, layer) in layers.iter().enumerate() {
         for (t, target) in s.targets.iter_mut().enumerate() {
