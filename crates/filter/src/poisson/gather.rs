@@ -48,7 +48,12 @@ pub(super) fn gather_row(
     geometry: &[f32x4],
     first_column: isize,
     caps: f32x4,
+    slots: &mut Vec<i32x4>,
 ) {
+    // The slots first, in a loop of their own, so that the weighing below does not
+    // wait on each search.
+    slots.clear();
+    slots.extend(row.min.iter().zip(row.max).map(|(&a, &b)| lanes.slots(a, b)));
     let mut runs = Runs {
         irradiance: [f32x4::ZERO; 3],
         count: f32x4::ZERO,
@@ -59,8 +64,7 @@ pub(super) fn gather_row(
         geometry: f32x4::ZERO,
     };
     let mut run_column = u32::MAX;
-    for ((&a, &b), c) in row.min.iter().zip(row.max).zip(row.clusters) {
-        let slots = lanes.slots(a, b);
+    for (&slots, c) in slots.iter().zip(row.clusters) {
         let same_column = i32x4::splat(-((c.column == run_column) as i32));
         let same: i32x4 = slots.simd_eq(runs.slots) & same_column;
         weigh(&runs, !same, targets, poisson, caps);

@@ -89,6 +89,8 @@ struct Scratch {
     /// W_g · W_n of the four targets side by side: for window row dy, entry
     /// dy · (σ + LANES − 1) + i holds lane t's weight for column x0 − half + i.
     lane_geometry: Vec<f32x4>,
+    /// The slots of the current window row's clusters in the four targets.
+    slots: Vec<wide::i32x4>,
 }
 
 impl Scratch {
@@ -98,6 +100,7 @@ impl Scratch {
             targets: std::array::from_fn(|_| Target::new(mu)),
             lanes: LaneBands::new(),
             lane_geometry: vec![f32x4::ZERO; window_px * (window_px + LANES - 1)],
+            slots: Vec::new(),
         }
     }
 }
@@ -220,6 +223,7 @@ fn filter_pixels(
                 &s.lane_geometry[dy * lane_row..(dy + 1) * lane_row],
                 x0 as isize - half as isize,
                 caps,
+                &mut s.slots,
             );
         }
         for (t, out) in out.iter_mut().enumerate() {
