@@ -37,23 +37,39 @@ struct Runs {
     geometry: f32x4,
 }
 
-/// Adds one window row to the four targets' window sums. `geometry[i]` holds the four
-/// targets' W_g · W_n for column `first_column + i` of the row (0 outside a window);
-/// `caps` their bounds of a gap's f̂_s.
+/// What the four targets share for one window row.
+pub(super) struct RowWeights<'a> {
+    /// `geometry[i]` holds the four targets' W_g · W_n for column `first_column + i`
+    /// (0 outside a target's window).
+    pub geometry: &'a [f32x4],
+    pub first_column: isize,
+    /// The targets' bounds of a gap's f̂_s.
+    pub caps: f32x4,
+}
+
+/// Adds one window row to the four targets' window sums; `slots` is working memory.
 pub(super) fn gather_row(
     lanes: &LaneBands,
     targets: &mut [Target; LANES],
     poisson: &PoissonFilter,
     row: RowClusters,
-    geometry: &[f32x4],
-    first_column: isize,
-    caps: f32x4,
+    weights: RowWeights,
     slots: &mut Vec<i32x4>,
 ) {
+    let RowWeights {
+        geometry,
+        first_column,
+        caps,
+    } = weights;
     // The slots first, in a loop of their own, so that the weighing below does not
     // wait on each search.
     slots.clear();
-    slots.extend(row.min.iter().zip(row.max).map(|(&a, &b)| lanes.slots(a, b)));
+    slots.extend(
+        row.min
+            .iter()
+            .zip(row.max)
+            .map(|(&a, &b)| lanes.slots(a, b)),
+    );
     let mut runs = Runs {
         irradiance: [f32x4::ZERO; 3],
         count: f32x4::ZERO,

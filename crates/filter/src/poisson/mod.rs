@@ -220,9 +220,11 @@ fn filter_pixels(
                 &mut s.targets,
                 poisson,
                 held.row(qy, cx0, cx1),
-                &s.lane_geometry[dy * lane_row..(dy + 1) * lane_row],
-                x0 as isize - half as isize,
-                caps,
+                gather::RowWeights {
+                    geometry: &s.lane_geometry[dy * lane_row..(dy + 1) * lane_row],
+                    first_column: x0 as isize - half as isize,
+                    caps,
+                },
                 &mut s.slots,
             );
         }
@@ -258,4 +260,182 @@ fn path_traced(layer: &Layer, p: usize, spp: u32) -> [f32; 3] {
         }
     }
     raw
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::GeometryParams;
+    use piaf_format::{luminance, random_capture};
+
+    /// p's bands: [lo, hi], N_p, Σ R̂ and Σ Î of each.
+    type Band = ([f32; 2], u32, [f32; 3], [f32; 3]);
+
+    /// Algorithm 2 as this module reads it (p's bands, gaps, runs per window pixel and
+    /// slot), one pixel at a time, in f64, without SIMD, stripes or lanes.
+    fn reference(capture: &Capture, params: &FilterParams) -> Vec<[f32; 3]> {
+        let h = capture.header();
+        let (w, ht) = (h.width as usize, h.height as usize);
+        let max_count = capture.sample_count().iter().copied().max().unwrap_or(0);
+        let poisson = PoissonFilter::new(max_count);
+        let geometry = Geometry {
+            normal: capture.normal(),
+            depth: capture.depth(),
+            params: params.geometry,
+        };
+        let (mu, half) = (params.mu, (params.window_px / 2) as i32);
+        let lit = |i: [f32; 3], t: [f32; 3]| luminance([i[0] * t[0], i[1] * t[1], i[2] * t[2]]);
+        let f_s = |r: f32, l: f32| if l > BLACK { r / l } else { 0.0 };
+        let add = |a: &mut [f32; 3], b: [f32; 3]| (0..3).for_each(|ch| a[ch] += b[ch]);
+        let mut image = vec![[0.0f32; 3]; w * ht];
+        for (p, out) in image.iter_mut().enumerate() {
+            let (x, y) = ((p % w) as i32, (p / w) as i32);
+            let mut sum = capture.emission()[p].map(f64::from);
+            for l in 0..h.n_layers() {
+                let clusters = capture.layer_clusters(l);
+                let texture = capture.texture_of_layer(l);
+                let t_p = texture[p];
+                let mut bands: Vec<Band> = Vec::new();
+                for c in clusters.of(p).iter().filter(|c| !c.is_outlier()) {
+                    if bands.len() == bands::MAX_BANDS {
+                        let last = bands.last_mut().unwrap();
+                        last.0[1] = c.max;
+                        last.1 += c.n_samples();
+                        add(&mut last.2, c.radiance);
+                        add(&mut last.3, c.irradiance);
+                    } else {
+                        bands.push(([c.min, c.max], c.n_samples(), c.radiance, c.irradiance));
+                    }
+                }
+                let (mut all_r, mut all_i) = ([0.0f32; 3], [0.0f32; 3]);
+                for b in &bands {
+                    add(&mut all_r, b.2);
+                    add(&mut all_i, b.3);
+                }
+                let f_s_all = f_s(luminance(all_r), lit(all_i, t_p));
+                let cap = if f_s_all > 0.0 {
+                    f_s_all
+                } else {
+                    f32::INFINITY
+                };
+                let wide = |k: usize| (bands[k].0[0] * (1.0 - mu), bands[k].0[1] * (1.0 + mu));
+                // The band of greatest widened overlap, ties to the greatest overlap
+                // without widening (negative when apart), then the first; else the gap.
+                let slot_of = |a: f32, b: f32| {
+                    let below = (0..bands.len()).filter(|&k| wide(k).1 < a).count();
+                    let score = |k: usize| {
+                        let (lo, hi) = wide(k);
+                        let raw = b.min(bands[k].0[1]) - a.max(bands[k].0[0]);
+                        (b.min(hi) - a.max(lo), raw)
+                    };
+                    (0..bands.len())
+                        .filter(|&k| wide(k).0 <= b && wide(k).1 >= a)
+                        .reduce(|best, k| if score(k) > score(best) { k } else { best })
+                        .map_or(2 * below, |k| 2 * k + 1)
+                };
+                let n_slots = 2 * bands.len() + 1;
+                let (mut num, mut den) = (vec![[0.0f64; 3]; n_slots], vec![0.0f64; n_slots]);
+                for (k, b) in bands.iter().enumerate() {
+                    (0..3).for_each(|ch| num[2 * k + 1][ch] += b.2[ch] as f64);
+                    den[2 * k + 1] += b.1 as f64;
+                }
+                for dy in -half..=half {
+                    for dx in -half..=half {
+                        let (qx, qy) = (x + dx, y + dy);
+                        let outside = qx < 0 || qy < 0 || qx >= w as i32 || qy >= ht as i32;
+                        if (dx, dy) == (0, 0) || outside {
+                            continue;
+                        }
+                        let q = qy as usize * w + qx as usize;
+                        if luminance(texture[q]) <= BLACK {
+                            continue;
+                        }
+                        let g = geometry.weight(p, q, dx, dy) as f64;
+                        // (slot, Σ Î, N, lum Σ R̂, lum Σ Î·T_q) per run of q's clusters.
+                        let mut runs: Vec<(usize, [f32; 3], u32, f32, f32)> = Vec::new();
+                        for c in clusters.of(q).iter().filter(|c| !c.is_outlier()) {
+                            let slot = slot_of(c.min, c.max);
+                            let (r, t) = (luminance(c.radiance), lit(c.irradiance, texture[q]));
+                            match runs.last_mut() {
+                                Some(run) if run.0 == slot => {
+                                    add(&mut run.1, c.irradiance);
+                                    (run.2, run.3, run.4) =
+                                        (run.2 + c.n_samples(), run.3 + r, run.4 + t);
+                                }
+                                _ => runs.push((slot, c.irradiance, c.n_samples(), r, t)),
+                            }
+                        }
+                        for (slot, irradiance, n, r, t) in runs {
+                            let n_p = if slot % 2 == 1 { bands[slot / 2].1 } else { 0 };
+                            let weight = g * poisson.weight(n_p, n) as f64;
+                            // Eqn. 13 with p's own f̂_s in its bands, the bounded f̂_s of
+                            // the neighbour in gaps.
+                            let f = if n_p > 0 {
+                                let b = &bands[slot / 2];
+                                f_s(luminance(b.2), lit(b.3, t_p))
+                            } else {
+                                f_s(r, t).min(cap)
+                            } as f64;
+                            for ch in 0..3 {
+                                num[slot][ch] +=
+                                    weight * f * irradiance[ch] as f64 * t_p[ch] as f64;
+                            }
+                            den[slot] += weight * n as f64;
+                        }
+                    }
+                }
+                let total: f64 = den.iter().sum();
+                let v = if total > 0.0 {
+                    [0, 1, 2].map(|ch| num.iter().map(|n| n[ch]).sum::<f64>() / total)
+                } else {
+                    let spp = capture.sample_count()[p].max(1) as f64;
+                    let raw = |ch: usize| {
+                        clusters
+                            .of(p)
+                            .iter()
+                            .map(|c| c.radiance[ch] as f64)
+                            .sum::<f64>()
+                    };
+                    [0, 1, 2].map(|ch| raw(ch) / spp)
+                };
+                (0..3).for_each(|ch| sum[ch] += v[ch]);
+            }
+            *out = sum.map(|v| v as f32);
+        }
+        image
+    }
+
+    /// Four target pixels per SIMD lane set, stripes and run sums give what one pixel
+    /// at a time gives: for widths that leave a partial group of four, windows that
+    /// reach past the image, one pixel wide, and a 1×1 window.
+    #[test]
+    fn four_pixels_at_a_time_agree_with_one_at_a_time() {
+        let cases = [
+            (9, 7, 5, 1),
+            (6, 5, 3, 2),
+            (1, 4, 3, 3),
+            (13, 3, 11, 4),
+            (5, 5, 1, 5),
+        ];
+        for (width, height, window, seed) in cases {
+            let data = random_capture(width, height, 3, 4, 16, seed);
+            let capture = Capture::from_data(&data).unwrap();
+            let params = FilterParams {
+                window_px: window,
+                geometry: GeometryParams::default_for_window(window),
+                ..FilterParams::paper()
+            };
+            let fast = poisson_filter(&capture, &params).unwrap();
+            let slow = reference(&capture, &params);
+            for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
+                for ch in 0..3 {
+                    let tolerance = 1e-4 * b[ch].abs().max(1e-3);
+                    assert!(
+                        (a[ch] - b[ch]).abs() <= tolerance,
+                        "{width}×{height}, σ {window}, pixel {i}: {a:?} against {b:?}"
+                    );
+                }
+            }
+        }
+    }
 }
