@@ -34,11 +34,7 @@ pub fn cross_bilateral(
     params.check()?;
     let h = capture.header();
     let (w, ht) = (h.width as usize, h.height as usize);
-    let geometry = Geometry {
-        normal: capture.normal(),
-        depth: capture.depth(),
-        params: params.geometry,
-    };
+    let geometry = Geometry::of(capture, params.geometry);
     let albedo = albedo(capture);
     let emission = capture.emission();
     let colour: Vec<[f32; 3]> = capture

@@ -46,7 +46,16 @@ pub(crate) struct Geometry<'a> {
     pub params: GeometryParams,
 }
 
-impl Geometry<'_> {
+impl<'a> Geometry<'a> {
+    /// The first-hit buffers of `capture`, weighed with `params`.
+    pub fn of(capture: &'a piaf_format::Capture, params: GeometryParams) -> Self {
+        Self {
+            normal: capture.normal(),
+            depth: capture.depth(),
+            params,
+        }
+    }
+
     /// W_g(c) · W_n(c) between pixel p and window pixel c at offset (dx, dy): one
     /// exponential of the summed exponents.
     pub fn weight(&self, p: usize, c: usize, dx: i32, dy: i32) -> f32 {

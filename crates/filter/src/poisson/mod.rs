@@ -117,11 +117,7 @@ fn run(
     let (w, ht) = (h.width as usize, h.height as usize);
     let max_count = capture.sample_count().iter().copied().max().unwrap_or(0);
     let poisson = PoissonFilter::new(max_count);
-    let geometry = Geometry {
-        normal: capture.normal(),
-        depth: capture.depth(),
-        params: params.geometry,
-    };
+    let geometry = Geometry::of(capture, params.geometry);
     let layers: Vec<Layer> = layers
         .map(|l| Layer {
             clusters: capture.layer_clusters(l),
@@ -278,11 +274,7 @@ mod tests {
         let (w, ht) = (h.width as usize, h.height as usize);
         let max_count = capture.sample_count().iter().copied().max().unwrap_or(0);
         let poisson = PoissonFilter::new(max_count);
-        let geometry = Geometry {
-            normal: capture.normal(),
-            depth: capture.depth(),
-            params: params.geometry,
-        };
+        let geometry = Geometry::of(capture, params.geometry);
         let (mu, half) = (params.mu, (params.window_px / 2) as i32);
         let lit = |i: [f32; 3], t: [f32; 3]| luminance([i[0] * t[0], i[1] * t[1], i[2] * t[2]]);
         let f_s = |r: f32, l: f32| if l > BLACK { r / l } else { 0.0 };
