@@ -127,6 +127,15 @@ fn run(
     let (emission, sample_count) = (capture.emission(), capture.sample_count());
     let win = params.window_px as usize;
     let half = win / 2;
+    let context = Context {
+        layers: &layers,
+        size: (w, ht),
+        half,
+        poisson: &poisson,
+        geometry: &geometry,
+        sample_count,
+        mixture_prior: params.mixture_prior,
+    };
     let mut image = vec![[0.0f32; 3]; w * ht];
     image
         .par_chunks_mut(w * STRIPE_ROWS)
@@ -142,15 +151,6 @@ fn run(
                 for y in y0..y1 {
                     for x0 in (0..w).step_by(LANES) {
                         let out = &mut rows[(y - y0) * w + x0..][..LANES.min(w - x0)];
-                        let context = Context {
-                            layers: &layers,
-                            size: (w, ht),
-                            half,
-                            poisson: &poisson,
-                            geometry: &geometry,
-                            sample_count,
-                            mixture_prior: params.mixture_prior,
-                        };
                         filter_pixels(&context, (x0, y), s, out);
                         if with_emission {
                             for (out, e) in out.iter_mut().zip(&emission[y * w + x0..]) {
