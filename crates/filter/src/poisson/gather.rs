@@ -16,7 +16,7 @@ use super::target::Target;
 use super::{BLACK, LANES, PoissonFilter, SLOT_INDEX};
 
 /// One window row: its clusters' luminance intervals and sums, in the columns that
-/// the four targets' windows cover together, the first of which is `first_column`.
+/// the four targets' windows cover together.
 pub(super) struct RowClusters<'a> {
     pub min: &'a [f32],
     pub max: &'a [f32],

@@ -8,7 +8,7 @@ use wide::f32x4;
 use super::gather::RowClusters;
 use super::{BLACK, Layer};
 
-/// What the filter adds up of one usable window cluster, in 48 bytes (with padding): Σ Î and the count
+/// What the filter adds up of one usable window cluster, in 48 bytes with padding: Σ Î and the count
 /// N, the luminances f̂_s of a gap is made of (Eqn. 12), and the pixel's column.
 #[derive(Debug, Clone, Copy, Default)]
 #[repr(C)]
