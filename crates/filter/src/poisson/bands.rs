@@ -2,6 +2,7 @@
 //! that puts a window cluster in one of them or in a gap between them, for four target
 //! pixels at once.
 
+use bytemuck::cast;
 use wide::{f32x4, i32x4};
 
 use super::LANES;
@@ -138,21 +139,22 @@ impl LaneBands {
     #[inline(always)]
     pub fn slots(&self, a: f32, b: f32) -> i32x4 {
         let (a, b) = (f32x4::splat(a), f32x4::splat(b));
-        let one = f32x4::ONE;
         let bands = &self.bands[..self.len];
-        let (mut below, mut meeting) = (f32x4::ZERO, f32x4::ZERO);
+        // Counted as integers: a true comparison is −1.
+        let (mut below, mut upto) = (i32x4::ZERO, i32x4::ZERO);
         for band in bands {
-            let is_below = band.wide_hi.simd_lt(a);
-            below += is_below & one;
-            meeting += (band.wide_lo.simd_le(b) & !is_below) & one;
+            below -= cast::<f32x4, i32x4>(band.wide_hi.simd_lt(a));
+            upto -= cast::<f32x4, i32x4>(band.wide_lo.simd_le(b));
         }
-        // One band or none: the counts say which. Several (7 % of clusters on
-        // `spheres`): the shares decide.
+        // The widened bands below..upto meet [a, b]. One band or none: the counts say
+        // which. Several (7 % of clusters on `spheres`): the shares decide.
+        let meeting = upto - below;
         let mut best = below;
-        if meeting.simd_gt(one).any() {
+        if meeting.simd_gt(i32x4::ONE).any() {
             let (mut best_share, mut best_raw) = (f32x4::NEG_INFINITY, f32x4::NEG_INFINITY);
             for (k, band) in bands.iter().enumerate() {
-                let meets = band.wide_lo.simd_le(b) & !band.wide_hi.simd_lt(a);
+                let k = i32x4::splat(k as i32);
+                let meets: f32x4 = cast(!below.simd_gt(k) & upto.simd_gt(k));
                 let share = b.fast_min(band.wide_hi) - a.fast_max(band.wide_lo);
                 let raw = b.fast_min(band.hi) - a.fast_max(band.lo);
                 let better = meets
@@ -160,15 +162,14 @@ impl LaneBands {
                         | (share.simd_eq(best_share) & raw.simd_gt(best_raw)));
                 best_share = better.select(share, best_share);
                 best_raw = better.select(raw, best_raw);
-                best = better.select(f32x4::splat(k as f32), best);
+                best = cast::<f32x4, i32x4>(better).select(k, best);
             }
         }
-        let two = f32x4::splat(2.0);
         let slot = meeting
-            .simd_eq(f32x4::ZERO)
-            .select(two * below, two * best + one);
-        // Below 2 · MAX_BANDS + 1; a NaN luminance (never in a stripe) gives slot 0.
-        slot.fast_trunc_int() & i32x4::splat(0x7f)
+            .simd_gt(i32x4::ZERO)
+            .select(best + best + i32x4::ONE, below + below);
+        // Below 2 · MAX_BANDS + 1, whatever a and b.
+        slot & i32x4::splat(0x7f)
     }
 }
 

@@ -48,7 +48,8 @@ pub(super) struct RowWeights<'a> {
 }
 
 /// Adds one window row to the four targets' window sums; `slots` is working memory.
-pub(super) fn gather_row(
+/// With `IN_TABLE` every run's count and every N_p are inside the weight table.
+pub(super) fn gather_row<const IN_TABLE: bool>(
     lanes: &LaneBands,
     targets: &mut [Target; LANES],
     poisson: &PoissonFilter,
@@ -83,7 +84,7 @@ pub(super) fn gather_row(
     for (&slots, c) in slots.iter().zip(row.clusters) {
         let same_column = i32x4::splat(-((c.column == run_column) as i32));
         let same: i32x4 = slots.simd_eq(runs.slots) & same_column;
-        weigh(&runs, !same, targets, poisson, caps);
+        weigh::<IN_TABLE>(&runs, !same, targets, poisson, caps);
         let keep: f32x4 = cast(same);
         let [i0, i1, i2, n] = c.sums.to_array();
         for (run, v) in runs.irradiance.iter_mut().zip([i0, i1, i2]) {
@@ -98,39 +99,33 @@ pub(super) fn gather_row(
         runs.geometry = geometry[(c.column as isize - first_column) as usize];
         run_column = c.column;
     }
-    weigh(&runs, i32x4::splat(-1), targets, poisson, caps);
+    weigh::<IN_TABLE>(&runs, i32x4::splat(-1), targets, poisson, caps);
 }
 
 /// Adds, in the lanes where `ended` is set, what a window pixel gives its run's slot,
 /// weighed by W = g · W_pois (Eqn. 9), to that target's sums of the slot.
 #[inline(always)]
-fn weigh(
+fn weigh<const IN_TABLE: bool>(
     runs: &Runs,
     ended: i32x4,
     targets: &mut [Target; LANES],
     poisson: &PoissonFilter,
     caps: f32x4,
 ) {
-    let (table, side) = poisson.table();
     let (slots, counts) = (runs.slots.to_array(), runs.counts.to_array());
-    let mut w_pois = [0.0f32; LANES];
-    let mut in_band = [0.0f32; LANES];
-    // Every count and N_p inside the table: one load per target (always, below 257
-    // spp). Else from ln n!.
-    let in_table = (runs.counts.simd_lt(i32x4::splat(side as i32))
-        & !runs.counts.simd_lt(i32x4::ZERO))
-    .to_bitmask()
-        == (1 << LANES) - 1
-        && targets.iter().all(|t| t.in_table);
-    for t in 0..LANES {
-        let (target, slot) = (&targets[t], slots[t] as usize & (SLOT_INDEX - 1));
-        w_pois[t] = if in_table {
-            table[target.weight_row[slot] + counts[t] as usize]
-        } else {
-            poisson.weight(target.n_p[slot], counts[t] as u32)
-        };
-        in_band[t] = target.in_band[slot];
-    }
+    let w_pois: [f32; LANES] = if IN_TABLE {
+        // One load per target.
+        let (table, side) = poisson.table();
+        std::array::from_fn(|t| {
+            let slot = slots[t] as usize & (SLOT_INDEX - 1);
+            table[targets[t].n_p[slot] as usize * side + counts[t] as usize]
+        })
+    } else {
+        std::array::from_fn(|t| {
+            let slot = slots[t] as usize & (SLOT_INDEX - 1);
+            poisson.weight(targets[t].n_p[slot], counts[t] as u32)
+        })
+    };
     let weight = (runs.geometry * f32x4::new(w_pois)) & cast::<i32x4, f32x4>(ended); // Eqn. 9
     // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
     // Deviation from paper: Eqn. 13 takes f̂_s from the neighbour c. Where p has samples
@@ -146,8 +141,9 @@ fn weigh(
     // 0.174 and 0.024).
     let black = f32x4::splat(BLACK);
     let f_s_c = (runs.radiance_lum / runs.lit_lum.fast_max(black)) & runs.lit_lum.simd_gt(black);
-    let in_band = f32x4::new(in_band);
-    let wf = weight * (in_band + (f32x4::ONE - in_band) * f_s_c.fast_min(caps));
+    // p's bands are the odd slots; each holds p's samples.
+    let in_band: f32x4 = cast((runs.slots << 31) >> 31);
+    let wf = weight * in_band.select(f32x4::ONE, f_s_c.fast_min(caps));
     // Eqn. 13, times T_p at the end; one vector per target.
     let weighed = f32x4::transpose([
         wf * runs.irradiance[0],

@@ -207,22 +207,24 @@ fn filter_pixels(
         s.lanes.set(std::array::from_fn(|t| &s.targets[t].bands));
         let caps = f32x4::new(std::array::from_fn(|t| s.targets[t].f_s_cap));
         let held = &s.stripes[l];
+        let in_table = s.targets.iter().all(|t| t.in_table)
+            && (held.max_pixel_count as usize) < poisson.table().1;
         // The columns the four windows cover together.
         let (cx0, cx1) = (x0.saturating_sub(half), (x0 + LANES - 1 + half).min(w - 1));
         for qy in y.saturating_sub(half)..(y + half + 1).min(ht) {
             let dy = qy + half - y;
-            gather::gather_row(
-                &s.lanes,
-                &mut s.targets,
-                poisson,
-                held.row(qy, cx0, cx1),
-                gather::RowWeights {
-                    geometry: &s.lane_geometry[dy * lane_row..(dy + 1) * lane_row],
-                    first_column: x0 as isize - half as isize,
-                    caps,
-                },
-                &mut s.slots,
-            );
+            let row = held.row(qy, cx0, cx1);
+            let weights = gather::RowWeights {
+                geometry: &s.lane_geometry[dy * lane_row..(dy + 1) * lane_row],
+                first_column: x0 as isize - half as isize,
+                caps,
+            };
+            let (lanes, targets, slots) = (&s.lanes, &mut s.targets, &mut s.slots);
+            if in_table {
+                gather::gather_row::<true>(lanes, targets, poisson, row, weights, slots);
+            } else {
+                gather::gather_row::<false>(lanes, targets, poisson, row, weights, slots);
+            }
         }
         for (t, out) in out.iter_mut().enumerate() {
             let p = y * w + x0 + t;
@@ -288,7 +290,11 @@ mod tests {
                 let texture = capture.texture_of_layer(l);
                 let t_p = texture[p];
                 let mut bands: Vec<Band> = Vec::new();
-                for c in clusters.of(p).iter().filter(|c| !c.is_outlier()) {
+                for c in clusters
+                    .of(p)
+                    .iter()
+                    .filter(|c| !c.is_outlier() && c.n_samples() > 0)
+                {
                     if bands.len() == bands::MAX_BANDS {
                         let last = bands.last_mut().unwrap();
                         last.0[1] = c.max;
@@ -345,7 +351,11 @@ mod tests {
                         let g = geometry.weight(p, q, dx, dy) as f64;
                         // (slot, Σ Î, N, lum Σ R̂, lum Σ Î·T_q) per run of q's clusters.
                         let mut runs: Vec<(usize, [f32; 3], u32, f32, f32)> = Vec::new();
-                        for c in clusters.of(q).iter().filter(|c| !c.is_outlier()) {
+                        for c in clusters
+                            .of(q)
+                            .iter()
+                            .filter(|c| !c.is_outlier() && c.n_samples() > 0)
+                        {
                             let slot = slot_of(c.min, c.max);
                             let (r, t) = (luminance(c.radiance), lit(c.irradiance, texture[q]));
                             match runs.last_mut() {

@@ -53,11 +53,13 @@ pub(super) struct Stripe {
     min: Vec<f32>,
     max: Vec<f32>,
     clusters: Vec<WindowCluster>,
+    /// The most samples a pixel's usable clusters hold together: no run counts more.
+    pub max_pixel_count: u32,
 }
 
 impl Stripe {
     /// Holds rows `y0..y1` of `layer` from now on. Left out, as the filter gives them no
-    /// weight: outliers, clusters with a value that is not finite (only in a damaged
+    /// weight: outliers, clusters without samples or with a value that is not finite (only in a damaged
     /// capture), and pixels with a black texel, which carry no information about
     /// illumination.
     pub fn fill(&mut self, layer: &Layer, width: usize, y0: usize, y1: usize) {
@@ -67,24 +69,29 @@ impl Stripe {
         self.min.clear();
         self.max.clear();
         self.clusters.clear();
+        self.max_pixel_count = 0;
         self.offsets.push(0);
         for p in y0 * width..y1 * width {
             let texture = layer.texture[p];
             if luminance(texture) > BLACK {
                 let usable = layer.clusters.of(p).iter().filter(|c| {
                     !c.is_outlier()
+                        && c.n_samples() > 0
                         && [c.min, c.max]
                             .iter()
                             .chain(&c.irradiance)
                             .chain(&c.radiance)
                             .all(|v| v.is_finite())
                 });
+                let mut count = 0u32;
                 for c in usable {
+                    count = count.saturating_add(c.n_samples());
                     self.min.push(c.min);
                     self.max.push(c.max);
                     self.clusters
                         .push(WindowCluster::of(c, texture, (p % width) as u32));
                 }
+                self.max_pixel_count = self.max_pixel_count.max(count);
             }
             // Fewer than 2^32 clusters: the capture's own index is u32.
             self.offsets.push(self.clusters.len() as u32);

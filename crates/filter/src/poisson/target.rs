@@ -19,12 +19,8 @@ pub(super) struct Target {
     f_s_band: [f32; MAX_BANDS],
     /// Per slot: N_p, p's count in a band, 0 in a gap.
     pub n_p: [u32; SLOT_INDEX],
-    /// Per slot: where W(N_p, ·) starts in the weight table (0 when N_p is beyond it).
-    pub weight_row: [usize; SLOT_INDEX],
     /// Whether every N_p is inside the weight table.
     pub in_table: bool,
-    /// Per slot: 1 in p's bands where p's own f̂_s applies (N_p > 0), else 0.
-    pub in_band: [f32; SLOT_INDEX],
     /// p's f̂_s over all its samples, the bound of a gap's f̂_s; +∞ where p has none.
     pub f_s_cap: f32,
     /// Per slot: Σ W·f·Î and Σ W·N over the window, f = 1 in p's bands (p's f̂_s is
@@ -41,9 +37,7 @@ impl Target {
             own_radiance: [[0.0; 3]; MAX_BANDS],
             f_s_band: [0.0; MAX_BANDS],
             n_p: [0; SLOT_INDEX],
-            weight_row: [0; SLOT_INDEX],
             in_table: true,
-            in_band: [0.0; SLOT_INDEX],
             f_s_cap: f32::INFINITY,
             window_sums: [f32x4::ZERO; SLOT_INDEX],
         }
@@ -59,7 +53,9 @@ impl Target {
         let mut n_p = [0u32; SLOTS];
         self.texture = p.map_or([0.0; 3], |p| layer.texture[p]);
         let own = p.map_or(&[][..], |p| layer.clusters.of(p));
-        for c in own.iter().filter(|c| !c.is_outlier()) {
+        // A cluster without samples (only in a damaged capture) carries nothing: then
+        // every band holds samples.
+        for c in own.iter().filter(|c| !c.is_outlier() && c.n_samples() > 0) {
             let k = self.bands.push(c.min, c.max);
             if n_p[2 * k + 1] == 0 {
                 self.own_radiance[k] = [0.0; 3];
@@ -87,15 +83,7 @@ impl Target {
         };
         let (_, side) = poisson.table();
         self.in_table = n_p.iter().all(|&n| (n as usize) < side);
-        for (slot, &n) in n_p.iter().enumerate().take(self.n_slots) {
-            self.n_p[slot] = n;
-            self.weight_row[slot] = if (n as usize) < side {
-                n as usize * side
-            } else {
-                0
-            };
-            self.in_band[slot] = (n > 0) as u32 as f32;
-        }
+        self.n_p[..self.n_slots].copy_from_slice(&n_p[..self.n_slots]);
         self.window_sums[..self.n_slots].fill(f32x4::ZERO);
     }
 
