@@ -125,7 +125,7 @@ impl LaneBands {
 
     /// The slot, in each target, of a window cluster with luminances [a, b]: the band
     /// it overlaps most (Eqn. 7), else the gap it lies in. Always below [`SLOTS`],
-    /// whatever a and b.
+    /// whatever a and b (a NaN gives slot 0).
     ///
     /// The widened bands that meet [a, b] (closed) are consecutive: after every band
     /// whose widened top is below a, up to the last whose widened bottom is at or below
@@ -136,40 +136,54 @@ impl LaneBands {
     /// of a pixel's clusters, sorted and disjoint, never descend
     /// (`slots_of_sorted_clusters_ascend`), so that what a pixel gives one slot is one
     /// run of its clusters.
-    #[inline(always)]
+    ///
+    /// For speed this is two steps: [`LaneBands::counts`] for every cluster, then
+    /// [`LaneBands::shares`] for the few that meet several bands of some target.
+    #[cfg(test)]
     pub fn slots(&self, a: f32, b: f32) -> i32x4 {
+        match self.counts(a, b) {
+            (slot, false) => slot,
+            (slot, true) => self.shares(a, b, slot),
+        }
+    }
+
+    /// The slots of [a, b] where it meets one widened band or none, and whether it
+    /// meets several of some target, whose slots then need [`LaneBands::shares`].
+    #[inline(always)]
+    pub fn counts(&self, a: f32, b: f32) -> (i32x4, bool) {
         let (a, b) = (f32x4::splat(a), f32x4::splat(b));
-        let bands = &self.bands[..self.len];
         // Counted as integers: a true comparison is −1.
         let (mut below, mut upto) = (i32x4::ZERO, i32x4::ZERO);
-        for band in bands {
+        for band in &self.bands[..self.len] {
             below -= cast::<f32x4, i32x4>(band.wide_hi.simd_lt(a));
             upto -= cast::<f32x4, i32x4>(band.wide_lo.simd_le(b));
         }
-        // The widened bands below..upto meet [a, b]. One band or none: the counts say
-        // which. Several (7 % of clusters on `spheres`): the shares decide.
+        // The widened bands below..upto meet [a, b].
         let meeting = upto - below;
-        let mut best = below;
-        if meeting.simd_gt(i32x4::ONE).any() {
-            let (mut best_share, mut best_raw) = (f32x4::NEG_INFINITY, f32x4::NEG_INFINITY);
-            for (k, band) in bands.iter().enumerate() {
-                let k = i32x4::splat(k as i32);
-                let meets: f32x4 = cast(!below.simd_gt(k) & upto.simd_gt(k));
-                let share = b.fast_min(band.wide_hi) - a.fast_max(band.wide_lo);
-                let raw = b.fast_min(band.hi) - a.fast_max(band.lo);
-                let better = meets
-                    & (share.simd_gt(best_share)
-                        | (share.simd_eq(best_share) & raw.simd_gt(best_raw)));
-                best_share = better.select(share, best_share);
-                best_raw = better.select(raw, best_raw);
-                best = cast::<f32x4, i32x4>(better).select(k, best);
-            }
+        let slot = below + below - meeting.simd_gt(i32x4::ZERO);
+        (slot, meeting.simd_gt(i32x4::ONE).any())
+    }
+
+    /// The slots of [a, b] in every case, from the slots `counted` by
+    /// [`LaneBands::counts`]: where it meets several bands, the shares decide.
+    #[inline(never)]
+    pub fn shares(&self, a: f32, b: f32, counted: i32x4) -> i32x4 {
+        let (a, b) = (f32x4::splat(a), f32x4::splat(b));
+        let mut best = i32x4::ZERO;
+        let (mut best_share, mut best_raw) = (f32x4::NEG_INFINITY, f32x4::NEG_INFINITY);
+        // A widened band meets [a, b] exactly where its share is not negative, so that
+        // the greatest share is a band that meets it whenever one does.
+        for (k, band) in self.bands[..self.len].iter().enumerate() {
+            let share = b.fast_min(band.wide_hi) - a.fast_max(band.wide_lo);
+            let raw = b.fast_min(band.hi) - a.fast_max(band.lo);
+            let better =
+                share.simd_gt(best_share) | (share.simd_eq(best_share) & raw.simd_gt(best_raw));
+            best_share = best_share.fast_max(share);
+            best_raw = better.select(raw, best_raw);
+            best = cast::<f32x4, i32x4>(better).select(i32x4::splat(k as i32), best);
         }
-        let slot = meeting
-            .simd_gt(i32x4::ZERO)
-            .select(best + best + i32x4::ONE, below + below);
-        // Below 2 · MAX_BANDS + 1, whatever a and b.
-        slot & i32x4::splat(0x7f)
+        cast::<f32x4, i32x4>(best_share.simd_ge(f32x4::ZERO))
+            .select(best + best + i32x4::ONE, counted)
     }
 }
 

@@ -47,7 +47,8 @@ pub(super) struct RowWeights<'a> {
     pub caps: f32x4,
 }
 
-/// Adds one window row to the four targets' window sums; `slots` is working memory.
+/// Adds one window row to the four targets' window sums; `slots` and `several` are
+/// working memory.
 /// With `IN_TABLE` every run's count and every N_p are inside the weight table.
 pub(super) fn gather_row<const IN_TABLE: bool>(
     lanes: &LaneBands,
@@ -55,7 +56,7 @@ pub(super) fn gather_row<const IN_TABLE: bool>(
     poisson: &PoissonFilter,
     row: RowClusters,
     weights: RowWeights,
-    slots: &mut Vec<i32x4>,
+    (slots, several): (&mut Vec<i32x4>, &mut Vec<u32>),
 ) {
     let RowWeights {
         geometry,
@@ -64,13 +65,23 @@ pub(super) fn gather_row<const IN_TABLE: bool>(
     } = weights;
     // The slots first, in a loop of their own, so that the weighing below does not
     // wait on each search.
+    // Where a cluster meets several bands of some target (a quarter of them on
+    // `spheres`), its slots wait for a loop of their own: as a branch here, which way it
+    // goes would be mispredicted often.
     slots.clear();
-    slots.extend(
-        row.min
-            .iter()
-            .zip(row.max)
-            .map(|(&a, &b)| lanes.slots(a, b)),
-    );
+    several.clear();
+    several.resize(row.min.len(), 0);
+    let mut n_several = 0;
+    for (i, (&a, &b)) in row.min.iter().zip(row.max).enumerate() {
+        let (slot, needs_shares) = lanes.counts(a, b);
+        slots.push(slot);
+        several[n_several] = i as u32;
+        n_several += needs_shares as usize;
+    }
+    for &i in &several[..n_several] {
+        let i = i as usize;
+        slots[i] = lanes.shares(row.min[i], row.max[i], slots[i]);
+    }
     let mut runs = Runs {
         irradiance: [f32x4::ZERO; 3],
         count: f32x4::ZERO,

@@ -91,6 +91,8 @@ struct Scratch {
     lane_geometry: Vec<f32x4>,
     /// The slots of the current window row's clusters in the four targets.
     slots: Vec<wide::i32x4>,
+    /// The clusters of the current window row that meet several bands of a target.
+    several: Vec<u32>,
 }
 
 impl Scratch {
@@ -101,6 +103,7 @@ impl Scratch {
             lanes: LaneBands::new(),
             lane_geometry: vec![f32x4::ZERO; window_px * (window_px + LANES - 1)],
             slots: Vec::new(),
+            several: Vec::new(),
         }
     }
 }
@@ -219,7 +222,8 @@ fn filter_pixels(
                 first_column: x0 as isize - half as isize,
                 caps,
             };
-            let (lanes, targets, slots) = (&s.lanes, &mut s.targets, &mut s.slots);
+            let (lanes, targets) = (&s.lanes, &mut s.targets);
+            let slots = (&mut s.slots, &mut s.several);
             if in_table {
                 gather::gather_row::<true>(lanes, targets, poisson, row, weights, slots);
             } else {
