@@ -166,7 +166,7 @@ impl LaneBands {
 
     /// The slots of [a, b] in every case, from the slots `counted` by
     /// [`LaneBands::counts`]: where it meets several bands, the shares decide.
-    #[inline(never)]
+    #[inline(always)]
     pub fn shares(&self, a: f32, b: f32, counted: i32x4) -> i32x4 {
         let (a, b) = (f32x4::splat(a), f32x4::splat(b));
         let mut best = i32x4::ZERO;
