@@ -84,20 +84,20 @@ impl<'a> Geometry<'a> {
     }
 
     /// W_g · W_n for four neighbouring targets (x0 + t, y), lane t, over the columns
-    /// their windows of half-width `half` cover together: entry dy · (2 · half + 4) + i
-    /// of `out` is for window row dy and column x0 − half + i, 0 outside a target's
-    /// window, for the target itself and outside the image. The same sums as
-    /// [`Geometry::exponent`], four at a time.
+    /// their windows cover together (`window`): entry dy · window.row + i of `out` is
+    /// for window row dy and column x0 − half + i, 0 outside a target's window, for
+    /// the target itself and outside the image. The same sums as
+    /// [`Geometry::exponent`], four at a time. Lanes past the image's right edge get
+    /// weights of no meaning (their targets are never written).
     pub fn lane_window(
         &self,
         (x0, y): (usize, usize),
         (width, height): (usize, usize),
-        half: usize,
+        window: &LaneWindow,
         out: &mut [f32x4],
     ) {
         let g = &self.params;
-        let (spatial_k, depth_k, normal_k) = (
-            f32x4::splat(1.0 / (2.0 * g.spatial_sigma_px * g.spatial_sigma_px)),
+        let (depth_k, normal_k) = (
             f32x4::splat(1.0 / (2.0 * g.depth_sigma * g.depth_sigma)),
             f32x4::splat(1.0 / (2.0 * g.normal_sigma * g.normal_sigma)),
         );
@@ -106,31 +106,24 @@ impl<'a> Geometry<'a> {
                 f((y * width + x0 + t).min(width * height - 1))
             }))
         };
-        let inside_p: [bool; 4] = std::array::from_fn(|t| x0 + t < width);
         let dp = lane(&|p| self.depth[p]);
         let np = [0, 1, 2].map(|ch| lane(&|p| self.normal[p][ch]));
         let hit_p = dp.simd_ne(f32x4::ZERO);
         let inv_dp = f32x4::ONE / dp;
-        let offsets = f32x4::new([0.0, 1.0, 2.0, 3.0]);
-        let (half_i, row) = (half as isize, 2 * half + 4);
-        for dy in -half_i..=half_i {
-            let qy = y as isize + dy;
-            for i in 0..row {
-                let qx = x0 as isize - half_i + i as isize;
-                let at = (dy + half_i) as usize * row + i;
-                if qy < 0 || qx < 0 || qy as usize >= height || qx as usize >= width {
-                    out[at] = f32x4::ZERO;
-                    continue;
-                }
-                let q = qy as usize * width + qx as usize;
-                // dx of q from each target, and which targets have q in their window
-                // (and are not q).
-                let dx = f32x4::splat((i as isize - half_i) as f32) - offsets;
-                let valid = f32x4::new(std::array::from_fn(|t| {
-                    let dx = i as isize - half_i - t as isize;
-                    let ok = inside_p[t] && dx.abs() <= half_i && (dx, dy) != (0, 0);
-                    f32::from_bits(0u32.wrapping_sub(ok as u32))
-                }));
+        let (half, row) = (window.half, window.row);
+        // The columns i inside the image: 0 ≤ x0 − half + i < width.
+        let (i0, i1) = (half.saturating_sub(x0), row.min(width + half - x0));
+        for (dy, out) in out.chunks_exact_mut(row).take(2 * half + 1).enumerate() {
+            let qy = (y + dy).wrapping_sub(half);
+            if qy >= height {
+                out.fill(f32x4::ZERO);
+                continue;
+            }
+            out[..i0].fill(f32x4::ZERO);
+            out[i1..].fill(f32x4::ZERO);
+            let pattern = &window.pattern[dy * row..][..row];
+            for i in i0..i1 {
+                let q = qy * width + x0 + i - half;
                 let (dq, nq) = (f32x4::splat(self.depth[q]), self.normal[q]);
                 // Depth 0 means no sample hit anything: such pixels only match each
                 // other.
@@ -138,10 +131,93 @@ impl<'a> Geometry<'a> {
                 let rel = ((dp - dq) * inv_dp) & hit_p;
                 let dn = [0, 1, 2].map(|ch| np[ch] - f32x4::splat(nq[ch]));
                 let dn2 = dn[0] * dn[0] + dn[1] * dn[1] + dn[2] * dn[2];
-                let spatial = (dx * dx + f32x4::splat((dy * dy) as f32)) * spatial_k;
+                let (spatial, valid) = pattern[i];
                 let exponent = spatial + rel * rel * depth_k + dn2 * normal_k;
-                out[at] = (-exponent).exp() & valid & same_kind;
+                out[i] = exp_neg(exponent) & valid & same_kind;
             }
         }
+    }
+}
+
+/// What [`Geometry::lane_window`] needs of the window's shape, the same for every
+/// group of four targets: per window row dy and column i, each lane's spatial
+/// exponent of W_g and whether the column is in that lane's window (and is not the
+/// target itself).
+pub(crate) struct LaneWindow {
+    half: usize,
+    /// Columns the four windows cover together.
+    row: usize,
+    pattern: Vec<(f32x4, f32x4)>,
+}
+
+impl LaneWindow {
+    pub fn new(half: usize, params: &GeometryParams) -> Self {
+        let row = 2 * half + 4;
+        let spatial_k = 1.0 / (2.0 * params.spatial_sigma_px * params.spatial_sigma_px);
+        let half_i = half as isize;
+        let mut pattern = Vec::with_capacity((2 * half + 1) * row);
+        for dy in -half_i..=half_i {
+            for i in 0..row as isize {
+                let lanes = std::array::from_fn(|t| i - half_i - t as isize);
+                let spatial = lanes.map(|dx| (dx * dx + dy * dy) as f32 * spatial_k);
+                let valid = lanes.map(|dx| {
+                    let ok = dx.abs() <= half_i && (dx, dy) != (0, 0);
+                    f32::from_bits(0u32.wrapping_sub(ok as u32))
+                });
+                pattern.push((f32x4::new(spatial), f32x4::new(valid)));
+            }
+        }
+        Self { half, row, pattern }
+    }
+}
+
+/// e^(−x) for x ≥ 0, to about one ulp; 0 for x past 87 (e^(−87) ≈ 2·10⁻³⁸) and for a
+/// NaN. Cephes' expf, without the checks that an argument of any sign needs: this runs
+/// for every window pixel of every group of four targets.
+#[inline(always)]
+fn exp_neg(x: f32x4) -> f32x4 {
+    let in_range = x.simd_le(f32x4::splat(87.0));
+    let y = (-x).fast_max(f32x4::splat(-87.0));
+    // y = n ln 2 + r, |r| ≤ ln 2 / 2.
+    let n = (y * f32x4::splat(std::f32::consts::LOG2_E)).fast_round_int();
+    let nf = n.round_float();
+    let r = y - nf * f32x4::splat(0.693_359_4) - nf * f32x4::splat(-2.121_944_4e-4);
+    let mut p = f32x4::splat(1.987_569_1e-4);
+    for c in [
+        1.398_199_9e-3,
+        8.333_452e-3,
+        4.166_579_6e-2,
+        0.166_666_65,
+        0.5,
+    ] {
+        p = p * r + f32x4::splat(c);
+    }
+    let e_r = p * r * r + r + f32x4::ONE;
+    // 2^n from the exponent bits: n ≥ −126 here, so always a normal number.
+    let two_n: f32x4 = bytemuck::cast((n + wide::i32x4::splat(127)) << 23);
+    (e_r * two_n) & in_range
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_neg_agrees_with_exp() {
+        let mut x = 0.0f32;
+        while x < 100.0 {
+            let lanes = [x, x + 1e-3, x * 0.5, 87.0 - x.min(87.0)];
+            let got = exp_neg(f32x4::new(lanes)).to_array();
+            for (g, x) in got.iter().zip(lanes) {
+                let want = if x <= 87.0 { (-x).exp() } else { 0.0 };
+                assert!(
+                    (g - want).abs() <= 2.0 * f32::EPSILON * want,
+                    "e^-{x}: {g} against {want}"
+                );
+            }
+            x += 0.0137;
+        }
+        let edge = [f32::INFINITY, f32::NAN, 88.0, 1e30];
+        assert_eq!(exp_neg(f32x4::new(edge)).to_array(), [0.0; 4]);
     }
 }

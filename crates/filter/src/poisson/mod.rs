@@ -34,7 +34,7 @@ use piaf_format::{Capture, LayerClusters};
 use rayon::prelude::*;
 use wide::f32x4;
 
-use crate::geometry::Geometry;
+use crate::geometry::{Geometry, LaneWindow};
 use crate::{FilterError, FilterParams};
 use bands::LaneBands;
 use stripe::Stripe;
@@ -136,6 +136,7 @@ fn run(
         half,
         poisson: &poisson,
         geometry: &geometry,
+        lane_window: &LaneWindow::new(half, &params.geometry),
         sample_count,
         mixture_prior: params.mixture_prior,
     };
@@ -176,6 +177,7 @@ struct Context<'a> {
     half: usize,
     poisson: &'a PoissonFilter,
     geometry: &'a Geometry<'a>,
+    lane_window: &'a LaneWindow,
     sample_count: &'a [u32],
     mixture_prior: Option<f32>,
 }
@@ -194,6 +196,7 @@ fn filter_pixels(
         half,
         poisson,
         geometry,
+        lane_window,
         sample_count,
         mixture_prior,
     } = *context;
@@ -201,7 +204,7 @@ fn filter_pixels(
     let lane_row = win + LANES - 1;
     let pixel = |t: usize| (x0 + t < w).then(|| y * w + x0 + t);
     // The windows' geometry weights, shared by every layer.
-    geometry.lane_window((x0, y), (w, ht), half, &mut s.lane_geometry);
+    geometry.lane_window((x0, y), (w, ht), lane_window, &mut s.lane_geometry);
     out.fill([0.0; 3]);
     for (l, layer) in layers.iter().enumerate() {
         for (t, target) in s.targets.iter_mut().enumerate() {
