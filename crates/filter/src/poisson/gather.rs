@@ -31,7 +31,6 @@ struct Runs {
     count: f32x4,
     radiance_lum: f32x4,
     lit_lum: f32x4,
-    counts: i32x4,
     slots: i32x4,
     /// W_g · W_n of the run's pixel (Eqn. 9).
     geometry: f32x4,
@@ -87,7 +86,6 @@ pub(super) fn gather_row<const IN_TABLE: bool>(
         count: f32x4::ZERO,
         radiance_lum: f32x4::ZERO,
         lit_lum: f32x4::ZERO,
-        counts: i32x4::ZERO,
         slots: i32x4::ZERO,
         geometry: f32x4::ZERO,
     };
@@ -105,7 +103,6 @@ pub(super) fn gather_row<const IN_TABLE: bool>(
         runs.count = f32x4::splat(n) + (runs.count & keep);
         runs.radiance_lum = f32x4::splat(radiance_lum) + (runs.radiance_lum & keep);
         runs.lit_lum = f32x4::splat(lit_lum) + (runs.lit_lum & keep);
-        runs.counts = i32x4::splat(c.count as i32) + (runs.counts & same);
         runs.slots = slots;
         runs.geometry = geometry[(c.column as isize - first_column) as usize];
         run_column = c.column;
@@ -123,7 +120,8 @@ fn weigh<const IN_TABLE: bool>(
     poisson: &PoissonFilter,
     caps: f32x4,
 ) {
-    let (slots, counts) = (runs.slots.to_array(), runs.counts.to_array());
+    // The counts are exact as floats (below 2^24).
+    let (slots, counts) = (runs.slots.to_array(), runs.count.fast_trunc_int().to_array());
     let w_pois: [f32; LANES] = if IN_TABLE {
         // One load per target.
         let (table, side) = poisson.table();
