@@ -6,11 +6,14 @@
 //! `piaf-rejection`, or none) are left out of the Poisson filter. The image is linear
 //! RGB, row 0 at the top.
 
-#![forbid(unsafe_code)]
+// One `unsafe` block, in `poisson::gather`: the call of the copy compiled for
+// x86-64-v3, made only where the CPU has it (`simd`).
+#![deny(unsafe_code)]
 
 mod cross_bilateral;
 mod geometry;
 mod poisson;
+mod simd;
 
 pub use cross_bilateral::cross_bilateral;
 pub use geometry::GeometryParams;

@@ -14,6 +14,7 @@ use super::bands::LaneBands;
 use super::stripe::WindowCluster;
 use super::target::Target;
 use super::{BLACK, LANES, PoissonFilter, SLOT_INDEX};
+use crate::simd::Instructions;
 
 /// One window row: its clusters' luminance intervals and sums, in the columns that
 /// the four targets' windows cover together.
@@ -50,6 +51,37 @@ pub(super) struct RowWeights<'a> {
 /// working memory.
 /// With `IN_TABLE` every run's count and every N_p are inside the weight table.
 pub(super) fn gather_row<const IN_TABLE: bool>(
+    instructions: Instructions,
+    lanes: &LaneBands,
+    targets: &mut [Target; LANES],
+    poisson: &PoissonFilter,
+    row: RowClusters,
+    weights: RowWeights,
+    scratch: (&mut Vec<i32x4>, &mut Vec<u32>),
+) {
+    #[cfg(target_arch = "x86_64")]
+    if instructions.x86_64_v3() {
+        #[target_feature(enable = "avx2,fma,bmi1,bmi2")]
+        fn x86_64_v3<const IN_TABLE: bool>(
+            lanes: &LaneBands,
+            targets: &mut [Target; LANES],
+            poisson: &PoissonFilter,
+            row: RowClusters,
+            weights: RowWeights,
+            scratch: (&mut Vec<i32x4>, &mut Vec<u32>),
+        ) {
+            gather_row_with::<IN_TABLE>(lanes, targets, poisson, row, weights, scratch)
+        }
+        // SAFETY: the CPU has every feature `x86_64_v3` is compiled for.
+        #[allow(unsafe_code)]
+        return unsafe { x86_64_v3::<IN_TABLE>(lanes, targets, poisson, row, weights, scratch) };
+    }
+    gather_row_with::<IN_TABLE>(lanes, targets, poisson, row, weights, scratch)
+}
+
+/// [`gather_row`]'s body, compiled once for each instruction set.
+#[inline(always)]
+fn gather_row_with<const IN_TABLE: bool>(
     lanes: &LaneBands,
     targets: &mut [Target; LANES],
     poisson: &PoissonFilter,
@@ -121,7 +153,10 @@ fn weigh<const IN_TABLE: bool>(
     caps: f32x4,
 ) {
     // The counts are exact as floats (below 2^24).
-    let (slots, counts) = (runs.slots.to_array(), runs.count.fast_trunc_int().to_array());
+    let (slots, counts) = (
+        runs.slots.to_array(),
+        runs.count.fast_trunc_int().to_array(),
+    );
     let w_pois: [f32; LANES] = if IN_TABLE {
         // One load per target.
         let (table, side) = poisson.table();

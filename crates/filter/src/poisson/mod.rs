@@ -35,6 +35,7 @@ use rayon::prelude::*;
 use wide::f32x4;
 
 use crate::geometry::{Geometry, LaneWindow};
+use crate::simd::Instructions;
 use crate::{FilterError, FilterParams};
 use bands::LaneBands;
 use stripe::Stripe;
@@ -139,6 +140,7 @@ fn run(
         lane_window: &LaneWindow::new(half, &params.geometry),
         sample_count,
         mixture_prior: params.mixture_prior,
+        instructions: Instructions::detect(),
     };
     let mut image = vec![[0.0f32; 3]; w * ht];
     image
@@ -180,6 +182,7 @@ struct Context<'a> {
     lane_window: &'a LaneWindow,
     sample_count: &'a [u32],
     mixture_prior: Option<f32>,
+    instructions: Instructions,
 }
 
 /// Filters pixels (x0 + t, y), for the lanes t inside the image (`out.len()` of them),
@@ -199,6 +202,7 @@ fn filter_pixels(
         lane_window,
         sample_count,
         mixture_prior,
+        instructions,
     } = *context;
     let win = 2 * half + 1;
     let lane_row = win + LANES - 1;
@@ -228,9 +232,25 @@ fn filter_pixels(
             let (lanes, targets) = (&s.lanes, &mut s.targets);
             let slots = (&mut s.slots, &mut s.several);
             if in_table {
-                gather::gather_row::<true>(lanes, targets, poisson, row, weights, slots);
+                gather::gather_row::<true>(
+                    instructions,
+                    lanes,
+                    targets,
+                    poisson,
+                    row,
+                    weights,
+                    slots,
+                );
             } else {
-                gather::gather_row::<false>(lanes, targets, poisson, row, weights, slots);
+                gather::gather_row::<false>(
+                    instructions,
+                    lanes,
+                    targets,
+                    poisson,
+                    row,
+                    weights,
+                    slots,
+                );
             }
         }
         for (t, out) in out.iter_mut().enumerate() {
@@ -445,6 +465,31 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// The copy of the inner loop compiled for x86-64-v3 (where this CPU has it) and
+    /// the baseline copy give the same image to the bit.
+    #[test]
+    fn every_instruction_set_gives_the_same_image() {
+        for (width, height, window, seed) in [(37, 23, 11, 7), (9, 7, 5, 8)] {
+            let data = random_capture(width, height, 3, 4, 16, seed);
+            let capture = Capture::from_data(&data).unwrap();
+            let params = FilterParams {
+                window_px: window,
+                geometry: GeometryParams::default_for_window(window),
+                ..FilterParams::paper()
+            };
+            let best = poisson_filter(&capture, &params).unwrap();
+            let baseline =
+                crate::simd::with_baseline_only(|| poisson_filter(&capture, &params).unwrap());
+            assert!(
+                best.iter()
+                    .flatten()
+                    .zip(baseline.iter().flatten())
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{width}×{height}, σ {window}"
+            );
         }
     }
 }
