@@ -83,12 +83,12 @@ impl<'a> Geometry<'a> {
         spatial + depth + normal
     }
 
-    /// W_g · W_n for four neighbouring targets (x0 + t, y), lane t, over the columns
-    /// their windows cover together (`window`): entry dy · window.row + i of `out` is
-    /// for window row dy and column x0 − half + i, 0 outside a target's window, for
-    /// the target itself and outside the image. The same sums as
-    /// [`Geometry::exponent`], four at a time. Lanes past the image's right edge get
-    /// weights of no meaning (their targets are never written).
+    /// W_g · W_n for a block of four neighbouring targets, lane t at (x0, y) +
+    /// `window.lane_offset(t)`, over the pixels their windows cover together
+    /// (`window`): entry r · window.row + i of `out` is for the pixel (x0 − half + i,
+    /// y − half + r), 0 outside a target's window, for the target itself and outside the
+    /// image. The same sums as [`Geometry::exponent`], four at a time. Lanes past the
+    /// image's edge get weights of no meaning (their targets are never written).
     pub fn lane_window(
         &self,
         (x0, y): (usize, usize),
@@ -103,7 +103,8 @@ impl<'a> Geometry<'a> {
         );
         let lane = |f: &dyn Fn(usize) -> f32| {
             f32x4::new(std::array::from_fn(|t| {
-                f((y * width + x0 + t).min(width * height - 1))
+                let (dx, dy) = window.lane_offset(t);
+                f(((y + dy) * width + x0 + dx).min(width * height - 1))
             }))
         };
         let dp = lane(&|p| self.depth[p]);
@@ -113,15 +114,15 @@ impl<'a> Geometry<'a> {
         let (half, row) = (window.half, window.row);
         // The columns i inside the image: 0 ≤ x0 − half + i < width.
         let (i0, i1) = (half.saturating_sub(x0), row.min(width + half - x0));
-        for (dy, out) in out.chunks_exact_mut(row).take(2 * half + 1).enumerate() {
-            let qy = (y + dy).wrapping_sub(half);
+        for (r, out) in out.chunks_exact_mut(row).take(window.rows).enumerate() {
+            let qy = (y + r).wrapping_sub(half);
             if qy >= height {
                 out.fill(f32x4::ZERO);
                 continue;
             }
             out[..i0].fill(f32x4::ZERO);
             out[i1..].fill(f32x4::ZERO);
-            let pattern = &window.pattern[dy * row..][..row];
+            let pattern = &window.pattern[r * row..][..row];
             for i in i0..i1 {
                 let q = qy * width + x0 + i - half;
                 let (dq, nq) = (f32x4::splat(self.depth[q]), self.normal[q]);
@@ -139,35 +140,55 @@ impl<'a> Geometry<'a> {
     }
 }
 
-/// What [`Geometry::lane_window`] needs of the window's shape, the same for every
-/// group of four targets: per window row dy and column i, each lane's spatial
-/// exponent of W_g and whether the column is in that lane's window (and is not the
-/// target itself).
+/// The shape of the windows of a block of four targets, and what
+/// [`Geometry::lane_window`] needs of it, the same for every block: per pixel of the
+/// block's windows, each lane's spatial exponent of W_g and whether the pixel is in
+/// that lane's window (and is not the target itself).
 pub(crate) struct LaneWindow {
     half: usize,
-    /// Columns the four windows cover together.
-    row: usize,
+    /// Columns of the block: lane t is at column t % columns, row t / columns.
+    columns: usize,
+    /// Columns and rows the four windows cover together.
+    pub row: usize,
+    pub rows: usize,
     pattern: Vec<(f32x4, f32x4)>,
 }
 
 impl LaneWindow {
-    pub fn new(half: usize, params: &GeometryParams) -> Self {
-        let row = 2 * half + 4;
+    /// Windows of half-width `half` for a block `columns` wide and 4 / `columns` high.
+    pub fn new(half: usize, columns: usize, params: &GeometryParams) -> Self {
+        let (row, rows) = (2 * half + columns, 2 * half + 4 / columns);
         let spatial_k = 1.0 / (2.0 * params.spatial_sigma_px * params.spatial_sigma_px);
+        let mut window = Self {
+            half,
+            columns,
+            row,
+            rows,
+            pattern: Vec::with_capacity(rows * row),
+        };
         let half_i = half as isize;
-        let mut pattern = Vec::with_capacity((2 * half + 1) * row);
-        for dy in -half_i..=half_i {
+        for r in 0..rows as isize {
             for i in 0..row as isize {
-                let lanes = std::array::from_fn(|t| i - half_i - t as isize);
-                let spatial = lanes.map(|dx| (dx * dx + dy * dy) as f32 * spatial_k);
-                let valid = lanes.map(|dx| {
-                    let ok = dx.abs() <= half_i && (dx, dy) != (0, 0);
+                let offsets: [(isize, isize); 4] = std::array::from_fn(|t| {
+                    let (tx, ty) = window.lane_offset(t);
+                    (i - half_i - tx as isize, r - half_i - ty as isize)
+                });
+                let spatial = offsets.map(|(dx, dy)| (dx * dx + dy * dy) as f32 * spatial_k);
+                let valid = offsets.map(|(dx, dy)| {
+                    let ok = dx.abs() <= half_i && dy.abs() <= half_i && (dx, dy) != (0, 0);
                     f32::from_bits(0u32.wrapping_sub(ok as u32))
                 });
-                pattern.push((f32x4::new(spatial), f32x4::new(valid)));
+                window
+                    .pattern
+                    .push((f32x4::new(spatial), f32x4::new(valid)));
             }
         }
-        Self { half, row, pattern }
+        window
+    }
+
+    /// Where lane t's target lies in the block: (column, row).
+    pub fn lane_offset(&self, t: usize) -> (usize, usize) {
+        (t % self.columns, t / self.columns)
     }
 }
 

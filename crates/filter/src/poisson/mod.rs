@@ -51,6 +51,11 @@ const STRIPE_ROWS: usize = 16;
 /// Target pixels filtered together, one per SIMD lane.
 const LANES: usize = 4;
 
+/// Columns of the block of target pixels filtered together (two rows of two): their
+/// windows cover 12 × 12 pixels together, against 14 × 11 for a row of four, so that
+/// fewer window clusters are read for a target outside its own window.
+const BLOCK_COLUMNS: usize = 2;
+
 /// Arrays indexed by slot in the inner loop have this many entries, a power of two
 /// above `bands::SLOTS`, so that a masked index needs no bounds check.
 const SLOT_INDEX: usize = 128;
@@ -87,8 +92,7 @@ struct Scratch {
     stripes: Vec<Stripe>,
     targets: [Target; LANES],
     lanes: LaneBands,
-    /// W_g · W_n of the four targets side by side: for window row dy, entry
-    /// dy · (σ + LANES − 1) + i holds lane t's weight for column x0 − half + i.
+    /// W_g · W_n of the four targets side by side (`Geometry::lane_window`).
     lane_geometry: Vec<f32x4>,
     /// The slots of the current window row's clusters in the four targets.
     slots: Vec<wide::i32x4>,
@@ -97,12 +101,12 @@ struct Scratch {
 }
 
 impl Scratch {
-    fn new(n_layers: usize, window_px: usize, mu: f32) -> Self {
+    fn new(n_layers: usize, window: &LaneWindow, mu: f32) -> Self {
         Self {
             stripes: (0..n_layers).map(|_| Stripe::default()).collect(),
             targets: std::array::from_fn(|_| Target::new(mu)),
             lanes: LaneBands::new(),
-            lane_geometry: vec![f32x4::ZERO; window_px * (window_px + LANES - 1)],
+            lane_geometry: vec![f32x4::ZERO; window.row * window.rows],
             slots: Vec::new(),
             several: Vec::new(),
         }
@@ -137,7 +141,7 @@ fn run(
         half,
         poisson: &poisson,
         geometry: &geometry,
-        lane_window: &LaneWindow::new(half, &params.geometry),
+        lane_window: &LaneWindow::new(half, BLOCK_COLUMNS, &params.geometry),
         sample_count,
         mixture_prior: params.mixture_prior,
         instructions: Instructions::detect(),
@@ -147,23 +151,23 @@ fn run(
         .par_chunks_mut(w * STRIPE_ROWS)
         .enumerate()
         .for_each_init(
-            || Scratch::new(layers.len(), win, params.mu),
+            || Scratch::new(layers.len(), context.lane_window, params.mu),
             |s, (stripe, rows)| {
                 let y0 = stripe * STRIPE_ROWS;
                 let y1 = y0 + rows.len() / w;
                 for (layer, held) in layers.iter().zip(&mut s.stripes) {
                     held.fill(layer, w, y0.saturating_sub(half), (y1 + half).min(ht));
                 }
-                for y in y0..y1 {
-                    for x0 in (0..w).step_by(LANES) {
-                        let out = &mut rows[(y - y0) * w + x0..][..LANES.min(w - x0)];
-                        filter_pixels(&context, (x0, y), s, out);
-                        if with_emission {
-                            for (out, e) in out.iter_mut().zip(&emission[y * w + x0..]) {
-                                for ch in 0..3 {
-                                    out[ch] += e[ch];
-                                }
-                            }
+                for y in (y0..y1).step_by(LANES / BLOCK_COLUMNS) {
+                    for x0 in (0..w).step_by(BLOCK_COLUMNS) {
+                        let mut out = [[0.0f32; 3]; LANES];
+                        filter_pixels(&context, (x0, y), y1, s, &mut out);
+                        for (t, v) in out.iter().enumerate() {
+                            let Some(p) = context.pixel((x0, y), y1, t) else {
+                                continue;
+                            };
+                            let e = if with_emission { emission[p] } else { [0.0; 3] };
+                            rows[p - y0 * w] = [0, 1, 2].map(|ch| v[ch] + e[ch]);
                         }
                     }
                 }
@@ -185,13 +189,25 @@ struct Context<'a> {
     instructions: Instructions,
 }
 
-/// Filters pixels (x0 + t, y), for the lanes t inside the image (`out.len()` of them),
-/// every layer summed, into `out`.
+impl Context<'_> {
+    /// The pixel of lane t in the block at (x0, y), if it is in the image above row
+    /// `y_end`.
+    fn pixel(&self, (x0, y): (usize, usize), y_end: usize, t: usize) -> Option<usize> {
+        let (dx, dy) = self.lane_window.lane_offset(t);
+        let (x, y) = (x0 + dx, y + dy);
+        (x < self.size.0 && y < y_end).then(|| y * self.size.0 + x)
+    }
+}
+
+/// Filters the block of four pixels at (x0, y) (lane t at (x0, y) +
+/// `lane_window.lane_offset(t)`; lanes outside the image or at or below row `y_end`
+/// are left 0), every layer summed, into `out`.
 fn filter_pixels(
     context: &Context,
     (x0, y): (usize, usize),
+    y_end: usize,
     s: &mut Scratch,
-    out: &mut [[f32; 3]],
+    out: &mut [[f32; 3]; LANES],
 ) {
     let Context {
         layers,
@@ -204,12 +220,10 @@ fn filter_pixels(
         mixture_prior,
         instructions,
     } = *context;
-    let win = 2 * half + 1;
-    let lane_row = win + LANES - 1;
-    let pixel = |t: usize| (x0 + t < w).then(|| y * w + x0 + t);
+    let lane_row = lane_window.row;
+    let pixel = |t: usize| context.pixel((x0, y), y_end, t);
     // The windows' geometry weights, shared by every layer.
     geometry.lane_window((x0, y), (w, ht), lane_window, &mut s.lane_geometry);
-    out.fill([0.0; 3]);
     for (l, layer) in layers.iter().enumerate() {
         for (t, target) in s.targets.iter_mut().enumerate() {
             target.start(layer, pixel(t), poisson);
@@ -219,9 +233,12 @@ fn filter_pixels(
         let held = &s.stripes[l];
         let in_table = s.targets.iter().all(|t| t.in_table)
             && (held.max_pixel_count as usize) < poisson.table().1;
-        // The columns the four windows cover together.
-        let (cx0, cx1) = (x0.saturating_sub(half), (x0 + LANES - 1 + half).min(w - 1));
-        for qy in y.saturating_sub(half)..(y + half + 1).min(ht) {
+        // The columns and rows the four windows cover together.
+        let (cx0, cx1) = (
+            x0.saturating_sub(half),
+            (x0 + lane_row - half - 1).min(w - 1),
+        );
+        for qy in y.saturating_sub(half)..(y + lane_window.rows - half).min(ht) {
             let dy = qy + half - y;
             let row = held.row(qy, cx0, cx1);
             let weights = gather::RowWeights {
@@ -254,7 +271,7 @@ fn filter_pixels(
             }
         }
         for (t, out) in out.iter_mut().enumerate() {
-            let p = y * w + x0 + t;
+            let Some(p) = pixel(t) else { continue };
             let v = s.targets[t]
                 .finish(mixture_prior)
                 .unwrap_or_else(|| path_traced(layer, p, sample_count[p]));
@@ -434,9 +451,10 @@ mod tests {
         image
     }
 
-    /// Four target pixels per SIMD lane set, stripes and run sums give what one pixel
-    /// at a time gives: for widths that leave a partial group of four, windows that
-    /// reach past the image, one pixel wide, and a 1×1 window.
+    /// Blocks of four target pixels, one per SIMD lane, stripes and run sums give what
+    /// one pixel at a time gives: for sizes that leave partial blocks (also at the end
+    /// of a stripe), windows that reach past the image, one pixel wide, and a 1×1
+    /// window.
     #[test]
     fn four_pixels_at_a_time_agree_with_one_at_a_time() {
         let cases = [
@@ -445,6 +463,7 @@ mod tests {
             (1, 4, 3, 3),
             (13, 3, 11, 4),
             (5, 5, 1, 5),
+            (7, 37, 5, 6),
         ];
         for (width, height, window, seed) in cases {
             let data = random_capture(width, height, 3, 4, 16, seed);
