@@ -22,6 +22,7 @@ pub(super) struct RowClusters<'a> {
     pub min: &'a [f32],
     pub max: &'a [f32],
     pub clusters: &'a [WindowCluster],
+    pub columns: &'a [u32],
 }
 
 /// What each target has so far of the run of clusters it is in, lane t for target t. A
@@ -122,8 +123,8 @@ fn gather_row_with<const IN_TABLE: bool>(
         geometry: f32x4::ZERO,
     };
     let mut run_column = u32::MAX;
-    for (&slots, c) in slots.iter().zip(row.clusters) {
-        let same_column = i32x4::splat(-((c.column == run_column) as i32));
+    for ((&slots, c), &column) in slots.iter().zip(row.clusters).zip(row.columns) {
+        let same_column = i32x4::splat(-((column == run_column) as i32));
         let same: i32x4 = slots.simd_eq(runs.slots) & same_column;
         weigh::<IN_TABLE>(&runs, !same, targets, poisson, caps);
         let keep: f32x4 = cast(same);
@@ -136,8 +137,8 @@ fn gather_row_with<const IN_TABLE: bool>(
         runs.radiance_lum = f32x4::splat(radiance_lum) + (runs.radiance_lum & keep);
         runs.lit_lum = f32x4::splat(lit_lum) + (runs.lit_lum & keep);
         runs.slots = slots;
-        runs.geometry = geometry[(c.column as isize - first_column) as usize];
-        run_column = c.column;
+        runs.geometry = geometry[(column as isize - first_column) as usize];
+        run_column = column;
     }
     weigh::<IN_TABLE>(&runs, i32x4::splat(-1), targets, poisson, caps);
 }

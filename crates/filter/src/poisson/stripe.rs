@@ -8,8 +8,8 @@ use wide::f32x4;
 use super::gather::RowClusters;
 use super::{BLACK, Layer};
 
-/// What the filter adds up of one usable window cluster, in 48 bytes with padding: Σ Î and the count
-/// N, the luminances f̂_s of a gap is made of (Eqn. 12), and the pixel's column.
+/// What the filter adds up of one usable window cluster, in 32 bytes: Σ Î and the
+/// count N, and the luminances f̂_s of a gap is made of (Eqn. 12).
 #[derive(Debug, Clone, Copy, Default)]
 #[repr(C)]
 pub(super) struct WindowCluster {
@@ -18,14 +18,10 @@ pub(super) struct WindowCluster {
     /// lum(R̂) in lane 0 and lum(Î · T_c), with the texture of the cluster's pixel, in
     /// lane 1.
     pub lums: f32x4,
-    /// The image column of the cluster's pixel.
-    pub column: u32,
-    /// N again, as an integer, for the Poisson weight.
-    pub count: u32,
 }
 
 impl WindowCluster {
-    fn of(c: &ClusterStatistics, texture: [f32; 3], column: u32) -> Self {
+    fn of(c: &ClusterStatistics, texture: [f32; 3]) -> Self {
         let i = c.irradiance;
         Self {
             sums: f32x4::new([i[0], i[1], i[2], c.n_samples() as f32]),
@@ -35,8 +31,6 @@ impl WindowCluster {
                 0.0,
                 0.0,
             ]),
-            column,
-            count: c.n_samples(),
         }
     }
 }
@@ -49,10 +43,12 @@ pub(super) struct Stripe {
     /// The clusters of the stripe's pixel i (row-major) are `offsets[i]..offsets[i + 1]`
     /// in the three arrays below.
     offsets: Vec<u32>,
-    /// Each cluster's luminance interval, apart, for the band search to vectorise.
+    /// Each cluster's luminance interval, apart, for the band search.
     min: Vec<f32>,
     max: Vec<f32>,
     clusters: Vec<WindowCluster>,
+    /// The image column of each cluster's pixel.
+    columns: Vec<u32>,
     /// The most samples a pixel's usable clusters hold together: no run counts more.
     pub max_pixel_count: u32,
 }
@@ -69,6 +65,7 @@ impl Stripe {
         self.min.clear();
         self.max.clear();
         self.clusters.clear();
+        self.columns.clear();
         self.max_pixel_count = 0;
         self.offsets.push(0);
         for p in y0 * width..y1 * width {
@@ -88,8 +85,8 @@ impl Stripe {
                     count = count.saturating_add(c.n_samples());
                     self.min.push(c.min);
                     self.max.push(c.max);
-                    self.clusters
-                        .push(WindowCluster::of(c, texture, (p % width) as u32));
+                    self.clusters.push(WindowCluster::of(c, texture));
+                    self.columns.push((p % width) as u32);
                 }
                 self.max_pixel_count = self.max_pixel_count.max(count);
             }
@@ -106,7 +103,8 @@ impl Stripe {
         RowClusters {
             min: &self.min[range.clone()],
             max: &self.max[range.clone()],
-            clusters: &self.clusters[range],
+            clusters: &self.clusters[range.clone()],
+            columns: &self.columns[range],
         }
     }
 }
