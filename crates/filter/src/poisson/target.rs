@@ -91,12 +91,9 @@ impl Target {
     /// `None` where nothing usable remains (every cluster an outlier, every neighbour
     /// black).
     pub fn finish(&self, mixture_prior: Option<f32>) -> Option<[f32; 3]> {
-        let n_slots = self.n_slots;
         let t_p = self.texture;
-        // Per slot, Σ W·R̂_cp and Σ W·N_c.
-        let mut num = [[0.0f64; 3]; SLOTS];
-        let mut den = [0.0f64; SLOTS];
-        for slot in 0..n_slots {
+        // Σ W·R̂_cp and Σ W·N_c of a slot.
+        let sums_of = |slot: usize| {
             let sums = self.window_sums[slot].to_array();
             let k = slot / 2;
             // Deviation from paper, see `gather`: in p's bands, p's own f̂_s.
@@ -110,36 +107,35 @@ impl Target {
             } else {
                 (1.0, [0.0; 3])
             };
+            // p's own samples, weight 1, need no reconstruction.
+            let num = [0, 1, 2].map(|ch| own[ch] as f64 + (sums[ch] * f_s * t_p[ch]) as f64); // Eqn. 13
+            (num, self.n_p[slot] as f64 + sums[3] as f64)
+        };
+        let (mut total_num, mut total_den) = ([0.0f64; 3], 0.0f64);
+        for slot in 0..self.n_slots {
+            let (num, den) = sums_of(slot);
             for ch in 0..3 {
-                // p's own samples, weight 1, need no reconstruction.
-                num[slot][ch] = own[ch] as f64 + (sums[ch] * f_s * t_p[ch]) as f64; // Eqn. 13
+                total_num[ch] += num[ch];
             }
-            den[slot] = self.n_p[slot] as f64 + sums[3] as f64;
+            total_den += den;
         }
-        let (num, den) = (&num[..n_slots], &den[..n_slots]);
-        let total_den: f64 = den.iter().sum();
         if total_den <= 0.0 {
             return None;
         }
         let Some(tau) = mixture_prior.map(f64::from) else {
             // Σ W·R̂_cp / Σ W·N_c, a weighted mean over samples (ALGORITHM.md §4.5).
-            let mut out = [0.0f64; 3];
-            for b in num {
-                for ch in 0..3 {
-                    out[ch] += b[ch];
-                }
-            }
-            return Some(out.map(|v| (v / total_den) as f32));
+            return Some(total_num.map(|v| (v / total_den) as f32));
         };
-        let n_p_all: f64 = self.n_p[..n_slots].iter().map(|&c| c as f64).sum();
+        let n_p_all: f64 = self.n_p[..self.n_slots].iter().map(|&c| c as f64).sum();
         let mut out = [0.0f64; 3];
-        for slot in 0..n_slots {
-            if den[slot] <= 0.0 {
+        for slot in 0..self.n_slots {
+            let (num, den) = sums_of(slot);
+            if den <= 0.0 {
                 continue;
             }
-            let share = (self.n_p[slot] as f64 + tau * den[slot] / total_den) / (n_p_all + tau);
+            let share = (self.n_p[slot] as f64 + tau * den / total_den) / (n_p_all + tau);
             for ch in 0..3 {
-                out[ch] += share * num[slot][ch] / den[slot];
+                out[ch] += share * num[ch] / den;
             }
         }
         Some(out.map(|v| v as f32))
