@@ -1,11 +1,13 @@
-//! Steps 1–3 over one window row for four neighbouring target pixels at once: each
+//! Steps 1–3 over one window row for a block of four target pixels at once: each
 //! window cluster's slot in each target, what each (window pixel, slot) gives, weighed
 //! (Eqns. 8, 9, 12, 13) and added to the targets' window sums.
 //!
 //! Target t sits in lane t, so that the loop over the row's clusters runs once for all
 //! four: the clusters are read and put in slots once, and the weights are computed four
 //! at a time. The row spans the four windows together; a cluster outside a target's own
-//! window has geometry weight 0 there.
+//! window has geometry weight 0 there. The slots come first, in loops of their own: the
+//! band counts of every cluster, then the shares of those that meet several bands of
+//! some target (`bands`).
 
 use bytemuck::cast;
 use wide::{f32x4, i32x4};
@@ -48,9 +50,10 @@ pub(super) struct RowWeights<'a> {
     pub caps: f32x4,
 }
 
-/// Adds one window row to the four targets' window sums; `slots` and `several` are
-/// working memory.
-/// With `IN_TABLE` every run's count and every N_p are inside the weight table.
+/// Adds one window row to the four targets' window sums; `scratch` (the row's slots,
+/// and the clusters that need shares) is working memory. With `IN_TABLE` every run's
+/// count and every N_p are inside the weight table. Runs the copy compiled for
+/// x86-64-v3 where the CPU has it (`crate::simd`).
 pub(super) fn gather_row<const IN_TABLE: bool>(
     instructions: Instructions,
     lanes: &LaneBands,

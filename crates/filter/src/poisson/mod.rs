@@ -20,9 +20,9 @@
 //! The image is the sum of the filtered layers plus the emission buffer.
 //!
 //! How it is laid out for speed: rows are filtered in stripes, each of which first
-//! copies the window clusters it needs into a compact layout (`stripe`); four
-//! neighbouring target pixels are filtered together, one per SIMD lane (`gather`), so
-//! that each window row's clusters are read and put in slots once for all four.
+//! copies the window clusters it needs into a compact layout (`stripe`); a block of
+//! 2 × 2 target pixels is filtered together, one per SIMD lane (`gather`), so that each
+//! window row's clusters are read and put in slots once for all four.
 
 mod bands;
 mod gather;
