@@ -98,11 +98,10 @@ fn gather_row_with<const IN_TABLE: bool>(
         first_column,
         caps,
     } = weights;
-    // The slots first, in a loop of their own, so that the weighing below does not
-    // wait on each search.
-    // Where a cluster meets several bands of some target (a quarter of them on
-    // `spheres`), its slots wait for a loop of their own: as a branch here, which way it
-    // goes would be mispredicted often.
+    // The slots first, in loops of their own, so that the weighing below does not wait
+    // on each search. Where a cluster meets several bands of some target (a quarter of
+    // them on `spheres`), its shares wait for a second loop: as a branch in the first,
+    // which way it went would be mispredicted often.
     slots.clear();
     several.clear();
     several.resize(row.min.len(), 0);
