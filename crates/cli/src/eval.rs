@@ -194,6 +194,16 @@ struct SceneResult {
     strip: String,
 }
 
+/// A wall time for a person: seconds under a minute (a run on cached references can
+/// take a few), else minutes.
+fn duration(seconds: f64) -> String {
+    if seconds < 60.0 {
+        format!("{seconds:.1} s")
+    } else {
+        format!("{:.1} min", seconds / 60.0)
+    }
+}
+
 fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
     let start = Instant::now();
     let value = f();
@@ -224,9 +234,9 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         let start = Instant::now();
         crate::stability::run(size, reference_spp, &args.out)?;
         eprintln!(
-            "piaf: wrote {} in {:.1} min",
+            "piaf: wrote {} in {}",
             args.out.join("stability.md").display(),
-            start.elapsed().as_secs_f64() / 60.0
+            duration(start.elapsed().as_secs_f64())
         );
         return Ok(());
     }
@@ -252,9 +262,10 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     let md_path = args.out.join("results.md");
     output::write_atomically(&md_path, md.as_bytes())?;
     eprintln!(
-        "piaf: wrote {} and {} in {minutes:.1} min",
+        "piaf: wrote {} and {} in {}",
         md_path.display(),
-        results_dir.display()
+        results_dir.display(),
+        duration(minutes * 60.0)
     );
     Ok(())
 }
