@@ -160,19 +160,20 @@ fn weigh<const IN_TABLE: bool>(
         runs.slots.to_array(),
         runs.count.fast_trunc_int().to_array(),
     );
-    let w_pois: [f32; LANES] = if IN_TABLE {
-        // One load per target.
-        let (table, side) = poisson.table();
-        std::array::from_fn(|t| {
-            let slot = slots[t] as usize & (SLOT_INDEX - 1);
-            table[targets[t].n_p[slot] as usize * side + counts[t] as usize]
-        })
-    } else {
-        std::array::from_fn(|t| {
-            let slot = slots[t] as usize & (SLOT_INDEX - 1);
-            poisson.weight(targets[t].n_p[slot], counts[t] as u32)
-        })
-    };
+    let mut w_pois = [0.0f32; LANES];
+    for (t, w) in w_pois.iter_mut().enumerate() {
+        let (n_p, count) = (
+            targets[t].n_p[slots[t] as usize & (SLOT_INDEX - 1)],
+            counts[t],
+        );
+        *w = if IN_TABLE {
+            // One load per target.
+            let (table, side) = poisson.table();
+            table[n_p as usize * side + count as usize]
+        } else {
+            poisson.weight(n_p, count as u32)
+        };
+    }
     let weight = (runs.geometry * f32x4::new(w_pois)) & cast::<i32x4, f32x4>(ended); // Eqn. 9
     // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
     // Deviation from paper: Eqn. 13 takes f̂_s from the neighbour c. Where p has samples
