@@ -102,13 +102,15 @@ fn gather_row_with<const IN_TABLE: bool>(
     // on each search. Where a cluster meets several bands of some target (a quarter of
     // them on `spheres`), its shares wait for a second loop: as a branch in the first,
     // which way it went would be mispredicted often.
-    slots.clear();
-    several.clear();
-    several.resize(row.min.len(), 0);
+    let n = row.min.len();
+    if slots.len() < n {
+        slots.resize(n, i32x4::ZERO);
+        several.resize(n, 0);
+    }
     let mut n_several = 0;
-    for (i, (&a, &b)) in row.min.iter().zip(row.max).enumerate() {
-        let (slot, needs_shares) = lanes.counts(a, b);
-        slots.push(slot);
+    for (i, ((&a, &b), slot)) in row.min.iter().zip(row.max).zip(&mut slots[..n]).enumerate() {
+        let needs_shares;
+        (*slot, needs_shares) = lanes.counts(a, b);
         several[n_several] = i as u32;
         n_several += needs_shares as usize;
     }
@@ -125,7 +127,7 @@ fn gather_row_with<const IN_TABLE: bool>(
         geometry: f32x4::ZERO,
     };
     let mut run_column = u32::MAX;
-    for ((&slots, c), &column) in slots.iter().zip(row.clusters).zip(row.columns) {
+    for ((&slots, c), &column) in slots[..n].iter().zip(row.clusters).zip(row.columns) {
         let same_column = i32x4::splat(-((column == run_column) as i32));
         let same: i32x4 = slots.simd_eq(runs.slots) & same_column;
         weigh::<IN_TABLE>(&runs, !same, targets, poisson, caps);
