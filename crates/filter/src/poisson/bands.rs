@@ -111,14 +111,17 @@ impl LaneBands {
     pub fn set(&mut self, targets: [&Bands; LANES]) {
         self.len = targets.iter().map(|b| b.len).max().unwrap_or(0);
         for (k, band) in self.bands[..self.len].iter_mut().enumerate() {
-            let lane = |f: &dyn Fn(&Bands) -> f32, pad: f32| {
-                f32x4::new(targets.map(|b| if k < b.len { f(b) } else { pad }))
-            };
+            let (mut lo, mut hi) = ([0.0; LANES], [0.0; LANES]);
+            let (mut wide_lo, mut wide_hi) = ([f32::INFINITY; LANES], [f32::INFINITY; LANES]);
+            for (t, b) in targets.iter().enumerate().filter(|(_, b)| k < b.len) {
+                (lo[t], hi[t], wide_lo[t], wide_hi[t]) =
+                    (b.lo[k], b.hi[k], b.wide_lo[k], b.wide_hi[k]);
+            }
             *band = LaneBand {
-                lo: lane(&|b| b.lo[k], 0.0),
-                hi: lane(&|b| b.hi[k], 0.0),
-                wide_lo: lane(&|b| b.wide_lo[k], f32::INFINITY),
-                wide_hi: lane(&|b| b.wide_hi[k], f32::INFINITY),
+                lo: f32x4::new(lo),
+                hi: f32x4::new(hi),
+                wide_lo: f32x4::new(wide_lo),
+                wide_hi: f32x4::new(wide_hi),
             };
         }
     }
