@@ -451,6 +451,18 @@ mod tests {
         image
     }
 
+    /// A random capture of 3 layers and up to 4 clusters a pixel layer at 16 spp, and
+    /// the paper's parameters with a `window`-pixel window.
+    fn random_case(width: u32, height: u32, window: u32, seed: u64) -> (Capture, FilterParams) {
+        let data = random_capture(width, height, 3, 4, 16, seed);
+        let params = FilterParams {
+            window_px: window,
+            geometry: GeometryParams::default_for_window(window),
+            ..FilterParams::paper()
+        };
+        (Capture::from_data(&data).unwrap(), params)
+    }
+
     /// Blocks of four target pixels, one per SIMD lane, stripes and run sums give what
     /// one pixel at a time gives: for sizes that leave partial blocks (also at the end
     /// of a stripe), windows that reach past the image, one pixel wide, and a 1×1
@@ -466,13 +478,7 @@ mod tests {
             (7, 37, 5, 6),
         ];
         for (width, height, window, seed) in cases {
-            let data = random_capture(width, height, 3, 4, 16, seed);
-            let capture = Capture::from_data(&data).unwrap();
-            let params = FilterParams {
-                window_px: window,
-                geometry: GeometryParams::default_for_window(window),
-                ..FilterParams::paper()
-            };
+            let (capture, params) = random_case(width, height, window, seed);
             let fast = poisson_filter(&capture, &params).unwrap();
             let slow = reference(&capture, &params);
             for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
@@ -492,13 +498,7 @@ mod tests {
     #[test]
     fn every_instruction_set_gives_the_same_image() {
         for (width, height, window, seed) in [(37, 23, 11, 7), (9, 7, 5, 8)] {
-            let data = random_capture(width, height, 3, 4, 16, seed);
-            let capture = Capture::from_data(&data).unwrap();
-            let params = FilterParams {
-                window_px: window,
-                geometry: GeometryParams::default_for_window(window),
-                ..FilterParams::paper()
-            };
+            let (capture, params) = random_case(width, height, window, seed);
             let best = poisson_filter(&capture, &params).unwrap();
             let baseline =
                 crate::simd::with_baseline_only(|| poisson_filter(&capture, &params).unwrap());
