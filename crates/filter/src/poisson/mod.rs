@@ -233,6 +233,11 @@ fn filter_pixels(
         let held = &s.stripes[l];
         let in_table = s.targets.iter().all(|t| t.in_table)
             && (held.max_pixel_count as usize) < poisson.table().1;
+        let gather_row = if in_table {
+            gather::gather_row::<true>
+        } else {
+            gather::gather_row::<false>
+        };
         // The columns and rows the four windows cover together.
         let (cx0, cx1) = (
             x0.saturating_sub(half),
@@ -248,27 +253,7 @@ fn filter_pixels(
             };
             let (lanes, targets) = (&s.lanes, &mut s.targets);
             let slots = (&mut s.slots, &mut s.several);
-            if in_table {
-                gather::gather_row::<true>(
-                    instructions,
-                    lanes,
-                    targets,
-                    poisson,
-                    row,
-                    weights,
-                    slots,
-                );
-            } else {
-                gather::gather_row::<false>(
-                    instructions,
-                    lanes,
-                    targets,
-                    poisson,
-                    row,
-                    weights,
-                    slots,
-                );
-            }
+            gather_row(instructions, lanes, targets, poisson, row, weights, slots);
         }
         for (t, out) in out.iter_mut().enumerate() {
             let Some(p) = pixel(t) else { continue };
