@@ -65,6 +65,7 @@ pub(super) fn gather_row<const IN_TABLE: bool>(
 ) {
     #[cfg(target_arch = "x86_64")]
     if instructions.x86_64_v3() {
+        // The arguments spelled out again: bundled in a struct, they cost 3.5 %.
         #[target_feature(enable = "avx2,fma,bmi1,bmi2")]
         fn x86_64_v3<const IN_TABLE: bool>(
             lanes: &LaneBands,
