@@ -416,7 +416,10 @@ mod tests {
                     }
                 }
                 let total: f64 = den.iter().sum();
-                let v = if total > 0.0 {
+                // The filter's window sums are f32: a window whose weights all lie below
+                // f32's range (random normals and depths, thousands of samples) gives
+                // it nothing, and p falls back to its path-traced value.
+                let v = if total as f32 > 0.0 {
                     [0, 1, 2].map(|ch| num.iter().map(|n| n[ch]).sum::<f64>() / total)
                 } else {
                     let spp = capture.sample_count()[p].max(1) as f64;
@@ -439,7 +442,18 @@ mod tests {
     /// A random capture of 3 layers and up to 4 clusters a pixel layer at 16 spp, and
     /// the paper's parameters with a `window`-pixel window.
     fn random_case(width: u32, height: u32, window: u32, seed: u64) -> (Capture, FilterParams) {
-        let data = random_capture(width, height, 3, 4, 16, seed);
+        random_case_at(width, height, window, 16, seed)
+    }
+
+    /// [`random_case`] at `spp` samples per pixel.
+    fn random_case_at(
+        width: u32,
+        height: u32,
+        window: u32,
+        spp: u32,
+        seed: u64,
+    ) -> (Capture, FilterParams) {
+        let data = random_capture(width, height, 3, 4, spp, seed);
         let params = FilterParams {
             window_px: window,
             geometry: GeometryParams::default_for_window(window),
@@ -450,8 +464,8 @@ mod tests {
 
     /// Blocks of four target pixels, one per SIMD lane, stripes and run sums give what
     /// one pixel at a time gives: for sizes that leave partial blocks (also at the end
-    /// of a stripe), windows that reach past the image, one pixel wide, and a 1×1
-    /// window.
+    /// of a stripe), windows that reach past the image, one pixel wide, a 1×1 window,
+    /// and counts past the weight table.
     #[test]
     fn four_pixels_at_a_time_agree_with_one_at_a_time() {
         let cases = [
@@ -461,9 +475,12 @@ mod tests {
             (13, 3, 11, 4),
             (5, 5, 1, 5),
             (7, 37, 5, 6),
+            (6, 6, 5, 7),
         ];
+        // The last at 3000 spp: counts past the weight table, weighed from ln n!.
+        let spp = |seed| if seed == 7 { 3000 } else { 16 };
         for (width, height, window, seed) in cases {
-            let (capture, params) = random_case(width, height, window, seed);
+            let (capture, params) = random_case_at(width, height, window, spp(seed), seed);
             let fast = poisson_filter(&capture, &params).unwrap();
             let slow = reference(&capture, &params);
             for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
