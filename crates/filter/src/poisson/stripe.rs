@@ -41,7 +41,7 @@ pub(super) struct Stripe {
     width: usize,
     y0: usize,
     /// The clusters of the stripe's pixel i (row-major) are `offsets[i]..offsets[i + 1]`
-    /// in the three arrays below.
+    /// in the four arrays below.
     offsets: Vec<u32>,
     /// Each cluster's luminance interval, apart, for the band search.
     min: Vec<f32>,
@@ -55,9 +55,9 @@ pub(super) struct Stripe {
 
 impl Stripe {
     /// Holds rows `y0..y1` of `layer` from now on. Left out, as the filter gives them no
-    /// weight: outliers, clusters without samples or with a value that is not finite (only in a damaged
-    /// capture), and pixels with a black texel, which carry no information about
-    /// illumination.
+    /// weight: outliers, clusters without samples or with a value that is not finite
+    /// (only in a damaged capture), and pixels with a black texel, which carry no
+    /// information about illumination.
     pub fn fill(&mut self, layer: &Layer, width: usize, y0: usize, y1: usize) {
         self.width = width;
         self.y0 = y0;
