@@ -1,7 +1,7 @@
 //! Noise removal and the filters on synthetic captures with known answers, on damaged
 //! inputs, and on rendered scenes against a high-spp render.
 
-use piaf_filter::{FilterParams, Method, filter, poisson_filter_layer};
+use piaf_filter::{FilterParams, Method, Mixing, filter, poisson_filter_layer};
 use piaf_format::{Capture, CaptureBuilder, CaptureHeader, ClusterStatistics, random_capture};
 use piaf_rejection::{RejectionParams, reject};
 use piaf_tracer::clusters::{ClusterParams, add_sample, merge_to};
@@ -72,10 +72,17 @@ fn a_1x1_window_without_rejection_reproduces_the_path_traced_image() {
     let data = random_capture(12, 9, 3, 8, 16, 4);
     let mut c = Capture::from_data(&data).unwrap();
     piaf_rejection::clear(&mut c).unwrap();
-    // Every mixture of the bands: the paper's, p's own (τ = 0), and between.
-    for mixture_prior in [None, Some(0.0), Some(8.0)] {
+    // Every mixture of the bands: the consistent one, the paper's, p's own (τ = 0),
+    // and between.
+    let mixings = [
+        Mixing::Consistent,
+        Mixing::Paper,
+        Mixing::Prior(0.0),
+        Mixing::Prior(8.0),
+    ];
+    for mixing in mixings {
         let params = FilterParams {
-            mixture_prior,
+            mixing,
             ..FilterParams::with_window(1)
         };
         one_by_one_window_is_path_traced(&c, &params);
@@ -122,6 +129,82 @@ fn constant_irradiance_comes_back_constant() {
             assert!((lum(v) - want).abs() < 1e-5, "{method:?}: {v:?} vs {want}");
         }
     }
+}
+
+/// Mean luminance over the pixels of `img` (width `w`) with x and y in `range`.
+fn mean_over(img: &[[f32; 3]], w: usize, range: std::ops::Range<usize>) -> f32 {
+    let pixels: Vec<f32> = range
+        .clone()
+        .flat_map(|y| range.clone().map(move |x| y * w + x))
+        .map(|p| lum(img[p]))
+        .collect();
+    pixels.iter().sum::<f32>() / pixels.len() as f32
+}
+
+/// Every pixel draws from one mixture: 10 % of the samples at 10 × the irradiance of the
+/// rest. The consistent mixing keeps the rare bright band's share; the paper's weighs
+/// each band by how well its counts agree across the window, and the rare band's agree
+/// less (analytic limit −15 % on this mean; docs/filter.md).
+#[test]
+fn a_rare_bright_band_keeps_its_share_at_256_spp() {
+    let irr = |_, _, rng: &mut SampleStream| if rng.uniform() < 0.1 { 10.0 } else { 1.0 };
+    let c = plane(40, 40, 256, |_, _| 0.5, irr);
+    let want = 1.9 * 0.5 / std::f32::consts::PI;
+    let error = |mixing| {
+        let params = FilterParams {
+            mixing,
+            ..FilterParams::paper()
+        };
+        let image = filter(&c, Method::Poisson, &params).unwrap();
+        mean_over(&image, 40, 10..30) / want - 1.0
+    };
+    let (consistent, paper) = (error(Mixing::Consistent), error(Mixing::Paper));
+    eprintln!("relative error of the mean: consistent {consistent:+.4}, paper {paper:+.4}");
+    assert!(
+        consistent.abs() < 0.01,
+        "consistent mixing: {consistent:+.4}"
+    );
+    assert!(
+        paper < -0.05,
+        "the paper's mixing was measured 10 % low: {paper:+.4}"
+    );
+}
+
+/// A penumbra: the share of lit samples ramps from 0 to 1 across 64 pixels, so every
+/// window holds several proportions. The consistent mixing's error falls as the sample
+/// count grows (the paper's rises: each band's effective window shrinks with n).
+#[test]
+fn a_penumbra_converges_as_the_sample_count_grows() {
+    let (w, h) = (64u32, 24u32);
+    let lit_share = move |x: u32| (x as f32 + 0.5) / w as f32;
+    let want = |x: u32| lit_share(x) * 0.6 / std::f32::consts::PI;
+    let rms_error = |spp: u32| {
+        let irr = move |x, _, rng: &mut SampleStream| {
+            if rng.uniform() < lit_share(x) {
+                1.0
+            } else {
+                0.0
+            }
+        };
+        let c = plane(w, h, spp, |_, _| 0.6, irr);
+        let image = filter(&c, Method::Poisson, &FilterParams::paper()).unwrap();
+        let mut sum = 0.0;
+        let mut n = 0;
+        for y in 6..h - 6 {
+            for x in 6..w - 6 {
+                let d = lum(image[(y * w + x) as usize]) - want(x);
+                sum += d * d;
+                n += 1;
+            }
+        }
+        (sum / n as f32).sqrt()
+    };
+    let errors = [16, 64, 256].map(rms_error);
+    eprintln!("penumbra RMS error at 16, 64, 256 spp: {errors:?}");
+    assert!(
+        errors[1] < errors[0] && errors[2] < errors[1],
+        "the error must fall with the sample count: {errors:?}"
+    );
 }
 
 /// Lit (noisy irradiance around 1) left of x = 16, in shadow (0) right of it.
@@ -343,6 +426,42 @@ fn poisson_filter_on_rendered_bars_and_spheres_at_16_spp() {
                 "{name}: Poisson {poisson} vs cross-bilateral {cross}"
             );
         }
+    }
+}
+
+/// The default filter on the bundled `cornell` (48 × 48) against a 4096-spp render of
+/// another seed: its error falls from 16 to 64 to 256 spp, and stays below path
+/// tracing's at each (the paper's mixing rose past 16–32 spp: docs/filter.md).
+#[test]
+fn the_default_filter_converges_on_cornell() {
+    use piaf_tracer::{RenderControl, RenderSettings, Scene, render};
+    let scene = Scene::from_scene_file(
+        &crate::support::repo_root()
+            .join("scenes")
+            .join("cornell")
+            .join("scene.toml"),
+    )
+    .unwrap();
+    let mut s = RenderSettings::defaults_for(&scene);
+    (s.width, s.height, s.spp, s.seed, s.clusters) = (48, 48, 4096, 2, None);
+    let reference = render(&scene, &s, &RenderControl::default()).unwrap().image;
+    s.clusters = RenderSettings::defaults_for(&scene).clusters;
+    let errors = [16, 64, 256].map(|spp| {
+        (s.spp, s.seed) = (spp, 1);
+        let noisy = render(&scene, &s, &RenderControl::default()).unwrap();
+        let mut c = Capture::from_data(noisy.capture.as_ref().unwrap()).unwrap();
+        reject(&mut c, &RejectionParams::paper()).unwrap();
+        let filtered = filter(&c, Method::Poisson, &FilterParams::paper()).unwrap();
+        let err = |image: &[[f32; 3]]| piaf_eval::rel_mse(image, &reference, 0.01);
+        (err(&filtered), err(&noisy.image))
+    });
+    eprintln!("cornell 48², relMSE (filtered, path traced) at 16, 64, 256 spp: {errors:?}");
+    assert!(
+        errors[1].0 < errors[0].0 && errors[2].0 < errors[1].0,
+        "the error must fall with the sample count: {errors:?}"
+    );
+    for (filtered, path_traced) in errors {
+        assert!(filtered < path_traced, "{errors:?}");
     }
 }
 

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use piaf_filter::{FilterParams, Method};
+use piaf_filter::{FilterParams, Method, Mixing};
 use piaf_format::Capture;
 use piaf_rejection::RejectionParams;
 
@@ -22,6 +22,15 @@ pub enum MethodArg {
     CrossBilateral,
     /// The path-traced image, unfiltered.
     None,
+}
+
+/// `--mixing`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MixingArg {
+    /// One similarity weight per window pixel for all its bands (consistent).
+    Consistent,
+    /// The paper's reading: each band by its Poisson-weighted count in the window.
+    Paper,
 }
 
 impl MethodArg {
@@ -51,10 +60,14 @@ pub struct FilterArgs {
     /// Density threshold d of the noise removal.
     #[arg(long, default_value_t = 4, conflicts_with = "no_rejection")]
     pub density: u32,
+    /// How the filtered luminance bands are mixed: `consistent` (the default, whose
+    /// error falls as the sample count grows) or `paper` (the paper's reading, to
+    /// reproduce its results); docs/filter.md.
+    #[arg(long, value_enum, default_value_t = MixingArg::Consistent)]
+    pub mixing: MixingArg,
     /// Mix the filtered luminance bands by p's own sample counts, shrunk toward the
-    /// window's by a prior worth τ samples (default: the window's alone, as the paper;
-    /// docs/filter.md).
-    #[arg(long, value_name = "TAU")]
+    /// window's by a prior worth τ samples (docs/filter.md); replaces --mixing.
+    #[arg(long, value_name = "TAU", conflicts_with = "mixing")]
     pub mixture_prior: Option<f32>,
     /// Filter without noise removal.
     #[arg(long)]
@@ -109,8 +122,13 @@ pub fn run_filter(a: &FilterArgs) -> Result<()> {
     } else {
         Some(rejection_params(a.density, a.mu, a.sigma)?)
     };
+    let mixing = match (a.mixture_prior, a.mixing) {
+        (Some(tau), _) => Mixing::Prior(tau),
+        (None, MixingArg::Consistent) => Mixing::Consistent,
+        (None, MixingArg::Paper) => Mixing::Paper,
+    };
     let params = FilterParams {
-        mixture_prior: a.mixture_prior,
+        mixing,
         ..filter_params(a.mu, a.sigma)?
     };
     params.check()?;

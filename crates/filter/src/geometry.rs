@@ -196,7 +196,7 @@ impl LaneWindow {
 /// NaN. Cephes' expf, without the checks that an argument of any sign needs: this runs
 /// for every window pixel of every group of four targets.
 #[inline(always)]
-fn exp_neg(x: f32x4) -> f32x4 {
+pub(crate) fn exp_neg(x: f32x4) -> f32x4 {
     let in_range = x.simd_le(f32x4::splat(87.0));
     let y = (-x).fast_max(f32x4::splat(-87.0));
     // y = n ln 2 + r, |r| ≤ ln 2 / 2.

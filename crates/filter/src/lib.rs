@@ -40,13 +40,9 @@ pub struct FilterParams {
     /// Luminance similarity µ of kernel clusters (Eqn. 7), > 0.
     pub mu: f32,
     pub geometry: GeometryParams,
-    /// How the kernel clusters' filtered radiances are mixed (ALGORITHM.md §4.5).
-    /// `None`, the paper's reading: Σ_K Σ_c W·R̂ / Σ_K Σ_c W·N, each band in proportion
-    /// to its weighted count in the window. `Some(τ)`: band K gets the share
-    /// (N_p^K + τ·m_K) / (N_p + τ) of its filtered per-sample mean, m_K its share of the
-    /// window's weighted counts: p's own mixture of bands, shrunk toward the window's by a
-    /// prior worth τ samples. See docs/filter.md for what each does to which scene.
-    pub mixture_prior: Option<f32>,
+    /// How the kernel clusters' filtered band means are mixed into the pixel
+    /// (docs/filter.md, "Mixing the bands").
+    pub mixing: Mixing,
 }
 
 impl FilterParams {
@@ -55,7 +51,7 @@ impl FilterParams {
             window_px: 11,
             mu: 0.5,
             geometry: GeometryParams::default_for_window(11),
-            mixture_prior: None,
+            mixing: Mixing::Consistent,
         }
     }
 
@@ -79,13 +75,35 @@ impl FilterParams {
         if !(self.mu.is_finite() && self.mu > 0.0) {
             return bad(format!("mu = {} must be a positive number", self.mu));
         }
-        if let Some(tau) = self.mixture_prior
+        if let Mixing::Prior(tau) = self.mixing
             && !(tau.is_finite() && tau >= 0.0)
         {
             return bad(format!("mixture prior τ = {tau} must be a number ≥ 0"));
         }
         self.geometry.check().map_err(FilterError::Params)
     }
+}
+
+/// How the Poisson filter mixes p's bands (its kernel clusters) into one value.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Mixing {
+    /// The default, a consistent estimator: every window pixel c gets one weight
+    /// ω_c = W_g·W_n·exp(−χ²_pc / 2ν_pc) for all its bands, from how far its counts per
+    /// band and gap, and its mean in each band both have samples in, lie from p's (a χ²
+    /// statistic with ν_pc degrees of freedom); the pixel is Σ_c ω_c·R̂_cp / Σ_c ω_c·N_c
+    /// over all bands, with each band's colour from p's own samples, shrunk toward the
+    /// window's. One weight per pixel cannot tilt the mixture between bands, and as the
+    /// sample count grows ω keeps only neighbours whose samples are distributed as p's
+    /// (docs/filter.md).
+    Consistent,
+    /// The paper's reading (docs/filter.md): Σ_K Σ_c W·R̂ / Σ_K Σ_c W·N, each band
+    /// in proportion to its Poisson-weighted count in the window. Biased by a factor
+    /// that depends on the band and does not fall with the sample count (docs/filter.md).
+    Paper,
+    /// Band K gets the share (N_p^K + τ·m_K) / (N_p + τ) of its filtered per-sample
+    /// mean, m_K its share of the window's weighted counts: p's own mixture of bands,
+    /// shrunk toward the window's by a prior worth τ samples (τ ≥ 0).
+    Prior(f32),
 }
 
 #[derive(Debug, thiserror::Error)]

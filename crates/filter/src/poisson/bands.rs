@@ -54,6 +54,14 @@ impl Bands {
         self.len = 0;
     }
 
+    /// The variance of one sample's luminance in band k of mean `mean`: spread evenly
+    /// over [lo, hi], (hi − lo)² / 12, but at least that of a band as wide as µ allows,
+    /// (µ · mean)² / 3, since a band of few samples has not shown its width yet.
+    pub fn sample_variance(&self, k: usize, mean: f32) -> f32 {
+        let (lo, hi, mu) = (self.lo[k], self.hi[k], self.mu);
+        ((hi - lo) * (hi - lo) / 12.0).max(mu * mean * (mu * mean) / 3.0)
+    }
+
     pub fn len(&self) -> usize {
         self.len
     }

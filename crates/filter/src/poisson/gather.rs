@@ -7,7 +7,9 @@
 //! at a time. The row spans the four windows together; a cluster outside a target's own
 //! window has geometry weight 0 there. The slots come first, in loops of their own: the
 //! band counts of every cluster, then the shares of those that meet several bands of
-//! some target (`bands`).
+//! some target (`bands`). With the consistent mixing a loop of its own then finds each
+//! window pixel's similarity weight ω in each target (`similarities`), before the
+//! weighing needs it.
 
 use bytemuck::cast;
 use wide::{f32x4, i32x4};
@@ -16,7 +18,9 @@ use super::bands::LaneBands;
 use super::stripe::WindowCluster;
 use super::target::Target;
 use super::{BLACK, LANES, PoissonFilter, SLOT_INDEX};
+use crate::geometry::exp_neg;
 use crate::simd::Instructions;
+use piaf_format::luminance;
 
 /// One window row: its clusters' luminance intervals and sums, in the columns that
 /// the four targets' windows cover together.
@@ -38,6 +42,8 @@ struct Runs {
     slots: i32x4,
     /// W_g · W_n of the run's pixel (Eqn. 9).
     geometry: f32x4,
+    /// ω of the run's pixel (the consistent mixing; 0 otherwise).
+    omega: f32x4,
 }
 
 /// What the four targets share for one window row.
@@ -50,49 +56,56 @@ pub(super) struct RowWeights<'a> {
     pub caps: f32x4,
 }
 
-/// Adds one window row to the four targets' window sums; `scratch` (the row's slots,
-/// and the clusters that need shares) is working memory. With `IN_TABLE` every run's
-/// count and every N_p are inside the weight table. Runs the copy compiled for
-/// x86-64-v3 where the CPU has it (`crate::simd`).
-pub(super) fn gather_row<const IN_TABLE: bool>(
+/// The working memory of one window row: its clusters' slots, the clusters that need
+/// shares, and each column's ω.
+pub(super) type RowScratch<'a> = (&'a mut Vec<i32x4>, &'a mut Vec<u32>, &'a mut Vec<f32x4>);
+
+/// Adds one window row to the four targets' window sums; `scratch` is working memory.
+/// With `IN_TABLE` every run's count and every N_p are inside the weight table; with
+/// `CONSISTENT` each window pixel is weighed by its ω (`crate::Mixing::Consistent`),
+/// and the table is not used. Runs
+/// the copy compiled for x86-64-v3 where the CPU has it (`crate::simd`).
+pub(super) fn gather_row<const IN_TABLE: bool, const CONSISTENT: bool>(
     instructions: Instructions,
     lanes: &LaneBands,
     targets: &mut [Target; LANES],
     poisson: &PoissonFilter,
     row: RowClusters,
     weights: RowWeights,
-    scratch: (&mut Vec<i32x4>, &mut Vec<u32>),
+    scratch: RowScratch,
 ) {
     #[cfg(target_arch = "x86_64")]
     if instructions.x86_64_v3() {
         // The arguments spelled out again: bundled in a struct, they cost 3.5 %.
         #[target_feature(enable = "avx2,fma,bmi1,bmi2")]
-        fn x86_64_v3<const IN_TABLE: bool>(
+        fn x86_64_v3<const IN_TABLE: bool, const CONSISTENT: bool>(
             lanes: &LaneBands,
             targets: &mut [Target; LANES],
             poisson: &PoissonFilter,
             row: RowClusters,
             weights: RowWeights,
-            scratch: (&mut Vec<i32x4>, &mut Vec<u32>),
+            scratch: RowScratch,
         ) {
-            gather_row_with::<IN_TABLE>(lanes, targets, poisson, row, weights, scratch)
+            gather_row_with::<IN_TABLE, CONSISTENT>(lanes, targets, poisson, row, weights, scratch)
         }
         // SAFETY: the CPU has every feature `x86_64_v3` is compiled for.
         #[allow(unsafe_code)]
-        return unsafe { x86_64_v3::<IN_TABLE>(lanes, targets, poisson, row, weights, scratch) };
+        return unsafe {
+            x86_64_v3::<IN_TABLE, CONSISTENT>(lanes, targets, poisson, row, weights, scratch)
+        };
     }
-    gather_row_with::<IN_TABLE>(lanes, targets, poisson, row, weights, scratch)
+    gather_row_with::<IN_TABLE, CONSISTENT>(lanes, targets, poisson, row, weights, scratch)
 }
 
 /// [`gather_row`]'s body, compiled once for each instruction set.
 #[inline(always)]
-fn gather_row_with<const IN_TABLE: bool>(
+fn gather_row_with<const IN_TABLE: bool, const CONSISTENT: bool>(
     lanes: &LaneBands,
     targets: &mut [Target; LANES],
     poisson: &PoissonFilter,
     row: RowClusters,
     weights: RowWeights,
-    (slots, several): (&mut Vec<i32x4>, &mut Vec<u32>),
+    (slots, several, omega): RowScratch,
 ) {
     let RowWeights {
         geometry,
@@ -119,6 +132,10 @@ fn gather_row_with<const IN_TABLE: bool>(
         let i = i as usize;
         slots[i] = lanes.shares(row.min[i], row.max[i], slots[i]);
     }
+    if CONSISTENT {
+        omega.resize(geometry.len(), f32x4::ZERO);
+        similarities(targets, &row, &slots[..n], geometry, first_column, omega);
+    }
     let mut runs = Runs {
         irradiance: [f32x4::ZERO; 3],
         count: f32x4::ZERO,
@@ -126,12 +143,13 @@ fn gather_row_with<const IN_TABLE: bool>(
         lit_lum: f32x4::ZERO,
         slots: i32x4::ZERO,
         geometry: f32x4::ZERO,
+        omega: f32x4::ZERO,
     };
     let mut run_column = u32::MAX;
     for ((&slots, c), &column) in slots[..n].iter().zip(row.clusters).zip(row.columns) {
         let same_column = i32x4::splat(-((column == run_column) as i32));
         let same: i32x4 = slots.simd_eq(runs.slots) & same_column;
-        weigh::<IN_TABLE>(&runs, !same, targets, poisson, caps);
+        weigh::<IN_TABLE, CONSISTENT>(&runs, !same, targets, poisson, caps);
         let keep: f32x4 = cast(same);
         let [i0, i1, i2, n] = c.sums.to_array();
         for (run, v) in runs.irradiance.iter_mut().zip([i0, i1, i2]) {
@@ -142,42 +160,154 @@ fn gather_row_with<const IN_TABLE: bool>(
         runs.radiance_lum = f32x4::splat(radiance_lum) + (runs.radiance_lum & keep);
         runs.lit_lum = f32x4::splat(lit_lum) + (runs.lit_lum & keep);
         runs.slots = slots;
-        runs.geometry = geometry[(column as isize - first_column) as usize];
+        let at = (column as isize - first_column) as usize;
+        runs.geometry = geometry[at];
+        if CONSISTENT {
+            runs.omega = omega[at];
+        }
         run_column = column;
     }
-    weigh::<IN_TABLE>(&runs, i32x4::splat(-1), targets, poisson, caps);
+    weigh::<IN_TABLE, CONSISTENT>(&runs, i32x4::splat(-1), targets, poisson, caps);
+}
+
+/// The consistent mixing's similarity weight of every window pixel c of the row in
+/// each target p, by column into `omega` (lane t for target t):
+///   ω_c = W_g·W_n · exp(−χ²_pc / 2ν_pc),
+///   χ²_pc = Σ_s (N_p^s − N_c^s)² / (N_p^s + N_c^s) + Σ_shared bands (mean test),
+/// the first sum over p's bands and gaps s that either pixel has samples in, the second
+/// over p's bands that c has samples in too (`run_terms`); ν_pc = max(1, terms − 1), the
+/// degrees of freedom of the comparison. For large counts (N_p − N_c)² / (N_p + N_c) ≈
+/// −½ [ln W_pois(N_p | N_c) + ln W_pois(N_c | N_p)] (Eqn. 8 in its Gaussian limit), so
+/// ω is a power of the paper's Poisson weights multiplied over the bands, taken both
+/// ways. One weight for all of c's
+/// bands, so that it cannot tilt the mixture between them: where c's samples are
+/// distributed as p's, χ² stays near ν whatever the sample count; across an edge of
+/// the illumination it grows like the count, and ω goes to 0.
+///
+/// Over c's runs (one per slot it has samples in) the count part is n_p + Σ_runs
+/// [(N_p − N)² / (N_p + N) − N_p]: p's bands that c has no samples in each add N_p.
+#[inline(always)]
+fn similarities(
+    targets: &[Target; LANES],
+    row: &RowClusters,
+    slots: &[i32x4],
+    geometry: &[f32x4],
+    first_column: isize,
+    omega: &mut [f32x4],
+) {
+    let n_p_all = f32x4::new(std::array::from_fn(|t| targets[t].n_p_all));
+    let n_bands = f32x4::new(std::array::from_fn(|t| targets[t].bands.len() as f32));
+    let mut chi2 = f32x4::ZERO;
+    let mut dof = f32x4::ZERO;
+    let (mut run_count, mut run_n_p) = (f32x4::ZERO, f32x4::ZERO);
+    // Σ lum Î of the run, and p's mean and 1 / variance of a sample's lum Î in the band.
+    let (mut run_lum, mut run_mean_p, mut run_inv_var) = (f32x4::ZERO, f32x4::ZERO, f32x4::ZERO);
+    let mut run_slots = i32x4::splat(-1);
+    let mut run_column = u32::MAX;
+    let tiny = f32x4::splat(f32::MIN_POSITIVE);
+    // The weight of the pixel at `column`, from the sums of its ended runs. Below f32's
+    // normal range it is 0: sums of subnormal weights keep too few digits to divide.
+    let weight_of = |column: u32, chi2: f32x4, dof: f32x4| {
+        let at = (column as isize - first_column) as usize;
+        let nu = (n_bands + dof - f32x4::ONE).fast_max(f32x4::ONE);
+        let x = (n_p_all + chi2).fast_max(f32x4::ZERO) / (nu + nu);
+        let w = geometry[at] * exp_neg(x);
+        (at, w & w.simd_ge(tiny))
+    };
+    for ((&s, c), &column) in slots.iter().zip(row.clusters).zip(row.columns) {
+        let same_column = i32x4::splat(-((column == run_column) as i32));
+        let same = s.simd_eq(run_slots) & same_column;
+        // The runs that end here add their terms (none before the first cluster: its
+        // count is 0 and so are its terms).
+        let ended: f32x4 = cast(!same);
+        let (terms, more_dof) = run_terms(run_count, run_n_p, run_lum, run_mean_p, run_inv_var);
+        chi2 += terms & ended;
+        dof += more_dof & ended;
+        if column != run_column && run_column != u32::MAX {
+            let (at, w) = weight_of(run_column, chi2, dof);
+            omega[at] = w;
+            (chi2, dof) = (f32x4::ZERO, f32x4::ZERO);
+        }
+        let keep: f32x4 = cast(same);
+        let [i0, i1, i2, n] = c.sums.to_array();
+        run_count = f32x4::splat(n) + (run_count & keep);
+        run_lum = f32x4::splat(luminance([i0, i1, i2])) + (run_lum & keep);
+        let at = s.to_array().map(|s| s as usize & (SLOT_INDEX - 1));
+        run_n_p = f32x4::new(std::array::from_fn(|t| targets[t].n_p[at[t]] as f32));
+        run_mean_p = f32x4::new(std::array::from_fn(|t| targets[t].band_mean[at[t]]));
+        run_inv_var = f32x4::new(std::array::from_fn(|t| targets[t].band_inv_var[at[t]]));
+        run_slots = s;
+        run_column = column;
+    }
+    if run_column != u32::MAX {
+        let (terms, more_dof) = run_terms(run_count, run_n_p, run_lum, run_mean_p, run_inv_var);
+        let (at, w) = weight_of(run_column, chi2 + terms, dof + more_dof);
+        omega[at] = w;
+    }
+}
+
+/// What one run of a window pixel's clusters (N samples in one slot, Σ lum Î = `lum`)
+/// adds to χ² and to its degrees of freedom, lane by lane: (N_p − N)² / (N_p + N) − N_p
+/// for the counts (see `similarities`), and, where p has samples in the band too, the
+/// squared difference of the two means over its variance,
+///   (m_p − lum/N)² / (v_p (1/N_p + 1/N)),
+/// one degree of freedom more; a gap run (N_p = 0) adds one as well. Without the mean
+/// test a neighbour whose counts match p's but whose band lies lower or higher (a
+/// gradient of the light across the window) would be kept at any sample count.
+#[inline(always)]
+fn run_terms(
+    count: f32x4,
+    n_p: f32x4,
+    lum: f32x4,
+    mean_p: f32x4,
+    inv_var: f32x4,
+) -> (f32x4, f32x4) {
+    let tiny = f32x4::splat(f32::MIN_POSITIVE);
+    let sum = (n_p + count).fast_max(tiny);
+    let d = n_p - count;
+    let counts = d * d / sum - n_p;
+    let dm = mean_p - lum / count.fast_max(tiny);
+    let means = dm * dm * inv_var * n_p * count / sum;
+    let has_samples = count.simd_gt(f32x4::ZERO);
+    let shared = n_p.simd_gt(f32x4::ZERO) & has_samples;
+    // A gap run, or a band both pixels have samples in, is one more degree of freedom.
+    let dof = f32x4::ONE & has_samples & (shared | n_p.simd_eq(f32x4::ZERO));
+    (counts + (means & shared), dof)
 }
 
 /// Adds, in the lanes where `ended` is set, what a window pixel gives its run's slot,
-/// weighed by W = g · W_pois (Eqn. 9), to that target's sums of the slot.
+/// weighed by W = g · W_pois (Eqn. 9), to that target's sums of the slot; with
+/// `CONSISTENT`, weighed by the pixel's ω instead, the same for all its slots.
 #[inline(always)]
-fn weigh<const IN_TABLE: bool>(
+fn weigh<const IN_TABLE: bool, const CONSISTENT: bool>(
     runs: &Runs,
     ended: i32x4,
     targets: &mut [Target; LANES],
     poisson: &PoissonFilter,
     caps: f32x4,
 ) {
-    // The counts are exact as floats (below 2^24).
-    let (slots, counts) = (
-        runs.slots.to_array(),
-        runs.count.fast_trunc_int().to_array(),
-    );
-    let mut w_pois = [0.0f32; LANES];
-    for (t, w) in w_pois.iter_mut().enumerate() {
-        let (n_p, count) = (
-            targets[t].n_p[slots[t] as usize & (SLOT_INDEX - 1)],
-            counts[t],
-        );
-        *w = if IN_TABLE {
-            // One load per target.
-            let (table, side) = poisson.table();
-            table[n_p as usize * side + count as usize]
-        } else {
-            poisson.weight(n_p, count as u32)
-        };
-    }
-    let weight = (runs.geometry * f32x4::new(w_pois)) & cast::<i32x4, f32x4>(ended); // Eqn. 9
+    let slots = runs.slots.to_array();
+    let weight = if CONSISTENT {
+        runs.omega
+    } else {
+        // The counts are exact as floats (below 2^24).
+        let counts = runs.count.fast_trunc_int().to_array();
+        let mut w_pois = [0.0f32; LANES];
+        for (t, w) in w_pois.iter_mut().enumerate() {
+            let (n_p, count) = (
+                targets[t].n_p[slots[t] as usize & (SLOT_INDEX - 1)],
+                counts[t],
+            );
+            *w = if IN_TABLE {
+                // One load per target.
+                let (table, side) = poisson.table();
+                table[n_p as usize * side + count as usize]
+            } else {
+                poisson.weight(n_p, count as u32)
+            };
+        }
+        runs.geometry * f32x4::new(w_pois) // Eqn. 9
+    } & cast::<i32x4, f32x4>(ended);
     // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
     // Deviation from paper: Eqn. 13 takes f̂_s from the neighbour c. Where p has samples
     // in this band we take p's own f̂_s instead (applied once, at the end), so that only

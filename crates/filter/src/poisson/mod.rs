@@ -11,11 +11,12 @@
 //! 3. R̂_cp = Î_c · f̂_s · T_p (Eqns. 12–13): the neighbour's irradiance with p's
 //!    texture (and p's own f̂_s, or the smaller of two; see the deviations noted in
 //!    `gather` and docs/filter.md).
-//! 4. The pixel's layer radiance (`target`) is Σ_K Σ_c W·R̂_cp / Σ_K Σ_c W·N_c
-//!    (ALGORITHM.md §4.5),
-//!    a weighted mean over samples: with a 1×1 window it is the path-traced layer. With
-//!    `FilterParams::mixture_prior` the bands are mixed by p's own counts instead,
-//!    shrunk toward the window's.
+//! 4. The pixel's layer radiance (`target`) mixes the bands' filtered means. By
+//!    default (`Mixing::Consistent`) each band enters with the share of samples it has
+//!    in p and in the window pixels most like p, one similarity weight ω per window
+//!    pixel (`gather::similarities`); the paper's reading (`Mixing::Paper`) is
+//!    Σ_K Σ_c W·R̂_cp / Σ_K Σ_c W·N_c, a weighted mean over samples. With either, a 1×1
+//!    window gives the path-traced layer.
 //!
 //! The image is the sum of the filtered layers plus the emission buffer.
 //!
@@ -36,7 +37,7 @@ use wide::f32x4;
 
 use crate::geometry::{Geometry, LaneWindow};
 use crate::simd::Instructions;
-use crate::{FilterError, FilterParams};
+use crate::{FilterError, FilterParams, Mixing};
 use bands::LaneBands;
 use stripe::Stripe;
 use target::Target;
@@ -98,6 +99,8 @@ struct Scratch {
     slots: Vec<wide::i32x4>,
     /// The clusters of the current window row that meet several bands of a target.
     several: Vec<u32>,
+    /// The consistent mixing's ω of the current window row's pixels, by column.
+    omega: Vec<f32x4>,
 }
 
 impl Scratch {
@@ -109,6 +112,7 @@ impl Scratch {
             lane_geometry: vec![f32x4::ZERO; window.row * window.rows],
             slots: Vec::new(),
             several: Vec::new(),
+            omega: Vec::new(),
         }
     }
 }
@@ -143,7 +147,7 @@ fn run(
         geometry: &geometry,
         lane_window: &LaneWindow::new(half, BLOCK_COLUMNS, &params.geometry),
         sample_count,
-        mixture_prior: params.mixture_prior,
+        mixing: params.mixing,
         instructions: Instructions::detect(),
     };
     let mut image = vec![[0.0f32; 3]; w * ht];
@@ -185,7 +189,7 @@ struct Context<'a> {
     geometry: &'a Geometry<'a>,
     lane_window: &'a LaneWindow,
     sample_count: &'a [u32],
-    mixture_prior: Option<f32>,
+    mixing: Mixing,
     instructions: Instructions,
 }
 
@@ -217,7 +221,7 @@ fn filter_pixels(
         geometry,
         lane_window,
         sample_count,
-        mixture_prior,
+        mixing,
         instructions,
     } = *context;
     let lane_row = lane_window.row;
@@ -233,10 +237,12 @@ fn filter_pixels(
         let held = &s.stripes[l];
         let in_table = s.targets.iter().all(|t| t.in_table)
             && (held.max_pixel_count as usize) < poisson.table().1;
-        let gather_row = if in_table {
-            gather::gather_row::<true>
-        } else {
-            gather::gather_row::<false>
+        let consistent = mixing == Mixing::Consistent;
+        let gather_row = match (in_table, consistent) {
+            (true, true) => gather::gather_row::<true, true>,
+            (true, false) => gather::gather_row::<true, false>,
+            (false, true) => gather::gather_row::<false, true>,
+            (false, false) => gather::gather_row::<false, false>,
         };
         // The columns and rows the four windows cover together.
         let (cx0, cx1) = (
@@ -252,13 +258,13 @@ fn filter_pixels(
                 caps,
             };
             let (lanes, targets) = (&s.lanes, &mut s.targets);
-            let slots = (&mut s.slots, &mut s.several);
+            let slots = (&mut s.slots, &mut s.several, &mut s.omega);
             gather_row(instructions, lanes, targets, poisson, row, weights, slots);
         }
         for (t, out) in out.iter_mut().enumerate() {
             let Some(p) = pixel(t) else { continue };
             let v = s.targets[t]
-                .finish(mixture_prior)
+                .finish(mixing)
                 .unwrap_or_else(|| path_traced(layer, p, sample_count[p]));
             for ch in 0..3 {
                 out[ch] += v[ch];
@@ -362,10 +368,10 @@ mod tests {
                 };
                 let n_slots = 2 * bands.len() + 1;
                 let (mut num, mut den) = (vec![[0.0f64; 3]; n_slots], vec![0.0f64; n_slots]);
-                for (k, b) in bands.iter().enumerate() {
-                    (0..3).for_each(|ch| num[2 * k + 1][ch] += b.2[ch] as f64);
-                    den[2 * k + 1] += b.1 as f64;
-                }
+                let consistent = params.mixing == Mixing::Consistent;
+                // The window's Σ W·f·Î per slot (f = 1 in p's bands), before T_p.
+                let mut window = vec![[0.0f64; 3]; n_slots];
+                let n_p_all: f64 = bands.iter().map(|b| b.1 as f64).sum();
                 for dy in -half..=half {
                     for dx in -half..=half {
                         let (qx, qy) = (x + dx, y + dy);
@@ -396,23 +402,86 @@ mod tests {
                                 _ => runs.push((slot, c.irradiance, c.n_samples(), r, t)),
                             }
                         }
+                        let n_p_of =
+                            |slot: usize| if slot % 2 == 1 { bands[slot / 2].1 } else { 0 };
+                        // χ² over the slots either pixel has samples in, its degrees of
+                        // freedom, and ω.
+                        let mut chi2 = n_p_all;
+                        let mut dof = bands.len();
+                        for &(slot, irradiance, n, _, _) in &runs {
+                            let (a, b) = (n_p_of(slot) as f64, n as f64);
+                            chi2 += (a - b) * (a - b) / (a + b) - a;
+                            dof += 1;
+                            if a > 0.0 {
+                                // The mean test of a band both pixels have samples in.
+                                let band = &bands[slot / 2];
+                                let m_p = luminance(band.3) as f64 / a;
+                                let m_c = luminance(irradiance) as f64 / b;
+                                let (lo, hi) = (band.0[0] as f64, band.0[1] as f64);
+                                let spread = (mu as f64 * m_p).powi(2) / 3.0;
+                                let var = ((hi - lo).powi(2) / 12.0).max(spread);
+                                if var > 0.0 {
+                                    chi2 += (m_p - m_c).powi(2) / var * a * b / (a + b);
+                                }
+                            }
+                        }
+                        let nu = (dof as f64 - 1.0).max(1.0);
+                        // In f32, 0 past e^-87 and below f32's normal range, as the
+                        // filter's ω.
+                        let x = chi2.max(0.0) / (2.0 * nu);
+                        let omega = if x <= 87.0 {
+                            g as f32 * (-x).exp() as f32
+                        } else {
+                            0.0
+                        };
+                        let omega = if omega >= f32::MIN_POSITIVE {
+                            omega as f64
+                        } else {
+                            0.0
+                        };
                         for (slot, irradiance, n, r, t) in runs {
-                            let n_p = if slot % 2 == 1 { bands[slot / 2].1 } else { 0 };
-                            let weight = g * poisson.weight(n_p, n) as f64;
-                            // Eqn. 13 with p's own f̂_s in its bands, the bounded f̂_s of
-                            // the neighbour in gaps.
-                            let f = if n_p > 0 {
-                                let b = &bands[slot / 2];
-                                f_s(luminance(b.2), lit(b.3, t_p))
+                            let n_p = n_p_of(slot);
+                            let weight = if consistent {
+                                omega
                             } else {
-                                f_s(r, t).min(cap)
-                            } as f64;
+                                g * poisson.weight(n_p, n) as f64
+                            };
+                            // Eqn. 13 with the bounded f̂_s of the neighbour in gaps
+                            // (p's own f̂_s in its bands, below).
+                            let f = if n_p > 0 {
+                                1.0
+                            } else {
+                                f_s(r, t).min(cap) as f64
+                            };
                             for ch in 0..3 {
-                                num[slot][ch] +=
-                                    weight * f * irradiance[ch] as f64 * t_p[ch] as f64;
+                                window[slot][ch] += weight * f * irradiance[ch] as f64;
                             }
                             den[slot] += weight * n as f64;
                         }
+                    }
+                }
+                for (slot, w) in window.iter().enumerate() {
+                    let mut w = *w;
+                    let mut f = 1.0;
+                    if slot % 2 == 1 {
+                        let b = &bands[slot / 2];
+                        f = f_s(luminance(b.2), lit(b.3, t_p)) as f64;
+                        // The colour of p's own irradiance in the band, shrunk toward the
+                        // window's (consistent mixing only).
+                        if consistent && den[slot] > 0.0 {
+                            let prior = target::COLOUR_PRIOR as f64;
+                            let c = [0, 1, 2].map(|ch| b.3[ch] as f64 + prior * w[ch] / den[slot]);
+                            let l = luminance(w.map(|v| v as f32)) as f64;
+                            let l_c = luminance(c.map(|v| v as f32)) as f64;
+                            if l_c > 0.0 {
+                                w = c.map(|v| l * v / l_c);
+                            }
+                        }
+                        (0..3).for_each(|ch| num[slot][ch] += b.2[ch] as f64);
+                        den[slot] += b.1 as f64;
+                    }
+                    for ch in 0..3 {
+                        num[slot][ch] += f * w[ch] * t_p[ch] as f64;
                     }
                 }
                 let total: f64 = den.iter().sum();
@@ -453,7 +522,18 @@ mod tests {
         spp: u32,
         seed: u64,
     ) -> (Capture, FilterParams) {
-        let data = random_capture(width, height, 3, 4, spp, seed);
+        let mut data = random_capture(width, height, 3, 4, spp, seed);
+        // Coloured irradiance (random_capture's is grey), of unchanged luminance, so that
+        // the colour of a band matters.
+        let tints = [[1.6, 0.8, 0.9], [0.5, 1.2, 1.1], [1.0, 0.9, 2.2]];
+        for (i, c) in data.clusters.iter_mut().enumerate() {
+            let tint = tints[i % 3];
+            let scale = luminance(tint);
+            for (ch, t) in tint.iter().enumerate() {
+                c.irradiance[ch] *= t / scale;
+                c.radiance[ch] *= t / scale;
+            }
+        }
         let params = FilterParams {
             window_px: window,
             geometry: GeometryParams::default_for_window(window),
@@ -479,8 +559,12 @@ mod tests {
         ];
         // The last at 3000 spp: counts past the weight table, weighed from ln n!.
         let spp = |seed| if seed == 7 { 3000 } else { 16 };
-        for (width, height, window, seed) in cases {
+        for ((width, height, window, seed), mixing) in cases
+            .into_iter()
+            .flat_map(|case| [(case, Mixing::Consistent), (case, Mixing::Paper)])
+        {
             let (capture, params) = random_case_at(width, height, window, spp(seed), seed);
+            let params = FilterParams { mixing, ..params };
             let fast = poisson_filter(&capture, &params).unwrap();
             let slow = reference(&capture, &params);
             for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
@@ -488,7 +572,7 @@ mod tests {
                     let tolerance = 1e-4 * b[ch].abs().max(1e-3);
                     assert!(
                         (a[ch] - b[ch]).abs() <= tolerance,
-                        "{width}×{height}, σ {window}, pixel {i}: {a:?} against {b:?}"
+                        "{width}×{height}, σ {window}, {mixing:?}, pixel {i}: {a:?} against {b:?}"
                     );
                 }
             }

@@ -7,6 +7,7 @@ use wide::f32x4;
 
 use super::bands::{Bands, MAX_BANDS, SLOTS};
 use super::{Layer, PoissonFilter, SLOT_INDEX, f_s_of};
+use crate::Mixing;
 
 pub(super) struct Target {
     pub bands: Bands,
@@ -17,6 +18,8 @@ pub(super) struct Target {
     /// Per band: p's own Σ R̂, and p's own f̂_s (0 where p's Î · T is black).
     own_radiance: [[f32; 3]; MAX_BANDS],
     f_s_band: [f32; MAX_BANDS],
+    /// Per band: p's own Σ Î.
+    own_irradiance: [[f32; 3]; MAX_BANDS],
     /// Per slot: N_p, p's count in a band, 0 in a gap.
     pub n_p: [u32; SLOT_INDEX],
     /// Whether every N_p is inside the weight table.
@@ -26,6 +29,12 @@ pub(super) struct Target {
     /// Per slot: Σ W·f·Î and Σ W·N over the window, f = 1 in p's bands (p's f̂_s is
     /// applied in `finish`) and the gap's f̂_s in gaps.
     pub window_sums: [f32x4; SLOT_INDEX],
+    /// Per slot, for the mean test of `gather::similarities`: p's mean lum Î per sample
+    /// in the band, and 1 / the variance of one sample's (0 in gaps).
+    pub band_mean: [f32; SLOT_INDEX],
+    pub band_inv_var: [f32; SLOT_INDEX],
+    /// Σ N_p over p's bands, as a float.
+    pub n_p_all: f32,
 }
 
 impl Target {
@@ -36,10 +45,14 @@ impl Target {
             texture: [0.0; 3],
             own_radiance: [[0.0; 3]; MAX_BANDS],
             f_s_band: [0.0; MAX_BANDS],
+            own_irradiance: [[0.0; 3]; MAX_BANDS],
             n_p: [0; SLOT_INDEX],
             in_table: true,
             f_s_cap: f32::INFINITY,
             window_sums: [f32x4::ZERO; SLOT_INDEX],
+            n_p_all: 0.0,
+            band_mean: [0.0; SLOT_INDEX],
+            band_inv_var: [0.0; SLOT_INDEX],
         }
     }
 
@@ -85,17 +98,31 @@ impl Target {
         self.in_table = n_p.iter().all(|&n| (n as usize) < side);
         self.n_p[..self.n_slots].copy_from_slice(&n_p[..self.n_slots]);
         self.window_sums[..self.n_slots].fill(f32x4::ZERO);
+        self.n_p_all = n_p.iter().map(|&n| n as f32).sum();
+        self.own_irradiance[..n_bands].copy_from_slice(&own_irradiance[..n_bands]);
+        self.band_mean[..self.n_slots].fill(0.0);
+        self.band_inv_var[..self.n_slots].fill(0.0);
+        for (k, &irradiance) in own_irradiance.iter().enumerate().take(n_bands) {
+            let slot = 2 * k + 1;
+            let mean = luminance(irradiance) / n_p[slot] as f32;
+            let var = self.bands.sample_variance(k, mean);
+            self.band_mean[slot] = mean;
+            self.band_inv_var[slot] = if var > 0.0 { 1.0 / var } else { 0.0 };
+        }
     }
 
     /// Step 4: the pixel's layer radiance from p's own samples and the window's sums;
     /// `None` where nothing usable remains (every cluster an outlier, every neighbour
     /// black).
-    pub fn finish(&self, mixture_prior: Option<f32>) -> Option<[f32; 3]> {
+    pub fn finish(&self, mixing: Mixing) -> Option<[f32; 3]> {
         let t_p = self.texture;
         // Σ W·R̂_cp and Σ W·N_c of a slot.
         let sums_of = |slot: usize| {
-            let sums = self.window_sums[slot].to_array();
+            let mut sums = self.window_sums[slot].to_array();
             let k = slot / 2;
+            if slot % 2 == 1 && mixing == Mixing::Consistent {
+                sums = self.with_own_colour(k, sums);
+            }
             // Deviation from paper, see `gather`: in p's bands, p's own f̂_s.
             let (f_s, own) = if slot % 2 == 1 {
                 let f_s = if self.n_p[slot] > 0 {
@@ -122,9 +149,13 @@ impl Target {
         if total_den <= 0.0 {
             return None;
         }
-        let Some(tau) = mixture_prior.map(f64::from) else {
-            // Σ W·R̂_cp / Σ W·N_c, a weighted mean over samples (ALGORITHM.md §4.5).
-            return Some(total_num.map(|v| (v / total_den) as f32));
+        let tau = match mixing {
+            // Σ W·R̂_cp / Σ W·N_c, a weighted mean over samples (docs/filter.md); with
+            // the consistent mixing W is ω, the same for all of a pixel's bands.
+            Mixing::Paper | Mixing::Consistent => {
+                return Some(total_num.map(|v| (v / total_den) as f32));
+            }
+            Mixing::Prior(tau) => tau as f64,
         };
         let n_p_all: f64 = self.n_p[..self.n_slots].iter().map(|&c| c as f64).sum();
         let mut out = [0.0f64; 3];
@@ -141,6 +172,33 @@ impl Target {
         Some(out.map(|v| v as f32))
     }
 }
+
+impl Target {
+    /// The window's sums `[Σ W·Î, Σ W·N]` of p's band k with the colour of the
+    /// irradiance taken from p's own samples of the band, shrunk toward the window's by a
+    /// prior worth `COLOUR_PRIOR` samples: c = Σ_p Î + τ_c · (Σ W·Î / Σ W·N), and the
+    /// sums keep their luminance. Luminance bands do not tell lights of different
+    /// colours apart where their luminances meet (bars: coloured shadows), so a window
+    /// whose band counts match p's can still hold another light's colour; p's own colour
+    /// is consistent, the window's is not.
+    fn with_own_colour(&self, k: usize, sums: [f32; 4]) -> [f32; 4] {
+        let own = self.own_irradiance[k];
+        if sums[3] <= 0.0 {
+            return sums;
+        }
+        let c = [0, 1, 2].map(|ch| own[ch] + COLOUR_PRIOR * sums[ch] / sums[3]);
+        let (l_c, l) = (luminance(c), luminance([sums[0], sums[1], sums[2]]));
+        if l_c <= 0.0 {
+            return sums;
+        }
+        [l * c[0] / l_c, l * c[1] / l_c, l * c[2] / l_c, sums[3]]
+    }
+}
+
+/// τ_c of [`Target::with_own_colour`], in samples: measured on `bars` at 128²
+/// (docs/filter.md), relMSE at 16 / 256 spp 0.0260 / 0.0070 without, 0.0280 / 0.0045
+/// with 16, 0.0261 / 0.0044 with 32, 0.0256 / 0.0044 with 64.
+pub(super) const COLOUR_PRIOR: f32 = 32.0;
 
 fn add(acc: &mut [f32; 3], v: [f32; 3]) {
     for (a, v) in acc.iter_mut().zip(v) {
