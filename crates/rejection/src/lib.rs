@@ -95,6 +95,11 @@ impl RejectionReport {
 }
 
 /// The outlier flag of every cluster of `capture` (indexed like `capture.clusters()`).
+///
+/// Algorithm 1 as printed: Lmax (the highest accepted luminance, carried from layer to
+/// layer) rises only for a cluster accepted by its own pixel's density or by min ≤ Lmax
+/// (line 20); one accepted through the window's density leaves it (line 18 skips to
+/// line 21).
 pub fn find_outliers(
     capture: &Capture,
     params: &RejectionParams,
@@ -122,23 +127,26 @@ pub fn find_outliers(
                 // Lines 5–24: from the brightest cluster down.
                 for k in (0..own.len()).rev() {
                     let c = &own[k];
-                    density += c.n_samples() as u64;
-                    let mut accepted = density >= params.density as u64 || c.min <= l_max;
-                    if !accepted {
-                        accepted = neighbours_reach_density(
-                            capture,
-                            layer,
-                            (x, y),
-                            (w, ht),
-                            half,
-                            c,
-                            params,
-                            &mut density,
-                        );
+                    density += c.n_samples() as u64; // line 8
+                    // Lines 9–10: accepted by the pixel's own density, or below Lmax.
+                    if density >= params.density as u64 || c.min <= l_max {
+                        l_max = l_max.max(c.max); // lines 19–20
+                        break; // lines 21–23 accept this cluster and every dimmer one
                     }
-                    if accepted {
-                        l_max = l_max.max(c.max); // line 20; lines 21–23 accept the rest
-                        break;
+                    // Lines 11–18: accepted through the neighbours. Line 18 jumps to
+                    // line 21, past line 20: Lmax is not raised, so a dimmer cluster
+                    // of a later layer still needs support of its own.
+                    if neighbours_reach_density(
+                        capture,
+                        layer,
+                        (x, y),
+                        (w, ht),
+                        half,
+                        c,
+                        params,
+                        &mut density,
+                    ) {
+                        break; // lines 21–23
                     }
                     out.push(range.start + k);
                 }
@@ -296,6 +304,54 @@ mod tests {
             r.n_outlier_samples, 3,
             "the centre and the two ends of the row"
         );
+    }
+
+    /// A 9×9 two-layer capture of 16 spp, for Lmax (Alg. 1 lines 18–20). Layer 0: the
+    /// centre (40) and the top row's first three pixels each hold one sample at 100,
+    /// so the centre's reaches d = 4 only through its neighbours; the corner (80) holds
+    /// four, accepted by its own density. Layer 1: the centre and the corner each hold
+    /// one sample at 50 (min ≤ 100), which nothing but each other resembles.
+    fn two_layers() -> Capture {
+        let mut h = CaptureHeader::with_paper_defaults(9, 9);
+        h.layers.truncate(2);
+        h.samples_per_pixel = 16;
+        let mut b = CaptureBuilder::new(h);
+        for p in 0..81 {
+            b.sample_count[p] = 16;
+            let layer_0 = match p {
+                0..=2 | 40 => vec![grey(15, 1.0), grey(1, 100.0)],
+                80 => vec![grey(12, 1.0), grey(4, 100.0)],
+                _ => vec![grey(16, 1.0)],
+            };
+            b.set_clusters(0, p, &layer_0);
+            let layer_1 = match p {
+                40 | 80 => vec![grey(15, 0.5), grey(1, 50.0)],
+                _ => vec![grey(16, 0.5)],
+            };
+            b.set_clusters(1, p, &layer_1);
+        }
+        Capture::from_data(&b.build().unwrap()).unwrap()
+    }
+
+    #[test]
+    fn only_a_cluster_accepted_by_its_own_pixel_raises_l_max() {
+        let mut c = two_layers();
+        let r = reject(&mut c, &RejectionParams::paper()).unwrap();
+        // Layer 0: every bright cluster has support (the centre's through the window).
+        for p in [0, 1, 2, 40, 80] {
+            assert!(!c.clusters_of(0, p)[1].is_outlier(), "layer 0, pixel {p}");
+        }
+        // Layer 1: the corner's sample at 50 lies below the corner's Lmax of 100 (its
+        // own four samples raised it, line 20) and is kept. The centre's Lmax is still
+        // 0 (accepted through the window, line 18 skips line 20), so its sample at 50
+        // needs support of its own: the corner's one sample is not enough.
+        assert!(!c.clusters_of(1, 80)[1].is_outlier(), "the corner is kept");
+        assert!(
+            c.clusters_of(1, 40)[1].is_outlier(),
+            "the centre is flagged"
+        );
+        assert_eq!(r.n_outlier_clusters, 1);
+        assert_eq!(r.n_outlier_samples, 1);
     }
 
     #[test]
