@@ -1,6 +1,7 @@
 //! The paper's baseline: a cross-bilateral filter on the path-traced radiance (minus
 //! the emission buffer, added back after), with the shared spatial and geometry weights
-//! and two range weights, on the texture (albedo) and on the colour.
+//! and two range weights, on the texture (albedo) and on the colour. The per-pixel
+//! albedo is public: `piaf` gives it to OIDN too.
 
 use piaf_format::{Capture, luminance};
 use rayon::prelude::*;
@@ -13,9 +14,10 @@ const TEXTURE_SIGMA: f32 = 0.1;
 /// Width of the colour range weight on the relative colour difference.
 const COLOUR_SIGMA: f32 = 0.5;
 
-/// The albedo seen at each pixel: the texture buffer of the first layer that has one
-/// (a pixel that sees a mirror has none in the direct layer).
-fn albedo(capture: &Capture) -> Vec<[f32; 3]> {
+/// The albedo seen at each pixel: the texture buffer T of the first layer that has one
+/// (a pixel that sees a mirror has none in the direct layer). The texture range weight
+/// uses it, and OIDN gets it as its albedo image.
+pub fn albedo(capture: &Capture) -> Vec<[f32; 3]> {
     let n = capture.header().n_pixels();
     (0..n)
         .map(|p| {

@@ -5,6 +5,9 @@
 //! Both read a capture and never write it; outlier clusters (flagged by
 //! `piaf-rejection`, or none) are left out of the Poisson filter. The image is linear
 //! RGB, row 0 at the top.
+//!
+//! For a denoiser from outside (OIDN), it also gives the path-traced image without the
+//! outlier clusters (`image_without_outliers`) and the per-pixel albedo (`albedo`).
 
 // One `unsafe` block, in `poisson::gather`: the call of the copy compiled for
 // x86-64-v3, made only where the CPU has it (`simd`).
@@ -12,11 +15,13 @@
 
 mod cross_bilateral;
 mod geometry;
+mod outliers;
 mod poisson;
 mod simd;
 
-pub use cross_bilateral::cross_bilateral;
+pub use cross_bilateral::{albedo, cross_bilateral};
 pub use geometry::GeometryParams;
+pub use outliers::image_without_outliers;
 pub use poisson::{PoissonFilter, poisson_filter, poisson_filter_layer};
 
 use piaf_format::CaptureError;
