@@ -392,6 +392,57 @@ fn filter_parameters_out_of_range_are_refused_before_work() {
     );
 }
 
+/// `filter --method oidn` without the `oidn` feature: exit 1 before any work, with an
+/// error that names the feature and how to build with it. With the feature: an image,
+/// from the path-traced image, or with --density from the image without outliers.
+#[test]
+fn filter_method_oidn_needs_the_oidn_feature() {
+    let dir = temp_dir();
+    let input = dir.path().join("in.capture");
+    random_capture(16, 16, 3, 8, 8, 4)
+        .write_atomic(&input)
+        .unwrap();
+    let out = dir.path().join("o.exr");
+    let filter = |extra: &[&str]| {
+        let mut args = vec![
+            "filter",
+            input.to_str().unwrap(),
+            "--method",
+            "oidn",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        piaf(&args)
+    };
+    if piaf_eval::peers::OIDN_AVAILABLE {
+        for (extra, input) in [
+            (&[][..], "OIDN on the path-traced image"),
+            (
+                &["--density", "4"][..],
+                "OIDN on the image without outliers",
+            ),
+        ] {
+            let o = filter(extra);
+            assert!(o.status.success(), "{extra:?}: {}", stderr(&o));
+            assert!(stderr(&o).contains(input), "{extra:?}: {}", stderr(&o));
+            assert!(std::fs::metadata(&out).unwrap().len() > 16 * 16 * 3);
+            std::fs::remove_file(&out).unwrap();
+        }
+    } else {
+        let o = filter(&[]);
+        assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+        let err = stderr(&o);
+        assert!(
+            err.contains("built without the `oidn` feature")
+                && err.contains("--features piaf-eval/oidn"),
+            "{err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(!out.exists());
+    }
+}
+
 #[test]
 fn render_takes_an_obj_with_a_camera_json() {
     let dir = temp_dir();

@@ -120,7 +120,7 @@ pub(crate) fn run_methods(
     let (piaf, piaf_s) = time(|| filter(capture, Method::Poisson, &params));
     runs.push(run(METHODS[3], piaf?, rej_s, piaf_s, true));
     if piaf_eval::peers::OIDN_AVAILABLE {
-        let albedo = albedo_of(capture);
+        let albedo = piaf_filter::albedo(capture);
         let (denoised, oidn_s) = time(|| {
             piaf_eval::peers::oidn_denoise(width, height, image, &albedo, capture.normal())
         });
@@ -133,23 +133,6 @@ pub(crate) fn run_methods(
         ));
     }
     Ok(runs)
-}
-
-/// OIDN's albedo: per pixel, the texture buffer T of the first layer that has one.
-fn albedo_of(capture: &Capture) -> Vec<[f32; 3]> {
-    let n = capture.header().n_pixels();
-    let layers: Vec<&[[f32; 3]]> = (0..capture.header().n_layers())
-        .map(|l| capture.texture_of_layer(l))
-        .collect();
-    (0..n)
-        .map(|p| {
-            layers
-                .iter()
-                .map(|t| t[p])
-                .find(|t| t.iter().any(|&c| c > 0.0))
-                .unwrap_or([0.0; 3])
-        })
-        .collect()
 }
 
 /// One method at one sample count.

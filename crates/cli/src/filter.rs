@@ -1,6 +1,7 @@
 //! `piaf filter`, `piaf reject` and `piaf sweep`: noise removal and filtering of a
-//! capture, retuned after the render. Captures are opened copy-on-write, so the file on
-//! disk is never modified (only `reject --in-place` replaces it, atomically, by rename).
+//! capture (or OIDN on its image), retuned after the render. Captures are opened
+//! copy-on-write, so the file on disk is never modified (only `reject --in-place`
+//! replaces it, atomically, by rename).
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -20,17 +21,28 @@ pub enum MethodArg {
     Poisson,
     /// The paper's baseline: a cross-bilateral filter on the radiance.
     CrossBilateral,
+    /// Intel Open Image Denoise on the path-traced image, with the capture's albedo and
+    /// normal; with --density, on the image without the clusters noise removal flagged.
+    /// Needs a piaf built with the `oidn` feature.
+    Oidn,
     /// The path-traced image, unfiltered.
     None,
 }
 
 impl MethodArg {
-    fn method(self) -> Method {
+    /// The filter of `piaf_filter`, or `None` for OIDN, which is not ours.
+    fn method(self) -> Option<Method> {
         match self {
-            MethodArg::Poisson => Method::Poisson,
-            MethodArg::CrossBilateral => Method::CrossBilateral,
-            MethodArg::None => Method::None,
+            MethodArg::Poisson => Some(Method::Poisson),
+            MethodArg::CrossBilateral => Some(Method::CrossBilateral),
+            MethodArg::Oidn => None,
+            MethodArg::None => Some(Method::None),
         }
+    }
+
+    /// Whether noise removal runs in front of it (unless --no-rejection).
+    fn uses_rejection(self) -> bool {
+        matches!(self, MethodArg::Poisson | MethodArg::Oidn)
     }
 }
 
@@ -48,9 +60,11 @@ pub struct FilterArgs {
     /// Luminance similarity µ, a fraction.
     #[arg(long, default_value_t = 0.5)]
     pub mu: f32,
-    /// Density threshold d of the noise removal.
-    #[arg(long, default_value_t = 4, conflicts_with = "no_rejection")]
-    pub density: u32,
+    /// Density threshold d of the noise removal [default: 4]. With --method oidn, noise
+    /// removal runs only when this is given: OIDN alone measured better overall
+    /// (docs/filter.md, "Noise removal in front of OIDN").
+    #[arg(long, conflicts_with = "no_rejection")]
+    pub density: Option<u32>,
     /// Mix the filtered luminance bands by p's own sample counts, shrunk toward the
     /// window's by a prior worth τ samples (default: the window's alone, as the paper;
     /// docs/filter.md).
@@ -104,10 +118,18 @@ fn check_exposure(exposure: f32) -> Result<()> {
 
 pub fn run_filter(a: &FilterArgs) -> Result<()> {
     // Every parameter is checked before any work.
-    let rejection = if a.no_rejection {
-        None
-    } else {
-        Some(rejection_params(a.density, a.mu, a.sigma)?)
+    if a.method == MethodArg::Oidn && !piaf_eval::peers::OIDN_AVAILABLE {
+        bail!(
+            "--method oidn: this piaf was built without the `oidn` feature; build it with `cargo build --release -p piaf-cli --features piaf-eval/oidn` after the README's set-up, which installs the OIDN library"
+        );
+    }
+    let rejection = match (a.no_rejection, a.method, a.density) {
+        (true, _, _) | (false, MethodArg::Oidn, None) => None,
+        (false, _, density) => Some(rejection_params(
+            density.unwrap_or(RejectionParams::paper().density),
+            a.mu,
+            a.sigma,
+        )?),
     };
     let params = FilterParams {
         mixture_prior: a.mixture_prior,
@@ -120,8 +142,8 @@ pub fn run_filter(a: &FilterArgs) -> Result<()> {
     }
     let mut capture = open_verified(&a.capture)?;
     let start = Instant::now();
-    match (&rejection, a.method) {
-        (Some(r), MethodArg::Poisson) => {
+    match &rejection {
+        Some(r) if a.method.uses_rejection() => {
             let report = piaf_rejection::reject(&mut capture, r)?;
             eprintln!(
                 "piaf: noise removal (d = {}, µ = {}, σ = {}): {} of {} samples flagged ({:.3} %), {:.3} s",
@@ -137,20 +159,36 @@ pub fn run_filter(a: &FilterArgs) -> Result<()> {
         _ => piaf_rejection::clear(&mut capture)?,
     }
     let t = Instant::now();
-    let image = piaf_filter::filter(&capture, a.method.method(), &params)?;
-    let filter_s = t.elapsed().as_secs_f64();
     let h = capture.header();
+    let (image, what) = match a.method.method() {
+        Some(method) => (
+            piaf_filter::filter(&capture, method, &params)?,
+            format!("{:?} filter (σ = {}, µ = {})", a.method, a.sigma, a.mu),
+        ),
+        None => {
+            // Without noise removal the image without outliers would be the
+            // path-traced image to rounding; the capture holds the exact one.
+            let (color, input) = if rejection.is_some() {
+                (
+                    piaf_filter::image_without_outliers(&capture),
+                    "the image without outliers",
+                )
+            } else {
+                (capture.radiance().to_vec(), "the path-traced image")
+            };
+            let albedo = piaf_filter::albedo(&capture);
+            let (w, ht) = (h.width as usize, h.height as usize);
+            let image = piaf_eval::peers::oidn_denoise(w, ht, &color, &albedo, capture.normal())
+                .map_err(anyhow::Error::msg)?;
+            (image, format!("OIDN on {input}"))
+        }
+    };
+    let filter_s = t.elapsed().as_secs_f64();
     output::write_exr(&a.out, h.width, h.height, &image)?;
     if let Some(png) = &a.png {
         output::write_png_preview(png, h.width, h.height, &image, a.exposure)?;
     }
-    eprintln!(
-        "piaf: {:?} filter (σ = {}, µ = {}) in {filter_s:.3} s; wrote {}",
-        a.method,
-        a.sigma,
-        a.mu,
-        a.out.display()
-    );
+    eprintln!("piaf: {what} in {filter_s:.3} s; wrote {}", a.out.display());
     Ok(())
 }
 
