@@ -41,10 +41,11 @@ fn every_method_is_finite_keeps_energy_and_piaf_beats_no_filter_on_every_failure
             o["bad_values"], 0,
             "{case} {method}: NaN, Inf or negative values"
         );
-        // OIDN (with the `oidn` feature) is measured and reported in docs/stability.md,
-        // not held to piaf's band: it is not ours, and on tiny-light it moves firefly
-        // energy far (0.61 of the unfiltered image's at 48², 2.4 at 128²).
-        if method == "OIDN" {
+        // OIDN (with the `oidn` feature, alone or after piaf's noise removal) is
+        // measured and reported in docs/stability.md, not held to piaf's band: it is not
+        // ours, and on tiny-light it moves firefly energy far (0.61 of the unfiltered
+        // image's at 48², 2.4 at 128²).
+        if method.contains("OIDN") {
             continue;
         }
         let pt = get(case, "path tracing")["energy_ratio"].as_f64().unwrap();

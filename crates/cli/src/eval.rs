@@ -67,13 +67,16 @@ impl Plan {
     }
 }
 
-/// The methods compared, in chart order; OIDN last, when this build has it.
-pub(crate) const METHODS: [&str; 5] = [
+/// The methods compared, in chart order; the two OIDN ones last, when this build has
+/// it: OIDN alone, and OIDN after piaf's noise removal (on the image without the outlier
+/// clusters).
+pub(crate) const METHODS: [&str; 6] = [
     "path tracing",
     "cross-bilateral",
     "Poisson, no rejection",
     "Poisson + rejection (d = 4)",
     "OIDN",
+    "rejection + OIDN",
 ];
 
 fn methods() -> &'static [&'static str] {
@@ -121,16 +124,15 @@ pub(crate) fn run_methods(
     runs.push(run(METHODS[3], piaf?, rej_s, piaf_s, true));
     if piaf_eval::peers::OIDN_AVAILABLE {
         let albedo = piaf_filter::albedo(capture);
-        let (denoised, oidn_s) = time(|| {
-            piaf_eval::peers::oidn_denoise(width, height, image, &albedo, capture.normal())
-        });
-        runs.push(run(
-            METHODS[4],
-            denoised.map_err(anyhow::Error::msg)?,
-            0.0,
-            oidn_s,
-            false,
-        ));
+        let oidn = |color: &[[f32; 3]]| {
+            piaf_eval::peers::oidn_denoise(width, height, color, &albedo, capture.normal())
+                .map_err(anyhow::Error::msg)
+        };
+        let (denoised, oidn_s) = time(|| oidn(image));
+        runs.push(run(METHODS[4], denoised?, 0.0, oidn_s, false));
+        // The capture's outlier bits are still those of the noise removal above.
+        let (denoised, oidn_s) = time(|| oidn(&piaf_filter::image_without_outliers(capture)));
+        runs.push(run(METHODS[5], denoised?, rej_s, oidn_s, true));
     }
     Ok(runs)
 }
@@ -457,7 +459,7 @@ fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: 
     );
     let _ = writeln!(
         md,
-        "**Metrics**: relMSE = mean over pixels and channels of (x − r)² / (r² + 0.01); HDR-FLIP = the mean of NVIDIA's FLIP over ACES exposures (`crates/eval`). **Methods**: path tracing alone (timed without clustering); the paper's cross-bilateral filter; piaf's Poisson filter without and with noise removal (d = 4, µ = 0.5, σ = 11); Intel Open Image Denoise 2.5.1 (`RT` filter, HDR, with the capture's albedo and normal; its time is the plain trace plus its own), when built with the `oidn` feature. Every capture is seed 1; references are plain path tracing at {} spp, seed 1000003.\n",
+        "**Metrics**: relMSE = mean over pixels and channels of (x − r)² / (r² + 0.01); HDR-FLIP = the mean of NVIDIA's FLIP over ACES exposures (`crates/eval`). **Methods**: path tracing alone (timed without clustering); the paper's cross-bilateral filter; piaf's Poisson filter without and with noise removal (d = 4, µ = 0.5, σ = 11); Intel Open Image Denoise 2.5.1 (`RT` filter, HDR, with the capture's albedo and normal; its time is the plain trace plus its own) alone and after piaf's noise removal (on the image without the outlier clusters; its time adds the clustered trace and the noise removal), when built with the `oidn` feature. Every capture is seed 1; references are plain path tracing at {} spp, seed 1000003.\n",
         plan.reference_spp
     );
     for r in results {
