@@ -67,13 +67,16 @@ impl Plan {
     }
 }
 
-/// The methods compared, in chart order; OIDN last, when this build has it.
-pub(crate) const METHODS: [&str; 5] = [
+/// The methods compared, in chart order; the two OIDN ones last, when this build has
+/// it: OIDN alone, and OIDN after piaf's noise removal (on the image without the outlier
+/// clusters).
+pub(crate) const METHODS: [&str; 6] = [
     "path tracing",
     "cross-bilateral",
     "Poisson, no rejection",
     "Poisson + rejection (d = 4)",
     "OIDN",
+    "rejection + OIDN",
 ];
 
 fn methods() -> &'static [&'static str] {
@@ -120,36 +123,18 @@ pub(crate) fn run_methods(
     let (piaf, piaf_s) = time(|| filter(capture, Method::Poisson, &params));
     runs.push(run(METHODS[3], piaf?, rej_s, piaf_s, true));
     if piaf_eval::peers::OIDN_AVAILABLE {
-        let albedo = albedo_of(capture);
-        let (denoised, oidn_s) = time(|| {
-            piaf_eval::peers::oidn_denoise(width, height, image, &albedo, capture.normal())
-        });
-        runs.push(run(
-            METHODS[4],
-            denoised.map_err(anyhow::Error::msg)?,
-            0.0,
-            oidn_s,
-            false,
-        ));
+        let albedo = piaf_filter::albedo(capture);
+        let oidn = |color: &[[f32; 3]]| {
+            piaf_eval::peers::oidn_denoise(width, height, color, &albedo, capture.normal())
+                .map_err(anyhow::Error::msg)
+        };
+        let (denoised, oidn_s) = time(|| oidn(image));
+        runs.push(run(METHODS[4], denoised?, 0.0, oidn_s, false));
+        // The capture's outlier bits are still those of the noise removal above.
+        let (denoised, oidn_s) = time(|| oidn(&piaf_filter::image_without_outliers(capture)));
+        runs.push(run(METHODS[5], denoised?, rej_s, oidn_s, true));
     }
     Ok(runs)
-}
-
-/// OIDN's albedo: per pixel, the texture buffer T of the first layer that has one.
-fn albedo_of(capture: &Capture) -> Vec<[f32; 3]> {
-    let n = capture.header().n_pixels();
-    let layers: Vec<&[[f32; 3]]> = (0..capture.header().n_layers())
-        .map(|l| capture.texture_of_layer(l))
-        .collect();
-    (0..n)
-        .map(|p| {
-            layers
-                .iter()
-                .map(|t| t[p])
-                .find(|t| t.iter().any(|&c| c > 0.0))
-                .unwrap_or([0.0; 3])
-        })
-        .collect()
 }
 
 /// One method at one sample count.
@@ -474,7 +459,7 @@ fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: 
     );
     let _ = writeln!(
         md,
-        "**Metrics**: relMSE = mean over pixels and channels of (x − r)² / (r² + 0.01); HDR-FLIP = the mean of NVIDIA's FLIP over ACES exposures (`crates/eval`). **Methods**: path tracing alone (timed without clustering); the paper's cross-bilateral filter; piaf's Poisson filter without and with noise removal (d = 4, µ = 0.5, σ = 11); Intel Open Image Denoise 2.5.1 (`RT` filter, HDR, with the capture's albedo and normal; its time is the plain trace plus its own), when built with the `oidn` feature. Every capture is seed 1; references are plain path tracing at {} spp, seed 1000003.\n",
+        "**Metrics**: relMSE = mean over pixels and channels of (x − r)² / (r² + 0.01); HDR-FLIP = the mean of NVIDIA's FLIP over ACES exposures (`crates/eval`). **Methods**: path tracing alone (timed without clustering); the paper's cross-bilateral filter; piaf's Poisson filter without and with noise removal (d = 4, µ = 0.5, σ = 11); Intel Open Image Denoise 2.5.1 (`RT` filter, HDR, with the capture's albedo and normal; its time is the plain trace plus its own) alone and after piaf's noise removal (on the image without the outlier clusters; its time adds the clustered trace and the noise removal), when built with the `oidn` feature. Every capture is seed 1; references are plain path tracing at {} spp, seed 1000003.\n",
         plan.reference_spp
     );
     for r in results {
