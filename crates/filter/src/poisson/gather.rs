@@ -20,7 +20,6 @@ use super::target::Target;
 use super::{BLACK, LANES, PoissonFilter, SLOT_INDEX};
 use crate::geometry::exp_neg;
 use crate::simd::Instructions;
-use piaf_format::luminance;
 
 /// One window row: its clusters' luminance intervals and sums, in the columns that
 /// the four targets' windows cover together.
@@ -199,9 +198,9 @@ fn similarities(
     let n_bands = f32x4::new(std::array::from_fn(|t| targets[t].bands.len() as f32));
     let mut chi2 = f32x4::ZERO;
     let mut dof = f32x4::ZERO;
-    let (mut run_count, mut run_n_p) = (f32x4::ZERO, f32x4::ZERO);
-    // Σ lum Î of the run, and p's mean and 1 / variance of a sample's lum Î in the band.
-    let (mut run_lum, mut run_mean_p, mut run_inv_var) = (f32x4::ZERO, f32x4::ZERO, f32x4::ZERO);
+    // The run's N and Σ lum Î, and p's [N_p, mean, 1 / variance] of its slot.
+    let (mut run_count, mut run_lum) = (f32x4::ZERO, f32x4::ZERO);
+    let mut run_p = [f32x4::ZERO; 3];
     let mut run_slots = i32x4::splat(-1);
     let mut run_column = u32::MAX;
     let tiny = f32x4::splat(f32::MIN_POSITIVE);
@@ -220,7 +219,7 @@ fn similarities(
         // The runs that end here add their terms (none before the first cluster: its
         // count is 0 and so are its terms).
         let ended: f32x4 = cast(!same);
-        let (terms, more_dof) = run_terms(run_count, run_n_p, run_lum, run_mean_p, run_inv_var);
+        let (terms, more_dof) = run_terms(run_count, run_lum, run_p);
         chi2 += terms & ended;
         dof += more_dof & ended;
         if column != run_column && run_column != u32::MAX {
@@ -229,18 +228,17 @@ fn similarities(
             (chi2, dof) = (f32x4::ZERO, f32x4::ZERO);
         }
         let keep: f32x4 = cast(same);
-        let [i0, i1, i2, n] = c.sums.to_array();
-        run_count = f32x4::splat(n) + (run_count & keep);
-        run_lum = f32x4::splat(luminance([i0, i1, i2])) + (run_lum & keep);
+        run_count = f32x4::splat(c.sums.to_array()[3]) + (run_count & keep);
+        run_lum = f32x4::splat(c.lums.to_array()[2]) + (run_lum & keep);
         let at = s.to_array().map(|s| s as usize & (SLOT_INDEX - 1));
-        run_n_p = f32x4::new(std::array::from_fn(|t| targets[t].n_p[at[t]] as f32));
-        run_mean_p = f32x4::new(std::array::from_fn(|t| targets[t].band_mean[at[t]]));
-        run_inv_var = f32x4::new(std::array::from_fn(|t| targets[t].band_inv_var[at[t]]));
+        let [n_p, mean, inv_var, _] =
+            f32x4::transpose(std::array::from_fn(|t| targets[t].slot_stats[at[t]]));
+        run_p = [n_p, mean, inv_var];
         run_slots = s;
         run_column = column;
     }
     if run_column != u32::MAX {
-        let (terms, more_dof) = run_terms(run_count, run_n_p, run_lum, run_mean_p, run_inv_var);
+        let (terms, more_dof) = run_terms(run_count, run_lum, run_p);
         let (at, w) = weight_of(run_column, chi2 + terms, dof + more_dof);
         omega[at] = w;
     }
@@ -255,19 +253,17 @@ fn similarities(
 /// test a neighbour whose counts match p's but whose band lies lower or higher (a
 /// gradient of the light across the window) would be kept at any sample count.
 #[inline(always)]
-fn run_terms(
-    count: f32x4,
-    n_p: f32x4,
-    lum: f32x4,
-    mean_p: f32x4,
-    inv_var: f32x4,
-) -> (f32x4, f32x4) {
+fn run_terms(count: f32x4, lum: f32x4, [n_p, mean_p, inv_var]: [f32x4; 3]) -> (f32x4, f32x4) {
     let tiny = f32x4::splat(f32::MIN_POSITIVE);
-    let sum = (n_p + count).fast_max(tiny);
+    let sum = n_p + count;
+    // One division for both terms: r = 1 / (N (N_p + N)); 0 / tiny where the run is
+    // empty (before the first cluster).
+    let r = f32x4::ONE / (count * sum).fast_max(tiny);
     let d = n_p - count;
-    let counts = d * d / sum - n_p;
-    let dm = mean_p - lum / count.fast_max(tiny);
-    let means = dm * dm * inv_var * n_p * count / sum;
+    let counts = d * d * count * r - n_p;
+    // (m_p − lum/N)² N_p N / (N_p + N) = (m_p N − lum)² N_p r.
+    let e = mean_p * count - lum;
+    let means = e * e * inv_var * n_p * r;
     let has_samples = count.simd_gt(f32x4::ZERO);
     let shared = n_p.simd_gt(f32x4::ZERO) & has_samples;
     // A gap run, or a band both pixels have samples in, is one more degree of freedom.

@@ -15,8 +15,8 @@ use super::{BLACK, Layer};
 pub(super) struct WindowCluster {
     /// Σ Î in lanes 0–2 and N in lane 3 (exact below 2^24 samples).
     pub sums: f32x4,
-    /// lum(R̂) in lane 0 and lum(Î · T_c), with the texture of the cluster's pixel, in
-    /// lane 1.
+    /// lum(R̂) in lane 0, lum(Î · T_c), with the texture of the cluster's pixel, in
+    /// lane 1, and lum(Î) in lane 2.
     pub lums: f32x4,
 }
 
@@ -28,7 +28,7 @@ impl WindowCluster {
             lums: f32x4::new([
                 luminance(c.radiance),
                 luminance([i[0] * texture[0], i[1] * texture[1], i[2] * texture[2]]),
-                0.0,
+                luminance(i),
                 0.0,
             ]),
         }

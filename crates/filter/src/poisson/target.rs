@@ -29,10 +29,9 @@ pub(super) struct Target {
     /// Per slot: Σ W·f·Î and Σ W·N over the window, f = 1 in p's bands (p's f̂_s is
     /// applied in `finish`) and the gap's f̂_s in gaps.
     pub window_sums: [f32x4; SLOT_INDEX],
-    /// Per slot, for the mean test of `gather::similarities`: p's mean lum Î per sample
-    /// in the band, and 1 / the variance of one sample's (0 in gaps).
-    pub band_mean: [f32; SLOT_INDEX],
-    pub band_inv_var: [f32; SLOT_INDEX],
+    /// Per slot, for `gather::similarities`: [N_p, p's mean lum Î per sample in the
+    /// band, 1 / the variance of one sample's, 0] (all 0 in gaps).
+    pub slot_stats: [f32x4; SLOT_INDEX],
     /// Σ N_p over p's bands, as a float.
     pub n_p_all: f32,
 }
@@ -51,8 +50,7 @@ impl Target {
             f_s_cap: f32::INFINITY,
             window_sums: [f32x4::ZERO; SLOT_INDEX],
             n_p_all: 0.0,
-            band_mean: [0.0; SLOT_INDEX],
-            band_inv_var: [0.0; SLOT_INDEX],
+            slot_stats: [f32x4::ZERO; SLOT_INDEX],
         }
     }
 
@@ -100,14 +98,13 @@ impl Target {
         self.window_sums[..self.n_slots].fill(f32x4::ZERO);
         self.n_p_all = n_p.iter().map(|&n| n as f32).sum();
         self.own_irradiance[..n_bands].copy_from_slice(&own_irradiance[..n_bands]);
-        self.band_mean[..self.n_slots].fill(0.0);
-        self.band_inv_var[..self.n_slots].fill(0.0);
+        self.slot_stats[..self.n_slots].fill(f32x4::ZERO);
         for (k, &irradiance) in own_irradiance.iter().enumerate().take(n_bands) {
             let slot = 2 * k + 1;
             let mean = luminance(irradiance) / n_p[slot] as f32;
             let var = self.bands.sample_variance(k, mean);
-            self.band_mean[slot] = mean;
-            self.band_inv_var[slot] = if var > 0.0 { 1.0 / var } else { 0.0 };
+            let inv_var = if var > 0.0 { 1.0 / var } else { 0.0 };
+            self.slot_stats[slot] = f32x4::new([n_p[slot] as f32, mean, inv_var, 0.0]);
         }
     }
 
