@@ -59,7 +59,7 @@ impl Plan {
         } else {
             Plan {
                 size: None,
-                spp: vec![1, 2, 4, 8, 16, 32, 64, 128],
+                spp: vec![1, 2, 4, 8, 16, 32, 64, 128, 256],
                 reference_spp: 4096,
                 table_spp: 16,
             }

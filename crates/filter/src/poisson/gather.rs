@@ -41,8 +41,6 @@ struct Runs {
     slots: i32x4,
     /// W_g · W_n of the run's pixel (Eqn. 9).
     geometry: f32x4,
-    /// ω of the run's pixel (the consistent mixing; 0 otherwise).
-    omega: f32x4,
 }
 
 /// What the four targets share for one window row.
@@ -132,8 +130,10 @@ fn gather_row_with<const IN_TABLE: bool, const CONSISTENT: bool>(
         slots[i] = lanes.shares(row.min[i], row.max[i], slots[i]);
     }
     if CONSISTENT {
-        omega.resize(geometry.len(), f32x4::ZERO);
+        omega.resize(2 * (geometry.len() + 1), f32x4::ZERO);
         similarities(targets, &row, &slots[..n], geometry, first_column, omega);
+        weigh_clusters(targets, &row, &slots[..n], omega, first_column, caps);
+        return;
     }
     let mut runs = Runs {
         irradiance: [f32x4::ZERO; 3],
@@ -142,13 +142,12 @@ fn gather_row_with<const IN_TABLE: bool, const CONSISTENT: bool>(
         lit_lum: f32x4::ZERO,
         slots: i32x4::ZERO,
         geometry: f32x4::ZERO,
-        omega: f32x4::ZERO,
     };
     let mut run_column = u32::MAX;
     for ((&slots, c), &column) in slots[..n].iter().zip(row.clusters).zip(row.columns) {
         let same_column = i32x4::splat(-((column == run_column) as i32));
         let same: i32x4 = slots.simd_eq(runs.slots) & same_column;
-        weigh::<IN_TABLE, CONSISTENT>(&runs, !same, targets, poisson, caps);
+        weigh::<IN_TABLE>(&runs, !same, targets, poisson, caps);
         let keep: f32x4 = cast(same);
         let [i0, i1, i2, n] = c.sums.to_array();
         for (run, v) in runs.irradiance.iter_mut().zip([i0, i1, i2]) {
@@ -159,18 +158,48 @@ fn gather_row_with<const IN_TABLE: bool, const CONSISTENT: bool>(
         runs.radiance_lum = f32x4::splat(radiance_lum) + (runs.radiance_lum & keep);
         runs.lit_lum = f32x4::splat(lit_lum) + (runs.lit_lum & keep);
         runs.slots = slots;
-        let at = (column as isize - first_column) as usize;
-        runs.geometry = geometry[at];
-        if CONSISTENT {
-            runs.omega = omega[at];
-        }
+        runs.geometry = geometry[(column as isize - first_column) as usize];
         run_column = column;
     }
-    weigh::<IN_TABLE, CONSISTENT>(&runs, i32x4::splat(-1), targets, poisson, caps);
+    weigh::<IN_TABLE>(&runs, i32x4::splat(-1), targets, poisson, caps);
+}
+
+/// The consistent mixing's step 3: every cluster of the row weighed by its pixel's ω,
+/// added to its slot's sums in each target. One weight for all of a pixel's slots needs
+/// no runs: in a gap, f̂_s is the cluster's own (bounded by p's; see `weigh`), not its
+/// run's.
+#[inline(always)]
+fn weigh_clusters(
+    targets: &mut [Target; LANES],
+    row: &RowClusters,
+    slots: &[i32x4],
+    omega: &[f32x4],
+    first_column: isize,
+    caps: f32x4,
+) {
+    for ((&s, c), &column) in slots.iter().zip(row.clusters).zip(row.columns) {
+        let w = omega[(column as isize - first_column) as usize];
+        let [i0, i1, i2, n] = c.sums.to_array();
+        let f_s_c = f32x4::splat(c.lums.to_array()[3]);
+        // p's bands are the odd slots; p's own f̂_s is applied in `Target::finish`.
+        let in_band: f32x4 = cast((s << 31) >> 31);
+        let wf = w * in_band.select(f32x4::ONE, f_s_c.fast_min(caps));
+        let weighed = f32x4::transpose([
+            wf * f32x4::splat(i0),
+            wf * f32x4::splat(i1),
+            wf * f32x4::splat(i2),
+            w * f32x4::splat(n),
+        ]);
+        let s = s.to_array();
+        for t in 0..LANES {
+            targets[t].window_sums[s[t] as usize & (SLOT_INDEX - 1)] += weighed[t];
+        }
+    }
 }
 
 /// The consistent mixing's similarity weight of every window pixel c of the row in
-/// each target p, by column into `omega` (lane t for target t):
+/// each target p, by column into `omega` (lane t for target t; `omega` holds twice the
+/// columns and two more, for working memory):
 ///   ω_c = W_g·W_n · exp(−χ²_pc / 2ν_pc),
 ///   χ²_pc = Σ_s (N_p^s − N_c^s)² / (N_p^s + N_c^s) + Σ_shared bands (mean test),
 /// the first sum over p's bands and gaps s that either pixel has samples in, the second
@@ -196,37 +225,32 @@ fn similarities(
 ) {
     let n_p_all = f32x4::new(std::array::from_fn(|t| targets[t].n_p_all));
     let n_bands = f32x4::new(std::array::from_fn(|t| targets[t].bands.len() as f32));
-    let mut chi2 = f32x4::ZERO;
-    let mut dof = f32x4::ZERO;
+    // Per column: χ² (in `omega` until the end) and its degrees of freedom so far; one
+    // spare entry at the end for the run before the first cluster. Stored at every
+    // cluster rather than behind a branch at the end of each pixel, which was
+    // mispredicted (pixels hold one to eight clusters a layer).
+    let columns = geometry.len();
+    let (omega, dof_of) = omega.split_at_mut(columns + 1);
+    let (mut chi2, mut dof) = (f32x4::ZERO, f32x4::ZERO);
     // The run's N and Σ lum Î, and p's [N_p, mean, 1 / variance] of its slot.
     let (mut run_count, mut run_lum) = (f32x4::ZERO, f32x4::ZERO);
     let mut run_p = [f32x4::ZERO; 3];
     let mut run_slots = i32x4::splat(-1);
     let mut run_column = u32::MAX;
-    let tiny = f32x4::splat(f32::MIN_POSITIVE);
-    // The weight of the pixel at `column`, from the sums of its ended runs. Below f32's
-    // normal range it is 0: sums of subnormal weights keep too few digits to divide.
-    let weight_of = |column: u32, chi2: f32x4, dof: f32x4| {
-        let at = (column as isize - first_column) as usize;
-        let nu = (n_bands + dof - f32x4::ONE).fast_max(f32x4::ONE);
-        let x = (n_p_all + chi2).fast_max(f32x4::ZERO) / (nu + nu);
-        let w = geometry[at] * exp_neg(x);
-        (at, w & w.simd_ge(tiny))
-    };
+    let mut run_at = columns;
     for ((&s, c), &column) in slots.iter().zip(row.clusters).zip(row.columns) {
-        let same_column = i32x4::splat(-((column == run_column) as i32));
-        let same = s.simd_eq(run_slots) & same_column;
-        // The runs that end here add their terms (none before the first cluster: its
-        // count is 0 and so are its terms).
+        let same_column = column == run_column;
+        let same = s.simd_eq(run_slots) & i32x4::splat(-(same_column as i32));
+        // The runs that end here add their terms to the pixel they belong to (none
+        // before the first cluster: its count is 0 and so are its terms).
         let ended: f32x4 = cast(!same);
         let (terms, more_dof) = run_terms(run_count, run_lum, run_p);
         chi2 += terms & ended;
         dof += more_dof & ended;
-        if column != run_column && run_column != u32::MAX {
-            let (at, w) = weight_of(run_column, chi2, dof);
-            omega[at] = w;
-            (chi2, dof) = (f32x4::ZERO, f32x4::ZERO);
-        }
+        omega[run_at] = chi2;
+        dof_of[run_at] = dof;
+        let new_pixel = f32x4::splat(f32::from_bits((same_column as u32).wrapping_sub(1)));
+        (chi2, dof) = (chi2 & !new_pixel, dof & !new_pixel);
         let keep: f32x4 = cast(same);
         run_count = f32x4::splat(c.sums.to_array()[3]) + (run_count & keep);
         run_lum = f32x4::splat(c.lums.to_array()[2]) + (run_lum & keep);
@@ -236,11 +260,21 @@ fn similarities(
         run_p = [n_p, mean, inv_var];
         run_slots = s;
         run_column = column;
+        run_at = (column as isize - first_column) as usize;
     }
     if run_column != u32::MAX {
         let (terms, more_dof) = run_terms(run_count, run_lum, run_p);
-        let (at, w) = weight_of(run_column, chi2 + terms, dof + more_dof);
-        omega[at] = w;
+        omega[run_at] = chi2 + terms;
+        dof_of[run_at] = dof + more_dof;
+    }
+    // ω from χ² column by column. Below f32's normal range it is 0: sums of subnormal
+    // weights keep too few digits to divide.
+    let tiny = f32x4::splat(f32::MIN_POSITIVE);
+    for ((w, &dof), &g) in omega[..columns].iter_mut().zip(dof_of.iter()).zip(geometry) {
+        let nu = (n_bands + dof - f32x4::ONE).fast_max(f32x4::ONE);
+        let x = (n_p_all + *w).fast_max(f32x4::ZERO) / (nu + nu);
+        let weight = g * exp_neg(x);
+        *w = weight & weight.simd_ge(tiny);
     }
 }
 
@@ -272,38 +306,35 @@ fn run_terms(count: f32x4, lum: f32x4, [n_p, mean_p, inv_var]: [f32x4; 3]) -> (f
 }
 
 /// Adds, in the lanes where `ended` is set, what a window pixel gives its run's slot,
-/// weighed by W = g · W_pois (Eqn. 9), to that target's sums of the slot; with
-/// `CONSISTENT`, weighed by the pixel's ω instead, the same for all its slots.
+/// weighed by W = g · W_pois (Eqn. 9), to that target's sums of the slot.
 #[inline(always)]
-fn weigh<const IN_TABLE: bool, const CONSISTENT: bool>(
+fn weigh<const IN_TABLE: bool>(
     runs: &Runs,
     ended: i32x4,
     targets: &mut [Target; LANES],
     poisson: &PoissonFilter,
     caps: f32x4,
 ) {
-    let slots = runs.slots.to_array();
-    let weight = if CONSISTENT {
-        runs.omega
-    } else {
-        // The counts are exact as floats (below 2^24).
-        let counts = runs.count.fast_trunc_int().to_array();
-        let mut w_pois = [0.0f32; LANES];
-        for (t, w) in w_pois.iter_mut().enumerate() {
-            let (n_p, count) = (
-                targets[t].n_p[slots[t] as usize & (SLOT_INDEX - 1)],
-                counts[t],
-            );
-            *w = if IN_TABLE {
-                // One load per target.
-                let (table, side) = poisson.table();
-                table[n_p as usize * side + count as usize]
-            } else {
-                poisson.weight(n_p, count as u32)
-            };
-        }
-        runs.geometry * f32x4::new(w_pois) // Eqn. 9
-    } & cast::<i32x4, f32x4>(ended);
+    // The counts are exact as floats (below 2^24).
+    let (slots, counts) = (
+        runs.slots.to_array(),
+        runs.count.fast_trunc_int().to_array(),
+    );
+    let mut w_pois = [0.0f32; LANES];
+    for (t, w) in w_pois.iter_mut().enumerate() {
+        let (n_p, count) = (
+            targets[t].n_p[slots[t] as usize & (SLOT_INDEX - 1)],
+            counts[t],
+        );
+        *w = if IN_TABLE {
+            // One load per target.
+            let (table, side) = poisson.table();
+            table[n_p as usize * side + count as usize]
+        } else {
+            poisson.weight(n_p, count as u32)
+        };
+    }
+    let weight = (runs.geometry * f32x4::new(w_pois)) & cast::<i32x4, f32x4>(ended); // Eqn. 9
     // Eqn. 12: f̂_s = R̂ / (Î · T), a scalar (luminances).
     // Deviation from paper: Eqn. 13 takes f̂_s from the neighbour c. Where p has samples
     // in this band we take p's own f̂_s instead (applied once, at the end), so that only

@@ -384,8 +384,10 @@ mod tests {
                             continue;
                         }
                         let g = geometry.weight(p, q, dx, dy) as f64;
-                        // (slot, Σ Î, N, lum Σ R̂, lum Σ Î·T_q) per run of q's clusters.
+                        // (slot, Σ Î, N, lum Σ R̂, lum Σ Î·T_q) per run of q's clusters,
+                        // and per cluster (the consistent mixing weighs clusters).
                         let mut runs: Vec<(usize, [f32; 3], u32, f32, f32)> = Vec::new();
+                        let mut each = Vec::new();
                         for c in clusters
                             .of(q)
                             .iter()
@@ -393,6 +395,7 @@ mod tests {
                         {
                             let slot = slot_of(c.min, c.max);
                             let (r, t) = (luminance(c.radiance), lit(c.irradiance, texture[q]));
+                            each.push((slot, c.irradiance, c.n_samples(), r, t));
                             match runs.last_mut() {
                                 Some(run) if run.0 == slot => {
                                     add(&mut run.1, c.irradiance);
@@ -439,7 +442,8 @@ mod tests {
                         } else {
                             0.0
                         };
-                        for (slot, irradiance, n, r, t) in runs {
+                        let weighed = if consistent { each } else { runs };
+                        for (slot, irradiance, n, r, t) in weighed {
                             let n_p = n_p_of(slot);
                             let weight = if consistent {
                                 omega

@@ -6,7 +6,7 @@ use piaf_format::{ClusterStatistics, luminance};
 use wide::f32x4;
 
 use super::gather::RowClusters;
-use super::{BLACK, Layer};
+use super::{BLACK, Layer, f_s_of};
 
 /// What the filter adds up of one usable window cluster, in 32 bytes: Σ Î and the
 /// count N, and the luminances f̂_s of a gap is made of (Eqn. 12).
@@ -16,20 +16,23 @@ pub(super) struct WindowCluster {
     /// Σ Î in lanes 0–2 and N in lane 3 (exact below 2^24 samples).
     pub sums: f32x4,
     /// lum(R̂) in lane 0, lum(Î · T_c), with the texture of the cluster's pixel, in
-    /// lane 1, and lum(Î) in lane 2.
+    /// lane 1, lum(Î) in lane 2, and the cluster's own f̂_s, lane 0 over lane 1 (Eqn. 12),
+    /// in lane 3.
     pub lums: f32x4,
 }
 
 impl WindowCluster {
     fn of(c: &ClusterStatistics, texture: [f32; 3]) -> Self {
         let i = c.irradiance;
+        let radiance_lum = luminance(c.radiance);
+        let lit_lum = luminance([i[0] * texture[0], i[1] * texture[1], i[2] * texture[2]]);
         Self {
             sums: f32x4::new([i[0], i[1], i[2], c.n_samples() as f32]),
             lums: f32x4::new([
-                luminance(c.radiance),
-                luminance([i[0] * texture[0], i[1] * texture[1], i[2] * texture[2]]),
+                radiance_lum,
+                lit_lum,
                 luminance(i),
-                0.0,
+                f_s_of(radiance_lum, lit_lum),
             ]),
         }
     }
