@@ -11,11 +11,13 @@
 #![deny(unsafe_code)]
 
 mod cross_bilateral;
+mod energy;
 mod geometry;
 mod poisson;
 mod simd;
 
 pub use cross_bilateral::cross_bilateral;
+pub use energy::{EnergyParams, EnergyReport, keep_energy};
 pub use geometry::GeometryParams;
 pub use poisson::{PoissonFilter, poisson_filter, poisson_filter_layer};
 

@@ -1,0 +1,613 @@
+//! Keeping the energy noise removal drops: the radiance of the outlier clusters is
+//! spread back over the filtered image as a smooth, additive glow in its own colour,
+//! over a neighbourhood wide enough that no firefly comes back as a spot, so that the
+//! image keeps the path-traced image's brightness without its fireflies.
+//!
+//! In the spirit of Zirr, Hanika & Dachsbacher, "Re-weighting Firefly Samples for
+//! Improved Finite-Sample Monte Carlo Estimates" (Computer Graphics Forum, 2018): a
+//! sample keeps its energy where enough similar samples support it, and what it carries
+//! beyond that is spread over a neighbourhood instead of being thrown away. Noise
+//! removal (Doidge & Jones, "Probabilistic Illumination-Aware Filtering for Monte Carlo
+//! Rendering", §4.2, Algorithm 1) has already decided which clusters lack support; this
+//! module only decides where their energy goes.
+//!
+//! **What is spread.** e(q), per pixel and channel: Σ over layers and outlier clusters
+//! of R / the pixel's sample count, what the outliers added to the path-traced pixel.
+//!
+//! **Where it goes: where the other fireflies are.** Rare bright paths (caustics,
+//! light through glass or water) are a light transport of their own: where they land
+//! is not where the kept light is. Spreading e in proportion to the filtered image
+//! (a multiplicative gain) put the caustic light of `water` on the brightly lit pool
+//! floor instead of the dim walls it lit, and made the image worse than dropping it;
+//! spreading it additively, in the fireflies' own colour, made it better
+//! (docs/filter.md, "Keeping the energy noise removal drops"). So the rejected energy is
+//! treated as a density of its own and estimated by a kernel whose width adapts to the
+//! support (a balloon estimator): a firefly is spread with a Gaussian of σ = `spread_px`
+//! if the rejected energy within 2σ of it is at least `support` times its own, else
+//! with 2σ, 4σ, … and, past the image's size, evenly over the whole image. Where many
+//! fireflies land (a caustic the kept samples missed) the light comes back where it
+//! belongs, softened; a lone firefly, which no neighbour supports, becomes an
+//! imperceptible lift of the whole image instead of a blob.
+//!
+//! **Kept exactly.** The energy of q is scattered to every pixel p with the share
+//! M(p, q)·w(p) / Σ_p′ M(p′, q)·w(p′), M the blur and w(p) = 1 on pixels whose first
+//! hit is a surface (0 where no sample hit anything: light does not land on the
+//! background). Pixel p then receives
+//!
+//! ```text
+//! added(p) = w(p) · (M a)(p),   a(q) = e(q) / (M w)(q)
+//! ```
+//!
+//! two blurs per width, and Σ_p added(p) = Σ_q e(q) per channel (M is symmetric),
+//! whatever the kernel's truncation at the image border. M is a Gaussian approximated
+//! by three box passes per axis, from prefix sums, so any width costs the same.
+//!
+//! The capture is only read; nothing is written but `filtered`, and only where energy
+//! lands. With no outlier flagged (or no rejected energy), `filtered` is left bit for
+//! bit as it was.
+
+use piaf_format::Capture;
+
+use crate::FilterError;
+
+/// Parameters of the energy step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnergyParams {
+    /// Standard deviation in pixels of the narrowest spread, > 0 (the Gaussian is
+    /// approximated by three box passes per axis). Each firefly that lacks support at
+    /// one width is tried at twice it. Default 8.
+    pub spread_px: f32,
+    /// The support a firefly needs to be spread at a width: the rejected luminance
+    /// within twice that width of it (its own included), at least this many times its
+    /// own, ≥ 1. Default 8: a firefly may carry at most an eighth of the rejected light
+    /// it is spread with.
+    pub support: f32,
+}
+
+impl Default for EnergyParams {
+    fn default() -> Self {
+        Self {
+            spread_px: 8.0,
+            support: 8.0,
+        }
+    }
+}
+
+impl EnergyParams {
+    pub fn check(&self) -> Result<(), FilterError> {
+        if !(self.spread_px.is_finite() && self.spread_px > 0.0) {
+            return Err(FilterError::Params(format!(
+                "energy spread = {} px must be a positive number",
+                self.spread_px
+            )));
+        }
+        if !(self.support.is_finite() && self.support >= 1.0) {
+            return Err(FilterError::Params(format!(
+                "energy support = {} must be a number ≥ 1",
+                self.support
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Where the rejected energy went, as sums of per-pixel luminance (divide by the pixel
+/// count for the image's mean).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EnergyReport {
+    /// The luminance of the outlier clusters.
+    pub rejected: f64,
+    /// Put back with the narrowest spread.
+    pub restored_local: f64,
+    /// Put back with a wider spread, or evenly over the image.
+    pub restored_wide: f64,
+    /// Not put back: no sample of the image hit a surface.
+    pub lost: f64,
+}
+
+/// Spreads the energy of `capture`'s outlier clusters back over `filtered` (the
+/// filter's image of that capture, row 0 at the top).
+pub fn keep_energy(
+    capture: &Capture,
+    filtered: &mut [[f32; 3]],
+    params: &EnergyParams,
+) -> Result<EnergyReport, FilterError> {
+    params.check()?;
+    capture.check_cluster_index()?;
+    let h = capture.header();
+    let size = (h.width as usize, h.height as usize);
+    if filtered.len() != size.0 * size.1 {
+        return Err(FilterError::Params(format!(
+            "the image has {} pixels, the capture {} × {}",
+            filtered.len(),
+            size.0,
+            size.1
+        )));
+    }
+    let rejected = rejected_radiance(capture);
+    if rejected.iter().all(|e| *e == [0.0; 3]) {
+        return Ok(EnergyReport::default());
+    }
+    let surface: Vec<f64> = capture
+        .depth()
+        .iter()
+        .map(|&d| if d > 0.0 { 1.0 } else { 0.0 })
+        .collect();
+    let (added, report) = spread(&rejected, &surface, size, params);
+    for (f, a) in filtered.iter_mut().zip(&added) {
+        if *a != [0.0; 3] {
+            *f = [0, 1, 2].map(|ch| f[ch] + a[ch] as f32);
+        }
+    }
+    Ok(report)
+}
+
+/// e(p) per channel: Σ over layers and outlier clusters of R / the pixel's sample
+/// count. Clusters with a non-finite radiance are left out (as the filter leaves them
+/// out), negative channels count as 0.
+fn rejected_radiance(capture: &Capture) -> Vec<[f64; 3]> {
+    let h = capture.header();
+    let counts = capture.sample_count();
+    let mut e = vec![[0.0f64; 3]; h.n_pixels()];
+    for layer in 0..h.n_layers() {
+        let clusters = capture.layer_clusters(layer);
+        for (p, e) in e.iter_mut().enumerate() {
+            if counts[p] == 0 {
+                continue;
+            }
+            for c in clusters.of(p).iter().filter(|c| c.is_outlier()) {
+                if c.radiance.iter().all(|v| v.is_finite()) {
+                    for (e, r) in e.iter_mut().zip(c.radiance) {
+                        *e += r.max(0.0) as f64 / counts[p] as f64;
+                    }
+                }
+            }
+        }
+    }
+    e
+}
+
+/// `piaf_format::luminance` in f64, so that the report's sums add up to the digit.
+fn luminance_f64(rgb: &[f64; 3]) -> f64 {
+    0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]
+}
+
+/// What each pixel receives of `rejected`, spread over the pixels of weight `surface`
+/// (0 or 1) with the support-adaptive widths of the module doc, and the report.
+fn spread(
+    rejected: &[[f64; 3]],
+    surface: &[f64],
+    size: (usize, usize),
+    params: &EnergyParams,
+) -> (Vec<[f64; 3]>, EnergyReport) {
+    let n = surface.len();
+    let energy: Vec<f64> = rejected.iter().map(luminance_f64).collect();
+    let mut report = EnergyReport {
+        rejected: energy.iter().sum(),
+        ..EnergyReport::default()
+    };
+    let support = Integral::of(&energy, size);
+    // The fireflies not yet spread.
+    let mut waiting: Vec<bool> = energy.iter().map(|&e| e > 0.0).collect();
+    let mut added = vec![[0.0f64; 3]; n];
+    let mut sigma = params.spread_px as f64;
+    let mut narrowest = true;
+    // Widths until one box pass spans the image; past that, the even spread, which is
+    // the limit of ever wider kernels.
+    while box_radius(sigma) < size.0.max(size.1) && waiting.contains(&true) {
+        let reach = (2.0 * sigma).ceil() as usize;
+        let mut source = vec![[0.0f64; 3]; n];
+        for q in 0..n {
+            if waiting[q] && support.around(q, reach) >= params.support as f64 * energy[q] {
+                source[q] = rejected[q];
+                waiting[q] = false;
+            }
+        }
+        let placed = if source.iter().any(|s| *s != [0.0; 3]) {
+            scatter(&mut source, &mut waiting, &mut added, surface, size, sigma)
+        } else {
+            0.0
+        };
+        if narrowest {
+            report.restored_local = placed;
+            narrowest = false;
+        } else {
+            report.restored_wide += placed;
+        }
+        sigma *= 2.0;
+    }
+    let mut remainder = [0.0f64; 3];
+    for q in (0..n).filter(|&q| waiting[q]) {
+        (0..3).for_each(|ch| remainder[ch] += rejected[q][ch]);
+    }
+    let left = luminance_f64(&remainder);
+    let area: f64 = surface.iter().sum();
+    if area > 0.0 {
+        for (a, w) in added.iter_mut().zip(surface) {
+            (0..3).for_each(|ch| a[ch] += w * remainder[ch] / area);
+        }
+        report.restored_wide += left;
+    } else {
+        report.lost = left;
+    }
+    (added, report)
+}
+
+/// Scatters `source` with the blur of standard deviation `sigma` onto the pixels of
+/// weight `surface`, adding to `added`; returns the luminance placed. A source with no
+/// surface pixel within the kernel's reach goes back to `waiting`.
+fn scatter(
+    source: &mut [[f64; 3]],
+    waiting: &mut [bool],
+    added: &mut [[f64; 3]],
+    surface: &[f64],
+    size: (usize, usize),
+    sigma: f64,
+) -> f64 {
+    let radius = box_radius(sigma);
+    // (M w)(q): how much surface q's kernel reaches.
+    let reach = blur(surface, size, radius);
+    for q in 0..source.len() {
+        if source[q] != [0.0; 3] && reach[q] <= 0.0 {
+            source[q] = [0.0; 3];
+            waiting[q] = true;
+        }
+    }
+    let placed = source.iter().map(luminance_f64).sum();
+    for ch in 0..3 {
+        let a: Vec<f64> = source
+            .iter()
+            .zip(&reach)
+            .map(|(s, d)| if s[ch] > 0.0 { s[ch] / d } else { 0.0 })
+            .collect();
+        let t = blur(&a, size, radius);
+        for ((added, t), w) in added.iter_mut().zip(&t).zip(surface) {
+            added[ch] += w * t;
+        }
+    }
+    placed
+}
+
+/// Sums over axis-aligned boxes of an image in O(1) each (an integral image).
+struct Integral {
+    width: usize,
+    height: usize,
+    /// (width + 1) × (height + 1): the sum over [0, x) × [0, y) at (x, y).
+    sums: Vec<f64>,
+}
+
+impl Integral {
+    fn of(values: &[f64], (width, height): (usize, usize)) -> Self {
+        let stride = width + 1;
+        let mut sums = vec![0.0f64; stride * (height + 1)];
+        for y in 0..height {
+            let mut row = 0.0;
+            for x in 0..width {
+                row += values[y * width + x];
+                sums[(y + 1) * stride + x + 1] = sums[y * stride + x + 1] + row;
+            }
+        }
+        Self {
+            width,
+            height,
+            sums,
+        }
+    }
+
+    /// The sum over the pixels within `reach` (Chebyshev distance) of pixel `p`.
+    fn around(&self, p: usize, reach: usize) -> f64 {
+        let (x, y) = (p % self.width, p / self.width);
+        let (x0, y0) = (x.saturating_sub(reach), y.saturating_sub(reach));
+        let (x1, y1) = (
+            (x + reach + 1).min(self.width),
+            (y + reach + 1).min(self.height),
+        );
+        let at = |x: usize, y: usize| self.sums[y * (self.width + 1) + x];
+        at(x1, y1) - at(x1, y0) - at(x0, y1) + at(x0, y0)
+    }
+}
+
+/// The radius r of one of three box passes whose sum approximates a Gaussian of
+/// standard deviation `sigma` (three boxes of width 2r + 1 have variance r(r + 1)).
+fn box_radius(sigma: f64) -> usize {
+    ((0.25 + sigma * sigma).sqrt() - 0.5).round().max(1.0) as usize
+}
+
+/// Three box passes of radius `radius` along rows, then three along columns; values
+/// outside the image count as zero and are not written. Each pass is a symmetric
+/// operator and the row and column passes commute, so the whole blur is symmetric: what
+/// `scatter` spreads with it adds up exactly.
+fn blur(values: &[f64], (w, h): (usize, usize), radius: usize) -> Vec<f64> {
+    let mut out = values.to_vec();
+    let mut line = Vec::new();
+    let mut prefix = Vec::new();
+    for _ in 0..3 {
+        for y in 0..h {
+            line.clear();
+            line.extend_from_slice(&out[y * w..(y + 1) * w]);
+            box_pass(&line, &mut prefix, radius, |x, v| out[y * w + x] = v);
+        }
+    }
+    for _ in 0..3 {
+        for x in 0..w {
+            line.clear();
+            line.extend((0..h).map(|y| out[y * w + x]));
+            box_pass(&line, &mut prefix, radius, |y, v| out[y * w + x] = v);
+        }
+    }
+    out
+}
+
+/// One box pass over `line` from its prefix sums: a run of zeros sums to exactly zero
+/// (a running sum that adds and subtracts would leave rounding residue there).
+fn box_pass(line: &[f64], prefix: &mut Vec<f64>, radius: usize, mut set: impl FnMut(usize, f64)) {
+    let n = line.len();
+    prefix.clear();
+    prefix.push(0.0);
+    let mut sum = 0.0;
+    for &v in line {
+        sum += v;
+        prefix.push(sum);
+    }
+    let scale = 1.0 / (2 * radius + 1) as f64;
+    for i in 0..n {
+        let (lo, hi) = (i.saturating_sub(radius), (i + radius + 1).min(n));
+        set(i, (prefix[hi] - prefix[lo]) * scale);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{FilterParams, poisson_filter};
+    use piaf_format::{
+        CaptureBuilder, CaptureHeader, ClusterStatistics, luminance, random_capture,
+    };
+    use piaf_rejection::{RejectionParams, clear, reject};
+
+    const W: usize = 96;
+    const H: usize = 80;
+    const SPP: u32 = 16;
+    /// A firefly's one sample: R_v of luminance 1000 (I_v twice that).
+    const FIREFLY: f32 = 1000.0;
+    /// Nine fireflies, two pixels apart around (11, 11).
+    const CLUSTER: [(usize, usize); 9] = [
+        (9, 9),
+        (11, 9),
+        (13, 9),
+        (9, 11),
+        (11, 11),
+        (13, 11),
+        (9, 13),
+        (11, 13),
+        (13, 13),
+    ];
+
+    /// A 96 × 80 one-layer capture lit from the left (R per sample from 0.05 at the
+    /// right edge to 1 at the left), 16 samples per pixel in one cluster; at each of
+    /// `fireflies` one sample is replaced by a firefly of luminance 1000, flagged as an
+    /// outlier.
+    fn firefly_capture(fireflies: &[(usize, usize)]) -> Capture {
+        let mut header = CaptureHeader::with_paper_defaults(W as u32, H as u32);
+        header.layers.truncate(1);
+        header.samples_per_pixel = SPP;
+        let mut b = CaptureBuilder::new(header);
+        for p in 0..W * H {
+            let r = 0.05 + 0.95 * (1.0 - (p % W) as f32 / (W - 1) as f32);
+            let lit = |n: u32| {
+                let (r, i) = (r * n as f32, 2.0 * r * n as f32);
+                ClusterStatistics::from_parts([r; 3], [i; 3], 1.8 * r, 2.2 * r, n, false).unwrap()
+            };
+            let clusters = if fireflies.contains(&(p % W, p / W)) {
+                let mut firefly = ClusterStatistics::from_sample([FIREFLY; 3], [2.0 * FIREFLY; 3]);
+                firefly.set_outlier(true);
+                vec![lit(SPP - 1), firefly]
+            } else {
+                vec![lit(SPP)]
+            };
+            let mut radiance = [0.0f32; 3];
+            for c in &clusters {
+                (0..3).for_each(|ch| radiance[ch] += c.radiance[ch] / SPP as f32);
+            }
+            b.set_clusters(0, p, &clusters);
+            b.radiance[p] = radiance;
+            b.sample_count[p] = SPP;
+            b.depth[p] = 2.0;
+            b.normal[p] = [0.0, 0.0, 1.0];
+            b.texture[p] = [0.5; 3];
+        }
+        Capture::from_data(&b.build().unwrap()).unwrap()
+    }
+
+    /// The capture with one firefly at (60, 40), flagged by noise removal itself.
+    fn lone_firefly() -> Capture {
+        let mut capture = firefly_capture(&[(60, 40)]);
+        let report = reject(&mut capture, &RejectionParams::paper()).unwrap();
+        assert_eq!(report.n_outlier_clusters, 1, "the firefly alone is flagged");
+        capture
+    }
+
+    fn total_luminance(image: &[[f32; 3]]) -> f64 {
+        image.iter().map(|p| luminance(*p) as f64).sum()
+    }
+
+    /// The filtered image before and after the energy step.
+    fn before_after(capture: &Capture) -> (Vec<[f32; 3]>, Vec<[f32; 3]>, EnergyReport) {
+        let filtered = poisson_filter(capture, &FilterParams::paper()).unwrap();
+        let mut image = filtered.clone();
+        let report = keep_energy(capture, &mut image, &EnergyParams::default()).unwrap();
+        (filtered, image, report)
+    }
+
+    #[test]
+    fn no_outliers_change_nothing() {
+        let mut capture = Capture::from_data(&random_capture(23, 17, 3, 6, 12, 5)).unwrap();
+        clear(&mut capture).unwrap();
+        let (filtered, image, report) = before_after(&capture);
+        assert_eq!(report, EnergyReport::default());
+        let bits = |i: &[[f32; 3]]| i.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&image), bits(&filtered));
+    }
+
+    #[test]
+    fn the_rejected_energy_is_restored() {
+        let firefly = (FIREFLY / SPP as f32) as f64;
+        for capture in [
+            lone_firefly(),
+            firefly_capture(&[(10, 10), (12, 11), (11, 13)]),
+        ] {
+            let unfiltered = total_luminance(capture.radiance());
+            let (filtered, image, report) = before_after(&capture);
+            let (before, after) = (total_luminance(&filtered), total_luminance(&image));
+            // Noise removal dropped 1000 / 16 = 62.5 per firefly, of about 4000.
+            assert!(
+                before < unfiltered - 0.9 * firefly,
+                "{before} of {unfiltered}"
+            );
+            assert!(
+                (after / unfiltered - 1.0).abs() < 0.01,
+                "{after} against {unfiltered} unfiltered ({before} filtered)"
+            );
+            let restored = report.restored_local + report.restored_wide;
+            assert!((restored - report.rejected).abs() < 1e-9 * report.rejected);
+            assert!((after - before - restored).abs() < 1e-4 * restored);
+        }
+    }
+
+    /// A lone firefly has no support (no other rejected light near it), so its 62.5
+    /// is spread evenly over the image's 7680 pixels: 0.0081 each. Asserted: no pixel
+    /// gains more than 1/2000 of the firefly's own path-traced value (0.031, four times
+    /// the even share, against the 0.05 to 1 the pixels hold), and the firefly's pixel
+    /// no more than any other: no spike, no blob.
+    #[test]
+    fn a_lone_firefly_is_spread_not_restored() {
+        let firefly = FIREFLY / SPP as f32;
+        let (filtered, image, report) = before_after(&lone_firefly());
+        assert_eq!(report.restored_local, 0.0, "{report:?}");
+        let increase: Vec<f32> = image
+            .iter()
+            .zip(&filtered)
+            .map(|(a, b)| luminance(*a) - luminance(*b))
+            .collect();
+        let max = increase.iter().copied().fold(0.0f32, f32::max);
+        assert!(max < firefly / 2000.0, "largest increase {max}");
+        let at = 40 * W + 60;
+        assert!(increase[at] <= 1.0001 * increase[0], "{}", increase[at]);
+    }
+
+    /// Fireflies that support each other stay where they are, softened: of nine within
+    /// a few pixels (each carries a ninth of their light, under the default support's
+    /// eighth), with the default σ = 8 px, at least 90 % of the energy lands within
+    /// 3σ = 24 px (a Gaussian puts 99 % there, less the border's cut near (11, 11)), and
+    /// still no pixel gains more than 1/25 of one firefly's value (2.5): their 562.5
+    /// spread over 2π·8² ≈ 400 pixels is 1.4 at the peak, against the 62.5 each
+    /// firefly added to its own pixel.
+    #[test]
+    fn supported_fireflies_stay_local() {
+        let firefly = FIREFLY / SPP as f32;
+        let (filtered, image, report) = before_after(&firefly_capture(&CLUSTER));
+        assert!(
+            report.restored_local > 0.999 * report.rejected,
+            "{report:?}"
+        );
+        let mut near = 0.0;
+        let mut max = 0.0f32;
+        for (p, (a, b)) in image.iter().zip(&filtered).enumerate() {
+            let increase = luminance(*a) - luminance(*b);
+            max = max.max(increase);
+            if (p % W).abs_diff(11) <= 24 && (p / W).abs_diff(11) <= 24 {
+                near += increase as f64;
+            }
+        }
+        assert!(
+            near > 0.9 * report.rejected,
+            "{near} of {}",
+            report.rejected
+        );
+        assert!(max < firefly / 25.0, "largest increase {max}");
+    }
+
+    /// `spread` keeps every channel's energy exactly and puts none on the background,
+    /// on random images with fireflies of every size, for several parameters.
+    #[test]
+    fn spread_keeps_energy_off_the_background() {
+        let (w, h) = (37usize, 29usize);
+        let mut state = 12345u64;
+        let mut unit = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for (spread_px, support) in [(1.0, 1.0), (3.0, 4.0), (5.0, 20.0), (100.0, 4.0)] {
+            let surface: Vec<f64> = (0..w * h)
+                .map(|p| if p % w < 12 { 0.0 } else { 1.0 })
+                .collect();
+            let rejected: Vec<[f64; 3]> = (0..w * h)
+                .map(|_| {
+                    if unit() < 0.05 {
+                        let e = 50.0 * unit() * unit();
+                        [e, e * unit(), e * unit()]
+                    } else {
+                        [0.0; 3]
+                    }
+                })
+                .collect();
+            let params = EnergyParams { spread_px, support };
+            let (added, report) = spread(&rejected, &surface, (w, h), &params);
+            for ch in 0..3 {
+                let sum: f64 = added.iter().map(|a| a[ch]).sum();
+                let total: f64 = rejected.iter().map(|e| e[ch]).sum();
+                assert!((sum - total).abs() < 1e-9 * total, "{sum} against {total}");
+            }
+            let placed = report.restored_local + report.restored_wide;
+            assert!((placed - report.rejected).abs() < 1e-9 * report.rejected);
+            assert_eq!(report.lost, 0.0);
+            for (p, a) in added.iter().enumerate() {
+                assert!(a.iter().all(|v| *v >= 0.0));
+                if surface[p] == 0.0 {
+                    assert_eq!(*a, [0.0; 3], "background pixel {p}");
+                }
+            }
+        }
+    }
+
+    /// Where no sample hit a surface the energy has nowhere to go: reported lost.
+    #[test]
+    fn no_surface_loses_the_energy() {
+        let rejected = [[0.0; 3], [3.0; 3], [0.0; 3], [0.0; 3]];
+        let (added, report) = spread(&rejected, &[0.0; 4], (2, 2), &EnergyParams::default());
+        assert_eq!(added, [[0.0; 3]; 4]);
+        assert!((report.lost - 3.0).abs() < 1e-6, "{report:?}");
+    }
+
+    /// ⟨u, M v⟩ = ⟨M u, v⟩: the symmetry the exact scatter rests on.
+    #[test]
+    fn blur_is_symmetric() {
+        let (w, h) = (13usize, 9usize);
+        let u: Vec<f64> = (0..w * h).map(|i| ((i * 7919) % 31) as f64).collect();
+        let v: Vec<f64> = (0..w * h).map(|i| ((i * 104729) % 17) as f64).collect();
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        for radius in [1, 3, 20] {
+            let (mu, mv) = (blur(&u, (w, h), radius), blur(&v, (w, h), radius));
+            assert!((dot(&u, &mv) - dot(&mu, &v)).abs() < 1e-9 * dot(&u, &mv));
+        }
+    }
+
+    #[test]
+    fn integral_sums_boxes() {
+        let (w, h) = (7usize, 5usize);
+        let v: Vec<f64> = (0..w * h).map(|i| (i % 4) as f64).collect();
+        let integral = Integral::of(&v, (w, h));
+        for p in 0..w * h {
+            for reach in [0, 1, 3, 10] {
+                let (x, y) = (p % w, p / w);
+                let slow: f64 = (0..w * h)
+                    .filter(|q| (q % w).abs_diff(x) <= reach && (q / w).abs_diff(y) <= reach)
+                    .map(|q| v[q])
+                    .sum();
+                assert_eq!(integral.around(p, reach), slow);
+            }
+        }
+    }
+}
