@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use piaf_eval::{ImageRef, Series, display, error_against_time_svg, hdr_flip, rel_mse};
-use piaf_filter::{FilterParams, Method, filter};
+use piaf_filter::{EnergyParams, FilterParams, Method, filter, keep_energy};
 use piaf_format::{Capture, CaptureStatistics};
 use piaf_rejection::{RejectionParams, reject};
 use piaf_tracer::{RenderControl, RenderSettings, Scene, render};
@@ -117,7 +117,11 @@ pub(crate) fn run_methods(
     runs.push(run(METHODS[2], raw?, 0.0, raw_s, true));
     let (rejected, rej_s) = time(|| reject(capture, &RejectionParams::paper()));
     rejected?;
-    let (piaf, piaf_s) = time(|| filter(capture, Method::Poisson, &params));
+    // What `piaf filter` gives users: the energy step follows noise removal.
+    let (piaf, piaf_s) = time(|| {
+        let mut image = filter(capture, Method::Poisson, &params)?;
+        keep_energy(capture, &mut image, &EnergyParams::default()).map(|_| image)
+    });
     runs.push(run(METHODS[3], piaf?, rej_s, piaf_s, true));
     if piaf_eval::peers::OIDN_AVAILABLE {
         let albedo = albedo_of(capture);

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use piaf_filter::{FilterParams, Method};
+use piaf_filter::{EnergyParams, FilterParams, Method};
 use piaf_format::Capture;
 use piaf_rejection::RejectionParams;
 
@@ -59,6 +59,10 @@ pub struct FilterArgs {
     /// Filter without noise removal.
     #[arg(long)]
     pub no_rejection: bool,
+    /// Drop the energy of the rejected clusters instead of spreading it back over the
+    /// image (docs/filter.md, "Keeping the energy noise removal drops").
+    #[arg(long, conflicts_with = "no_rejection")]
+    pub no_energy_keep: bool,
     /// Also write a tone-mapped PNG preview here.
     #[arg(long)]
     pub png: Option<PathBuf>,
@@ -137,7 +141,15 @@ pub fn run_filter(a: &FilterArgs) -> Result<()> {
         _ => piaf_rejection::clear(&mut capture)?,
     }
     let t = Instant::now();
-    let image = piaf_filter::filter(&capture, a.method.method(), &params)?;
+    let mut image = piaf_filter::filter(&capture, a.method.method(), &params)?;
+    if rejection.is_some() && a.method == MethodArg::Poisson && !a.no_energy_keep {
+        let r = piaf_filter::keep_energy(&capture, &mut image, &EnergyParams::default())?;
+        eprintln!(
+            "piaf: energy keep: mean luminance {:.5} of the outliers spread back ({:.0} % locally)",
+            (r.restored_local + r.restored_wide) / image.len().max(1) as f64,
+            100.0 * r.restored_local / r.rejected.max(f64::MIN_POSITIVE)
+        );
+    }
     let filter_s = t.elapsed().as_secs_f64();
     let h = capture.header();
     output::write_exr(&a.out, h.width, h.height, &image)?;
