@@ -47,6 +47,7 @@
 //! bit as it was.
 
 use piaf_format::Capture;
+use rayon::prelude::*;
 
 use crate::FilterError;
 
@@ -246,24 +247,23 @@ fn scatter(
 ) -> f64 {
     let radius = box_radius(sigma);
     // (M w)(q): how much surface q's kernel reaches.
-    let reach = blur(surface, size, radius);
+    let lanes: Vec<[f64; 1]> = surface.iter().map(|&w| [w]).collect();
+    let reach = blur(&lanes, size, radius);
     for q in 0..source.len() {
-        if source[q] != [0.0; 3] && reach[q] <= 0.0 {
+        if source[q] != [0.0; 3] && reach[q][0] <= 0.0 {
             source[q] = [0.0; 3];
             waiting[q] = true;
         }
     }
     let placed = source.iter().map(luminance_f64).sum();
-    for ch in 0..3 {
-        let a: Vec<f64> = source
-            .iter()
-            .zip(&reach)
-            .map(|(s, d)| if s[ch] > 0.0 { s[ch] / d } else { 0.0 })
-            .collect();
-        let t = blur(&a, size, radius);
-        for ((added, t), w) in added.iter_mut().zip(&t).zip(surface) {
-            added[ch] += w * t;
-        }
+    let a: Vec<[f64; 3]> = source
+        .iter()
+        .zip(&reach)
+        .map(|(s, d)| s.map(|v| if v > 0.0 { v / d[0] } else { 0.0 }))
+        .collect();
+    let t = blur(&a, size, radius);
+    for ((added, t), w) in added.iter_mut().zip(&t).zip(surface) {
+        (0..3).for_each(|ch| added[ch] += w * t[ch]);
     }
     placed
 }
@@ -313,46 +313,78 @@ fn box_radius(sigma: f64) -> usize {
     ((0.25 + sigma * sigma).sqrt() - 0.5).round().max(1.0) as usize
 }
 
-/// Three box passes of radius `radius` along rows, then three along columns; values
-/// outside the image count as zero and are not written. Each pass is a symmetric
-/// operator and the row and column passes commute, so the whole blur is symmetric: what
-/// `scatter` spreads with it adds up exactly.
-fn blur(values: &[f64], (w, h): (usize, usize), radius: usize) -> Vec<f64> {
+/// Three box passes of radius `radius` along rows, then three along columns, of each
+/// of the N values of every pixel; values outside the image count as zero and are not
+/// written. Each pass is a symmetric operator and the row and column passes commute, so
+/// the whole blur is symmetric: what `scatter` spreads with it adds up exactly. Lines
+/// are blurred in parallel, columns as the rows of the transposed image, the three
+/// channels at once: the step took 0.8 s at 1024² (`water`, 16 spp, 2 threads) with
+/// one channel at a time and columns read in place, 0.3 s so.
+fn blur<const N: usize>(
+    values: &[[f64; N]],
+    (w, h): (usize, usize),
+    radius: usize,
+) -> Vec<[f64; N]> {
+    let rows = |image: &mut [[f64; N]], len: usize| {
+        image.par_chunks_mut(len).for_each_init(
+            || (Vec::new(), Vec::new()),
+            |(line, prefix), row| {
+                for _ in 0..3 {
+                    line.clear();
+                    line.extend_from_slice(row);
+                    box_pass(line, prefix, radius, row);
+                }
+            },
+        )
+    };
     let mut out = values.to_vec();
-    let mut line = Vec::new();
-    let mut prefix = Vec::new();
-    for _ in 0..3 {
-        for y in 0..h {
-            line.clear();
-            line.extend_from_slice(&out[y * w..(y + 1) * w]);
-            box_pass(&line, &mut prefix, radius, |x, v| out[y * w + x] = v);
-        }
-    }
-    for _ in 0..3 {
-        for x in 0..w {
-            line.clear();
-            line.extend((0..h).map(|y| out[y * w + x]));
-            box_pass(&line, &mut prefix, radius, |y, v| out[y * w + x] = v);
+    rows(&mut out, w);
+    let mut columns = transpose(&out, (w, h));
+    rows(&mut columns, h);
+    transpose(&columns, (h, w))
+}
+
+/// The `w` × `h` image `values` (row-major) as an `h` × `w` image, in tiles that stay
+/// in cache.
+fn transpose<const N: usize>(values: &[[f64; N]], (w, h): (usize, usize)) -> Vec<[f64; N]> {
+    const TILE: usize = 32;
+    let mut out = vec![[0.0; N]; values.len()];
+    for y0 in (0..h).step_by(TILE) {
+        for x0 in (0..w).step_by(TILE) {
+            for y in y0..(y0 + TILE).min(h) {
+                for x in x0..(x0 + TILE).min(w) {
+                    out[x * h + y] = values[y * w + x];
+                }
+            }
         }
     }
     out
 }
 
-/// One box pass over `line` from its prefix sums: a run of zeros sums to exactly zero
-/// (a running sum that adds and subtracts would leave rounding residue there).
-fn box_pass(line: &[f64], prefix: &mut Vec<f64>, radius: usize, mut set: impl FnMut(usize, f64)) {
+/// One box pass over `line` into `out`, from prefix sums: a run of zeros sums to
+/// exactly zero (a running sum that adds and subtracts would leave rounding residue
+/// there).
+fn box_pass<const N: usize>(
+    line: &[[f64; N]],
+    prefix: &mut Vec<[f64; N]>,
+    radius: usize,
+    out: &mut [[f64; N]],
+) {
     let n = line.len();
     prefix.clear();
-    prefix.push(0.0);
-    let mut sum = 0.0;
-    for &v in line {
-        sum += v;
+    prefix.push([0.0; N]);
+    let mut sum = [0.0; N];
+    for v in line {
+        (0..N).for_each(|k| sum[k] += v[k]);
         prefix.push(sum);
     }
     let scale = 1.0 / (2 * radius + 1) as f64;
-    for i in 0..n {
-        let (lo, hi) = (i.saturating_sub(radius), (i + radius + 1).min(n));
-        set(i, (prefix[hi] - prefix[lo]) * scale);
+    for (i, out) in out.iter_mut().enumerate() {
+        let (lo, hi) = (
+            &prefix[i.saturating_sub(radius)],
+            &prefix[(i + radius + 1).min(n)],
+        );
+        *out = std::array::from_fn(|k| (hi[k] - lo[k]) * scale);
     }
 }
 
@@ -585,12 +617,48 @@ mod tests {
     #[test]
     fn blur_is_symmetric() {
         let (w, h) = (13usize, 9usize);
-        let u: Vec<f64> = (0..w * h).map(|i| ((i * 7919) % 31) as f64).collect();
-        let v: Vec<f64> = (0..w * h).map(|i| ((i * 104729) % 17) as f64).collect();
-        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let u: Vec<[f64; 1]> = (0..w * h).map(|i| [((i * 7919) % 31) as f64]).collect();
+        let v: Vec<[f64; 1]> = (0..w * h).map(|i| [((i * 104729) % 17) as f64]).collect();
+        let dot =
+            |a: &[[f64; 1]], b: &[[f64; 1]]| a.iter().zip(b).map(|(x, y)| x[0] * y[0]).sum::<f64>();
         for radius in [1, 3, 20] {
             let (mu, mv) = (blur(&u, (w, h), radius), blur(&v, (w, h), radius));
             assert!((dot(&u, &mv) - dot(&mu, &v)).abs() < 1e-9 * dot(&u, &mv));
+        }
+    }
+
+    /// The blur against its definition: three box passes per axis, one at a time.
+    #[test]
+    fn blur_is_three_boxes_per_axis() {
+        let (w, h) = (11usize, 7usize);
+        let v: Vec<f64> = (0..w * h).map(|i| ((i * 37) % 13) as f64).collect();
+        for radius in [1, 2, 9] {
+            let mut slow = v.clone();
+            let boxed = |img: &[f64], x: usize, y: usize, horizontal: bool| {
+                let (n, at) = if horizontal { (w, x) } else { (h, y) };
+                let sum: f64 = (at.saturating_sub(radius)..(at + radius + 1).min(n))
+                    .map(|i| {
+                        if horizontal {
+                            img[y * w + i]
+                        } else {
+                            img[i * w + x]
+                        }
+                    })
+                    .sum();
+                sum / (2 * radius + 1) as f64
+            };
+            for horizontal in [true, true, true, false, false, false] {
+                slow = (0..w * h)
+                    .map(|p| boxed(&slow, p % w, p / w, horizontal))
+                    .collect();
+            }
+            // Two channels at once: the second is the first doubled.
+            let lanes: Vec<[f64; 2]> = v.iter().map(|&x| [x, 2.0 * x]).collect();
+            let fast = blur(&lanes, (w, h), radius);
+            for (a, b) in fast.iter().zip(&slow) {
+                assert!((a[0] - b).abs() < 1e-12, "{a:?} against {b}");
+                assert_eq!(a[1], 2.0 * a[0]);
+            }
         }
     }
 
