@@ -3,8 +3,8 @@
 //! baseline, a cross-bilateral filter on the radiance.
 //!
 //! Both read a capture and never write it; outlier clusters (flagged by
-//! `piaf-rejection`, or none) are left out of the Poisson filter. The image is linear
-//! RGB, row 0 at the top.
+//! `piaf-rejection`, or none) are left out of the Poisson filter, and `keep_energy`
+//! spreads their energy back over its image. The image is linear RGB, row 0 at the top.
 
 // One `unsafe` block, in `poisson::gather`: the call of the copy compiled for
 // x86-64-v3, made only where the CPU has it (`simd`).
