@@ -14,20 +14,21 @@
 //! **What is spread.** e(q), per pixel and channel: Σ over layers and outlier clusters
 //! of R / the pixel's sample count, what the outliers added to the path-traced pixel.
 //!
-//! **Where it goes: where the other fireflies are.** Rare bright paths (caustics,
-//! light through glass or water) are a light transport of their own: where they land
-//! is not where the kept light is. Spreading e in proportion to the filtered image
-//! (a multiplicative gain) put the caustic light of `water` on the brightly lit pool
-//! floor instead of the dim walls it lit, and made the image worse than dropping it;
-//! spreading it additively, in the fireflies' own colour, made it better
-//! (docs/filter.md, "Keeping the energy noise removal drops"). So the rejected energy is
-//! treated as a density of its own and estimated by a kernel whose width adapts to the
-//! support (a balloon estimator): a firefly is spread with a Gaussian of σ = `spread_px`
-//! if the rejected energy within 2σ of it is at least `support` times its own, else
-//! with 2σ, 4σ, … and, past the image's size, evenly over the whole image. Where many
-//! fireflies land (a caustic the kept samples missed) the light comes back where it
-//! belongs, softened; a lone firefly, which no neighbour supports, becomes an
-//! imperceptible lift of the whole image instead of a blob.
+//! **Where it goes: where the other fireflies are.** Rare bright paths (caustics, light
+//! through glass or water) are a light transport of their own: where they land is not
+//! where the kept light is. Spreading e in proportion to the filtered image (a
+//! multiplicative gain) put the rejected light of `water` on the brightly lit pool
+//! floor instead of the dim walls it came from, and made the image worse than dropping
+//! it; spreading it additively, in the fireflies' own colour, made it better
+//! (docs/filter.md, "Keeping the energy noise removal drops"). So the rejected energy
+//! is treated as a density of its own and estimated by a kernel whose width adapts to
+//! the support (a sample-point, or variable-kernel, estimator): a firefly is spread
+//! with a Gaussian of σ = `spread_px` if the rejected energy within 2σ of it is at
+//! least `support` times its own, else with 2σ, 4σ, … and, past the image's size,
+//! evenly over the whole image. Where many fireflies land (a caustic the kept samples
+//! missed) the light comes back where it belongs, softened; a lone firefly, which no
+//! neighbour supports, becomes an imperceptible lift of the whole image instead of a
+//! blob.
 //!
 //! **Kept exactly.** The energy of q is scattered to every pixel p with the share
 //! M(p, q)·w(p) / Σ_p′ M(p′, q)·w(p′), M the blur and w(p) = 1 on pixels whose first
