@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use piaf_eval::{ImageRef, Series, display, error_against_time_svg, hdr_flip, rel_mse};
-use piaf_filter::{FilterParams, Method, filter};
+use piaf_filter::{EnergyParams, FilterParams, Method, filter, keep_energy};
 use piaf_format::{Capture, CaptureStatistics};
 use piaf_rejection::{RejectionParams, reject};
 use piaf_tracer::{RenderControl, RenderSettings, Scene, render};
@@ -120,7 +120,11 @@ pub(crate) fn run_methods(
     runs.push(run(METHODS[2], raw?, 0.0, raw_s, true));
     let (rejected, rej_s) = time(|| reject(capture, &RejectionParams::paper()));
     rejected?;
-    let (piaf, piaf_s) = time(|| filter(capture, Method::Poisson, &params));
+    // What `piaf filter` gives users: the energy step follows noise removal.
+    let (piaf, piaf_s) = time(|| {
+        let mut image = filter(capture, Method::Poisson, &params)?;
+        keep_energy(capture, &mut image, &EnergyParams::default()).map(|_| image)
+    });
     runs.push(run(METHODS[3], piaf?, rej_s, piaf_s, true));
     if piaf_eval::peers::OIDN_AVAILABLE {
         let albedo = piaf_filter::albedo(capture);
@@ -130,8 +134,13 @@ pub(crate) fn run_methods(
         };
         let (denoised, oidn_s) = time(|| oidn(image));
         runs.push(run(METHODS[4], denoised?, 0.0, oidn_s, false));
-        // The capture's outlier bits are still those of the noise removal above.
-        let (denoised, oidn_s) = time(|| oidn(&piaf_filter::image_without_outliers(capture)));
+        // The capture's outlier bits are still those of the noise removal above; the
+        // energy step follows it, as for piaf's filter.
+        let (denoised, oidn_s) = time(|| {
+            let mut image = oidn(&piaf_filter::image_without_outliers(capture))?;
+            keep_energy(capture, &mut image, &EnergyParams::default())?;
+            anyhow::Ok(image)
+        });
         runs.push(run(METHODS[5], denoised?, rej_s, oidn_s, true));
     }
     Ok(runs)

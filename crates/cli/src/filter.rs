@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use piaf_filter::{FilterParams, Method, Mixing};
+use piaf_filter::{EnergyParams, FilterParams, Method, Mixing};
 use piaf_format::Capture;
 use piaf_rejection::RejectionParams;
 
@@ -86,6 +86,10 @@ pub struct FilterArgs {
     /// Filter without noise removal.
     #[arg(long)]
     pub no_rejection: bool,
+    /// Drop the energy of the rejected clusters instead of spreading it back over the
+    /// image (docs/filter.md, "Keeping the energy noise removal drops").
+    #[arg(long, conflicts_with = "no_rejection")]
+    pub no_energy_keep: bool,
     /// Also write a tone-mapped PNG preview here.
     #[arg(long)]
     pub png: Option<PathBuf>,
@@ -179,10 +183,19 @@ pub fn run_filter(a: &FilterArgs) -> Result<()> {
     let t = Instant::now();
     let h = capture.header();
     let (image, what) = match a.method.method() {
-        Some(method) => (
-            piaf_filter::filter(&capture, method, &params)?,
-            format!("{:?} filter (σ = {}, µ = {})", a.method, a.sigma, a.mu),
-        ),
+        Some(method) => {
+            let mut image = piaf_filter::filter(&capture, method, &params)?;
+            if rejection.is_some() && a.method == MethodArg::Poisson && !a.no_energy_keep {
+                let r = piaf_filter::keep_energy(&capture, &mut image, &EnergyParams::default())?;
+                eprintln!(
+                    "piaf: energy keep: mean luminance {:.5} of the outliers spread back ({:.0} % locally)",
+                    (r.restored_local + r.restored_wide) / image.len().max(1) as f64,
+                    100.0 * r.restored_local / r.rejected.max(f64::MIN_POSITIVE)
+                );
+            }
+            let what = format!("{:?} filter (σ = {}, µ = {})", a.method, a.sigma, a.mu);
+            (image, what)
+        }
         None => {
             // Without noise removal the image without outliers would be the
             // path-traced image to rounding; the capture holds the exact one.
@@ -196,8 +209,12 @@ pub fn run_filter(a: &FilterArgs) -> Result<()> {
             };
             let albedo = piaf_filter::albedo(&capture);
             let (w, ht) = (h.width as usize, h.height as usize);
-            let image = piaf_eval::peers::oidn_denoise(w, ht, &color, &albedo, capture.normal())
-                .map_err(anyhow::Error::msg)?;
+            let mut image =
+                piaf_eval::peers::oidn_denoise(w, ht, &color, &albedo, capture.normal())
+                    .map_err(anyhow::Error::msg)?;
+            if rejection.is_some() && !a.no_energy_keep {
+                piaf_filter::keep_energy(&capture, &mut image, &EnergyParams::default())?;
+            }
             (image, format!("OIDN on {input}"))
         }
     };

@@ -3,8 +3,8 @@
 //! baseline, a cross-bilateral filter on the radiance.
 //!
 //! Both read a capture and never write it; outlier clusters (flagged by
-//! `piaf-rejection`, or none) are left out of the Poisson filter. The image is linear
-//! RGB, row 0 at the top.
+//! `piaf-rejection`, or none) are left out of the Poisson filter, and `keep_energy`
+//! spreads their energy back over its image. The image is linear RGB, row 0 at the top.
 //!
 //! For a denoiser from outside (OIDN), it also gives the path-traced image without the
 //! outlier clusters (`image_without_outliers`) and the per-pixel albedo (`albedo`).
@@ -14,12 +14,14 @@
 #![deny(unsafe_code)]
 
 mod cross_bilateral;
+mod energy;
 mod geometry;
 mod outliers;
 mod poisson;
 mod simd;
 
 pub use cross_bilateral::{albedo, cross_bilateral};
+pub use energy::{EnergyParams, EnergyReport, keep_energy};
 pub use geometry::GeometryParams;
 pub use outliers::image_without_outliers;
 pub use poisson::{PoissonFilter, poisson_filter, poisson_filter_layer};
