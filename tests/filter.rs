@@ -287,6 +287,14 @@ fn thin_dark_lines_survive_a_21x21_window() {
     let poisson = line_error(&filter(&c, Method::Poisson, &params).unwrap());
     let cross = line_error(&filter(&c, Method::CrossBilateral, &params).unwrap());
     let raw = line_error(&filter(&c, Method::None, &params).unwrap());
+    let paper = FilterParams {
+        mixing: Mixing::Paper,
+        ..params
+    };
+    let paper = line_error(&filter(&c, Method::Poisson, &paper).unwrap());
+    eprintln!(
+        "relative MSE on the lines: Poisson {poisson}, paper's mixing {paper}, cross-bilateral {cross}, raw {raw}"
+    );
     assert!(poisson < 2e-5, "relative MSE on the lines {poisson}");
     assert!(
         poisson < 0.2 * cross,

@@ -281,8 +281,8 @@ fn similarities(
 /// What one run of a window pixel's clusters (N samples in one slot, Σ lum Î = `lum`)
 /// adds to χ² and to its degrees of freedom, lane by lane: (N_p − N)² / (N_p + N) − N_p
 /// for the counts (see `similarities`), and, where p has samples in the band too, the
-/// squared difference of the two means over its variance,
-///   (m_p − lum/N)² / (v_p (1/N_p + 1/N)),
+/// squared difference of the two means over its variance, less `MEAN_TEST_SLACK`,
+///   max(0, (m_p − lum/N)² / (v_p (1/N_p + 1/N)) − slack),
 /// one degree of freedom more; a gap run (N_p = 0) adds one as well. Without the mean
 /// test a neighbour whose counts match p's but whose band lies lower or higher (a
 /// gradient of the light across the window) would be kept at any sample count.
@@ -297,7 +297,8 @@ fn run_terms(count: f32x4, lum: f32x4, [n_p, mean_p, inv_var]: [f32x4; 3]) -> (f
     let counts = d * d * count * r - n_p;
     // (m_p − lum/N)² N_p N / (N_p + N) = (m_p N − lum)² N_p r.
     let e = mean_p * count - lum;
-    let means = e * e * inv_var * n_p * r;
+    let slack = f32x4::splat(MEAN_TEST_SLACK);
+    let means = (e * e * inv_var * n_p * r - slack).fast_max(f32x4::ZERO);
     let has_samples = count.simd_gt(f32x4::ZERO);
     let shared = n_p.simd_gt(f32x4::ZERO) & has_samples;
     // A gap run, or a band both pixels have samples in, is one more degree of freedom.
@@ -363,3 +364,11 @@ fn weigh<const IN_TABLE: bool>(
         targets[t].window_sums[slots[t] as usize & (SLOT_INDEX - 1)] += weighed[t];
     }
 }
+
+/// What the mean test forgives: a squared difference of two band means up to this many
+/// variances costs nothing (about 2 standard deviations), so that where the light is
+/// the same the weights do not follow p's own noise (a range weight on a noisy p pulls
+/// the result toward it: thin dark lines at 16 spp, relMSE 2.3·10⁻⁵ without the slack,
+/// 5.2·10⁻⁶ with it, 5.1·10⁻⁶ for the paper's mixing); where a gradient moves the mean,
+/// the difference grows like the count and the slack stops mattering.
+pub(super) const MEAN_TEST_SLACK: f32 = 4.0;
