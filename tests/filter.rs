@@ -142,9 +142,9 @@ fn mean_over(img: &[[f32; 3]], w: usize, range: std::ops::Range<usize>) -> f32 {
 }
 
 /// Every pixel draws from one mixture: 10 % of the samples at 10 × the irradiance of the
-/// rest. The consistent mixing keeps the rare bright band's share; the paper's weighs
-/// each band by how well its counts agree across the window, and the rare band's agree
-/// less (analytic limit −15 % on this mean; docs/filter.md).
+/// rest. The consistent mixing keeps the rare bright band's share (measured −0.04 %);
+/// the paper's weighs each band by how well its counts agree across the window, and the
+/// rare band's agree less (measured −14 %, analytic limit −15 %; docs/filter.md).
 #[test]
 fn a_rare_bright_band_keeps_its_share_at_256_spp() {
     let irr = |_, _, rng: &mut SampleStream| if rng.uniform() < 0.1 { 10.0 } else { 1.0 };
@@ -389,8 +389,9 @@ fn a_firefly_is_flagged_and_a_caustic_is_kept() {
 /// The bundled `bars` and `spheres` at 16 spp against a 1024-spp render of another seed
 /// (128 × 128 to keep the suite fast). Asserted: the Poisson filter beats the unfiltered
 /// image on both, and the cross-bilateral filter on `spheres`. On `bars` it does not beat
-/// the cross-bilateral filter (measured 0.0296 against 0.0248); that result is reported
-/// in the closing note and printed here, not asserted away.
+/// the cross-bilateral filter (measured 0.0280 against 0.0248 with the consistent
+/// mixing, 0.0296 with the paper's); that result is reported in docs/filter.md and
+/// printed here, not asserted away.
 #[test]
 fn poisson_filter_on_rendered_bars_and_spheres_at_16_spp() {
     use piaf_tracer::{RenderControl, RenderSettings, Scene, render};

@@ -53,6 +53,8 @@ pub struct FilterParams {
 }
 
 impl FilterParams {
+    /// The paper's parameter values (σ = 11, µ = 0.5) with the default, consistent
+    /// mixing; `Mixing::Paper` gives the paper's reading of step 4 as well.
     pub fn paper() -> Self {
         Self {
             window_px: 11,
