@@ -193,7 +193,15 @@ pub fn run_filter(a: &FilterArgs) -> Result<()> {
                     100.0 * r.restored_local / r.rejected.max(f64::MIN_POSITIVE)
                 );
             }
-            let what = format!("{:?} filter (σ = {}, µ = {})", a.method, a.sigma, a.mu);
+            let mixing = match (a.method, params.mixing) {
+                (MethodArg::Poisson, Mixing::Prior(tau)) => format!(", mixture prior τ = {tau}"),
+                (MethodArg::Poisson, m) => format!(", {m:?} mixing").to_lowercase(),
+                _ => String::new(),
+            };
+            let what = format!(
+                "{:?} filter (σ = {}, µ = {}{mixing})",
+                a.method, a.sigma, a.mu
+            );
             (image, what)
         }
         None => {
