@@ -613,3 +613,45 @@ fn reference_is_rendered_once_then_served_from_the_cache() {
     assert_ne!(other, first, "another spp is another reference");
     assert!(log.contains("rendering the reference"), "{log}");
 }
+
+/// A setting tuned with `piaf sweep` gives the image `piaf filter` gives with it (noise
+/// removal, the filter and the energy step alike).
+#[test]
+fn sweep_and_filter_give_the_same_image_for_one_setting() {
+    let dir = temp_dir();
+    let input = dir.path().join("in.capture");
+    let mut data = random_capture(16, 16, 3, 8, 8, 5);
+    for c in &mut data.clusters {
+        c.set_outlier(false);
+    }
+    data.write_atomic(&input).unwrap();
+    let filtered = dir.path().join("f.exr");
+    let swept = dir.path().join("sweep");
+    let input = input.to_str().unwrap();
+    let setting = ["--density", "16", "--sigma", "3"];
+    let o = piaf(
+        &[
+            &["filter", input, "--out", filtered.to_str().unwrap()],
+            &setting[..],
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        !stderr(&o).contains(": 0 of "),
+        "d = 16 in a 3×3 window flags something, so the energy step has work: {}",
+        stderr(&o)
+    );
+    let o = piaf(
+        &[
+            &["sweep", input, "--out", swept.to_str().unwrap()],
+            &setting[..],
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The EXR writer is deterministic: the same pixels give the same bytes.
+    let same =
+        std::fs::read(&filtered).unwrap() == std::fs::read(swept.join("d16-s3.exr")).unwrap();
+    assert!(same, "piaf sweep and piaf filter differ for d = 16, σ = 3");
+}

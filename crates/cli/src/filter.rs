@@ -367,11 +367,14 @@ pub fn run_sweep(a: &SweepArgs) -> Result<()> {
         let report = piaf_rejection::reject(&mut capture, r)?;
         let rejection_s = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
-        let image = piaf_filter::filter(
+        let mut image = piaf_filter::filter(
             &capture,
             Method::Poisson,
             &filter_params(a.mu, r.window_px)?,
         )?;
+        // As `piaf filter` does after noise removal, so that a setting chosen here gives
+        // the image `piaf filter` gives with it.
+        piaf_filter::keep_energy(&capture, &mut image, &EnergyParams::default())?;
         let filter_s = t1.elapsed().as_secs_f64();
         let name = format!("d{}-s{}", r.density, r.window_px);
         output::write_exr(&a.out.join(format!("{name}.exr")), w, h, &image)?;
