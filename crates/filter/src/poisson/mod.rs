@@ -237,11 +237,10 @@ fn filter_pixels(
         let held = &s.stripes[l];
         let in_table = s.targets.iter().all(|t| t.in_table)
             && (held.max_pixel_count as usize) < poisson.table().1;
-        let consistent = mixing == Mixing::Consistent;
-        let gather_row = match (in_table, consistent) {
-            (true, true) => gather::gather_row::<true, true>,
-            (true, false) => gather::gather_row::<true, false>,
-            (false, true) => gather::gather_row::<false, true>,
+        // The consistent mixing uses no weight table, so one copy serves it.
+        let gather_row = match (mixing == Mixing::Consistent, in_table) {
+            (true, _) => gather::gather_row::<true, true>,
+            (false, true) => gather::gather_row::<true, false>,
             (false, false) => gather::gather_row::<false, false>,
         };
         // The columns and rows the four windows cover together.

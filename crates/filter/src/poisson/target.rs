@@ -60,7 +60,6 @@ impl Target {
     /// last band.
     pub fn start(&mut self, layer: &Layer, p: Option<usize>, poisson: &PoissonFilter) {
         self.bands.clear();
-        let mut own_irradiance = [[0.0f32; 3]; MAX_BANDS];
         let mut n_p = [0u32; SLOTS];
         self.texture = p.map_or([0.0; 3], |p| layer.texture[p]);
         let own = p.map_or(&[][..], |p| layer.clusters.of(p));
@@ -70,9 +69,10 @@ impl Target {
             let k = self.bands.push(c.min, c.max);
             if n_p[2 * k + 1] == 0 {
                 self.own_radiance[k] = [0.0; 3];
+                self.own_irradiance[k] = [0.0; 3];
             }
             add(&mut self.own_radiance[k], c.radiance);
-            add(&mut own_irradiance[k], c.irradiance);
+            add(&mut self.own_irradiance[k], c.irradiance);
             n_p[2 * k + 1] = n_p[2 * k + 1].saturating_add(c.n_samples());
         }
         let n_bands = self.bands.len();
@@ -80,7 +80,7 @@ impl Target {
         let t_p = self.texture;
         let lit = |i: [f32; 3]| luminance([i[0] * t_p[0], i[1] * t_p[1], i[2] * t_p[2]]);
         let (mut all_r, mut all_i) = ([0.0f32; 3], [0.0f32; 3]);
-        let own = self.own_radiance.iter().zip(&own_irradiance);
+        let own = self.own_radiance.iter().zip(&self.own_irradiance);
         for ((&r, &i), f_s) in own.zip(&mut self.f_s_band).take(n_bands) {
             *f_s = f_s_of(luminance(r), lit(i));
             add(&mut all_r, r);
@@ -97,9 +97,8 @@ impl Target {
         self.n_p[..self.n_slots].copy_from_slice(&n_p[..self.n_slots]);
         self.window_sums[..self.n_slots].fill(f32x4::ZERO);
         self.n_p_all = n_p.iter().map(|&n| n as f32).sum();
-        self.own_irradiance[..n_bands].copy_from_slice(&own_irradiance[..n_bands]);
         self.slot_stats[..self.n_slots].fill(f32x4::ZERO);
-        for (k, &irradiance) in own_irradiance.iter().enumerate().take(n_bands) {
+        for (k, &irradiance) in self.own_irradiance.iter().enumerate().take(n_bands) {
             let slot = 2 * k + 1;
             let mean = luminance(irradiance) / n_p[slot] as f32;
             let var = self.bands.sample_variance(k, mean);
