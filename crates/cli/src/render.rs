@@ -97,7 +97,7 @@ pub struct RenderArgs {
     /// Samples per pixel between cluster merges.
     #[arg(long, default_value_t = 4)]
     pub batch: usize,
-    /// How the merge score compares gradients (ALGORITHM.md §2).
+    /// How the merge score compares gradients (docs/algorithm.md §2).
     #[arg(long, value_enum, default_value_t = GradientArg::Absolute)]
     pub gradient: GradientArg,
     /// Trace without clustering and write no capture (for benchmarks only).

@@ -16,7 +16,7 @@ pub fn luminance(rgb: [f32; 3]) -> f32 {
 
 /// Eqn. 7: Overlap(Cp, C) = |A(C′) ∩ A(Cp)| / |A(Cp)|, the share of the luminance
 /// interval `cp` = [min, max] that lies inside `c` widened by µ to
-/// [min·(1 − µ), max·(1 + µ)] (ALGORITHM.md §3, "Reading"). A zero-length `cp` (one
+/// [min·(1 − µ), max·(1 + µ)] (docs/algorithm.md §3, "Reading"). A zero-length `cp` (one
 /// sample, or identical samples) overlaps fully if it lies inside the widened `c`, else
 /// not at all. Shared by noise removal and the filter, so it lives with the cluster.
 pub fn overlap(cp: (f32, f32), c: (f32, f32), mu: f32) -> f32 {
@@ -127,7 +127,7 @@ impl ClusterStatistics {
     }
 
     /// Mean luminance gradient Δ = (max − min)/(num − 1) used by the merge score (Eqn. 6);
-    /// 0 for a one-sample cluster (ALGORITHM.md §2, "Reading").
+    /// 0 for a one-sample cluster (docs/algorithm.md §2, "Reading").
     pub fn gradient(&self) -> f32 {
         let n = self.n_samples();
         if n <= 1 {

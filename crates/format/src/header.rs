@@ -96,7 +96,7 @@ pub struct CaptureHeader {
 }
 
 impl CaptureHeader {
-    /// A header with the paper's defaults (ALGORITHM.md table) for a `width`×`height` image.
+    /// A header with the paper's defaults (docs/algorithm.md, "Defaults") for a `width`×`height` image.
     pub fn with_paper_defaults(width: u32, height: u32) -> Self {
         Self {
             width,

@@ -3,7 +3,7 @@
 //! with a constant reflectance Ks, visible-normal sampling, separable Smith shadowing),
 //! a tinted perfect mirror and a smooth dielectric with exact unpolarised Fresnel.
 //!
-//! Each model also reports its split `f_r = f_t · f_s` (ALGORITHM.md §1): the texture
+//! Each model also reports its split `f_r = f_t · f_s` (docs/algorithm.md §1): the texture
 //! colour f_t (albedo or Ks) is what the capture's texture buffer T records.
 
 use std::f32::consts::{FRAC_1_PI, PI};

@@ -7,7 +7,7 @@
 
 use piaf_format::{ClusterStatistics, luminance};
 
-/// How the gradient change enters the merge score (ALGORITHM.md §2, "Reading").
+/// How the gradient change enters the merge score (docs/algorithm.md §2, "Reading").
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum GradientDifference {
     /// |Δ_n − Δ_{n+1}|: pairs of similar gradient merge first (the default).
