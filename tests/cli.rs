@@ -415,7 +415,7 @@ fn filter_method_oidn_needs_the_oidn_feature() {
         args.extend_from_slice(extra);
         piaf(&args)
     };
-    if piaf_eval::peers::OIDN_AVAILABLE {
+    if piaf_filter::OIDN_AVAILABLE {
         for (extra, input) in [
             (&[][..], "OIDN on the path-traced image"),
             (
@@ -434,8 +434,7 @@ fn filter_method_oidn_needs_the_oidn_feature() {
         assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
         let err = stderr(&o);
         assert!(
-            err.contains("built without the `oidn` feature")
-                && err.contains("--features piaf-eval/oidn"),
+            err.contains("built without the `oidn` feature") && err.contains("--features oidn"),
             "{err}"
         );
         assert!(!err.contains("panicked"), "{err}");

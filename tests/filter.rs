@@ -411,7 +411,7 @@ fn poisson_filter_on_rendered_bars_and_spheres_at_16_spp() {
         let mut c = Capture::from_data(noisy.capture.as_ref().unwrap()).unwrap();
         reject(&mut c, &RejectionParams::paper()).unwrap();
         let err = |m: Method| {
-            piaf_eval::rel_mse(
+            piaf_metrics::rel_mse(
                 &filter(&c, m, &FilterParams::paper()).unwrap(),
                 &reference,
                 0.01,
@@ -461,7 +461,7 @@ fn the_default_filter_converges_on_cornell() {
         let mut c = Capture::from_data(noisy.capture.as_ref().unwrap()).unwrap();
         reject(&mut c, &RejectionParams::paper()).unwrap();
         let filtered = filter(&c, Method::Poisson, &FilterParams::paper()).unwrap();
-        let err = |image: &[[f32; 3]]| piaf_eval::rel_mse(image, &reference, 0.01);
+        let err = |image: &[[f32; 3]]| piaf_metrics::rel_mse(image, &reference, 0.01);
         (err(&filtered), err(&noisy.image))
     });
     eprintln!("cornell 48², relMSE (filtered, path traced) at 16, 64, 256 spp: {errors:?}");

@@ -1,26 +1,22 @@
-//! `piaf inspect`: prints a capture's header, section table and statistics, optionally
-//! after a full `--verify`.
+//! `piaf inspect`: prints what the library finds in a capture — header, section table and
+//! statistics, optionally after a full `--verify` — as text or JSON.
 
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::{Context, Result};
-use piaf_format::{Capture, CaptureStatistics};
-use serde_json::json;
+use anyhow::Result;
+use piaf::Inspection;
+
+use crate::print::print_stdout;
 
 pub fn run(path: &Path, verify: bool, as_json: bool) -> Result<()> {
-    let capture = Capture::open(path).context("opening the capture")?;
-    if verify {
-        capture.verify().context("verifying the capture")?;
-    }
-    let stats = CaptureStatistics::of(&capture);
+    let inspection = piaf::inspect(path, verify)?;
     if as_json {
-        let json = serde_json::to_string_pretty(&to_json(&capture, &stats, verify))?;
-        crate::output::print_stdout(&format!("{json}\n"))?;
+        let json = serde_json::to_string_pretty(&inspection)?;
+        print_stdout(&format!("{json}\n"))
     } else {
-        crate::output::print_stdout(&to_text(&capture, &stats, verify))?;
+        print_stdout(&to_text(&inspection))
     }
-    Ok(())
 }
 
 const MB: f64 = 1024.0 * 1024.0;
@@ -33,36 +29,11 @@ fn percent(part: u64, whole: u64) -> f64 {
     }
 }
 
-fn to_json(c: &Capture, s: &CaptureStatistics, verified: bool) -> serde_json::Value {
-    let p = c.prelude();
-    let sections: Vec<_> = c
-        .sections()
-        .iter()
-        .map(|e| {
-            json!({
-                "tag": e.tag_name(), "known": e.kind().is_some(),
-                "element_type": e.element_type, "element_size": e.element_size,
-                "element_count": e.element_count, "offset": e.offset,
-                "length": e.length, "crc32": e.crc32,
-            })
-        })
-        .collect();
-    json!({
-        "path": c.path(),
-        "format": { "major": p.major, "minor": p.minor, "flags": p.flags, "file_len": p.file_len },
-        "header": c.header(),
-        "sections": sections,
-        "statistics": s,
-        "verified": verified,
-    })
-}
-
-fn to_text(c: &Capture, s: &CaptureStatistics, verified: bool) -> String {
-    let h = c.header();
-    let p = c.prelude();
+fn to_text(i: &Inspection) -> String {
+    let (h, p, s, verified) = (&i.header, &i.format, &i.statistics, i.verified);
     let mut o = String::new();
     let v3 = |v: [f32; 3]| format!("({}, {}, {})", v[0], v[1], v[2]);
-    let _ = writeln!(o, "capture      {}", c.path().display());
+    let _ = writeln!(o, "capture      {}", i.path);
     let _ = writeln!(
         o,
         "format       {}.{}, {} bytes",
@@ -117,22 +88,12 @@ fn to_text(c: &Capture, s: &CaptureStatistics, verified: bool) -> String {
         "\nsections\n  {:<9} {:>4} {:>5} {:>12} {:>12} {:>14}  crc32",
         "tag", "type", "size", "count", "offset", "bytes"
     );
-    for e in c.sections() {
-        let unknown = if e.kind().is_none() {
-            "  (unknown, skipped)"
-        } else {
-            ""
-        };
+    for e in &i.sections {
+        let unknown = if !e.known { "  (unknown, skipped)" } else { "" };
         let _ = writeln!(
             o,
             "  {:<9} {:>4} {:>5} {:>12} {:>12} {:>14}  {:08x}{unknown}",
-            e.tag_name(),
-            e.element_type,
-            e.element_size,
-            e.element_count,
-            e.offset,
-            e.length,
-            e.crc32
+            e.tag, e.element_type, e.element_size, e.element_count, e.offset, e.length, e.crc32
         );
     }
     let _ = writeln!(o, "\nstatistics (the paper's Table 2)");

@@ -1,20 +1,17 @@
-//! `piaf`, the command line: parses arguments, opens files, reports progress and errors,
-//! and calls the library crates. It holds no algorithm of its own.
+//! `piaf`, the command line: parses arguments, calls the `piaf` library, shows progress
+//! and prints what it returns. It holds no algorithm, no default and no file logic of
+//! its own.
 //!
 //! Exit codes: 0 success; 1 the command failed on its input or environment (a damaged or
 //! missing file, an unsupported version, a refused comparison); 2 a usage error (clap);
 //! 101 an internal bug (a panic).
 
 mod compare;
-mod eval;
 mod filter;
+mod harness;
 mod inspect;
-mod merge;
-mod metrics;
-mod output;
-mod reference;
+mod print;
 mod render;
-mod stability;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -34,11 +31,18 @@ enum Command {
     /// Render a scene: write its capture, the path-traced image (EXR) and a PNG preview.
     Render(render::RenderArgs),
     /// Chart error against time for every method on the bundled scenes (docs/results.md).
-    Eval(eval::EvalArgs),
+    Eval(harness::EvalArgs),
     /// Render (or find cached) a converged reference image of a scene by path tracing.
-    Reference(reference::ReferenceArgs),
+    Reference(harness::ReferenceArgs),
     /// Merge captures of one scene rendered with different seeds into one capture.
-    Merge(merge::MergeArgs),
+    Merge {
+        /// Captures of the same scene, camera and settings, each rendered with its own seed.
+        #[arg(required = true, num_args = 2..)]
+        captures: Vec<PathBuf>,
+        /// The merged capture to write.
+        #[arg(long, short)]
+        out: PathBuf,
+    },
     /// Remove noise and filter a capture into an image (the capture file is never modified).
     Filter(filter::FilterArgs),
     /// Run noise removal and write a new capture with the outlier bits set.
@@ -86,9 +90,9 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Render(args) => render::run(&args),
-        Command::Merge(args) => merge::run(&args),
-        Command::Eval(args) => eval::run(&args),
-        Command::Reference(args) => reference::run(&args),
+        Command::Merge { captures, out } => merge(&captures, &out),
+        Command::Eval(args) => harness::run_eval(&args),
+        Command::Reference(args) => harness::run_reference(&args),
         Command::Filter(args) => filter::run_filter(&args),
         Command::Reject(args) => filter::run_reject(&args),
         Command::Sweep(args) => filter::run_sweep(&args),
@@ -102,7 +106,7 @@ fn main() -> ExitCode {
             test,
             reference,
             json,
-        } => metrics::run(&test, &reference, json),
+        } => metrics(&test, &reference, json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -111,4 +115,34 @@ fn main() -> ExitCode {
             ExitCode::from(1)
         }
     }
+}
+
+fn merge(captures: &[PathBuf], out: &std::path::Path) -> anyhow::Result<()> {
+    let paths: Vec<&std::path::Path> = captures.iter().map(PathBuf::as_path).collect();
+    let merged = piaf::merge(&paths, out)?;
+    eprintln!(
+        "piaf: merged {} captures ({} spp in all, seeds {}) into {}",
+        merged.n_captures,
+        merged.spp,
+        merged.seeds,
+        out.display()
+    );
+    Ok(())
+}
+
+fn metrics(test: &std::path::Path, reference: &std::path::Path, json: bool) -> anyhow::Result<()> {
+    let m = piaf::measure(test, reference)?;
+    if json {
+        return print::print_stdout(&format!("{}\n", serde_json::to_string_pretty(&m)?));
+    }
+    let (w, h, e) = (m.width, m.height, &m.metrics);
+    let mut text = format!(
+        "test       {}\nreference  {} ({w} × {h})\nrelMSE     {:.6}   (ε = 0.01)\nSMAPE      {:.6}\nPSNR       {:.3} dB (displayed image)\nSSIM       {:.6}   (displayed luma)\nFLIP       {:.6}   (HDR-FLIP, mean)\n",
+        m.test, m.reference, e.rel_mse, e.smape, e.psnr_db, e.ssim, e.flip
+    );
+    let bad = m.non_finite_or_negative_values;
+    if bad > 0 {
+        text += &format!("warning    {bad} non-finite or negative values in the test image\n");
+    }
+    print::print_stdout(&text)
 }

@@ -1,69 +1,101 @@
-//! Image error metrics against a reference. Images are linear RGB, one `[f32; 3]` per
-//! pixel, row-major from the top left, of equal size.
+//! piaf's experiment harness: every number in `docs/results.md` and `docs/stability.md`
+//! comes from here. It renders converged references (cached under `.piaf-cache/`), runs
+//! every compared [`Method`] on captures of the bundled scenes at several sample counts
+//! ([`error_against_time`]) and on the cases where denoisers fail ([`stability`]), and
+//! writes the charts, crops, tables and pages. `piaf eval` and `piaf reference` only call
+//! it.
 //!
-//! Conventions differ between papers; piaf's are (`docs/results.md` repeats them):
-//! - **relMSE**: mean over pixels and channels of (x − r)² / (r² + ε), ε = 0.01.
-//! - **SMAPE**: mean over pixels and channels of |x − r| / (|x| + |r| + ε), ε = 0.01;
-//!   0 (equal) to 1 (one of the two is black).
-//! - **PSNR** and **SSIM** on the displayed image: clamped to [0, 1] and sRGB-encoded,
-//!   as the PNG previews are; PSNR over the three channels, SSIM on the luma (8-bit,
-//!   `image-compare`'s mean SSIM over 8 × 8 windows).
-//! - **FLIP**: HDR-FLIP (Andersson et al. 2021): LDR-FLIP (NVIDIA's implementation, through
-//!   `nv-flip`) of the two images tone-mapped with ACES at exposures spread from the one
-//!   that keeps the reference's brightest pixel below 0.85 to the one that lifts its
-//!   median to 0.85, the per-pixel maximum over exposures, then the mean.
+//! It sits above the libraries it measures (tracer, rejection, filter, metrics, scenegen)
+//! and below the `piaf` library of operations; nothing here parses arguments or prints
+//! progress: that goes through a [`Log`].
 
 #![forbid(unsafe_code)]
 
 mod chart;
-mod flip;
-mod metrics;
-pub mod peers;
+mod error_time;
+mod methods;
+pub mod reference;
+mod stability;
 
 pub use chart::{Series, error_against_time_svg};
-pub use flip::{hdr_flip, ldr_flip};
-pub use metrics::{Metrics, REL_MSE_EPSILON, SMAPE_EPSILON, psnr, rel_mse, smape, ssim};
+pub use error_time::{EvalOptions, error_against_time};
+pub use methods::{Method, MethodRun, run_methods};
+pub use reference::{ReferenceRecord, ensure_reference, reference_settings};
+pub use stability::{Outcome, stability};
 
-/// An image to measure: linear RGB pixels, `width × height` of them.
-#[derive(Debug, Clone, Copy)]
-pub struct ImageRef<'a> {
-    pub width: usize,
-    pub height: usize,
-    pub pixels: &'a [[f32; 3]],
-}
-
-impl<'a> ImageRef<'a> {
-    /// # Panics
-    /// If `pixels` does not hold `width × height` pixels.
-    pub fn new(width: usize, height: usize, pixels: &'a [[f32; 3]]) -> Self {
-        assert_eq!(pixels.len(), width * height, "width × height pixels");
-        Self {
-            width,
-            height,
-            pixels,
-        }
+/// Where the harness reports what it is doing; the command line draws it.
+pub trait Log: Sync {
+    /// A line of status ("eval cornell at 16 spp").
+    fn note(&self, text: &str);
+    /// A long render starts (a reference): `samples` is its total, samples per pixel
+    /// times pixels.
+    fn tracing_started(&self, samples: u64) {
+        let _ = samples;
     }
+    /// `done` of `total` samples per pixel of that render are traced.
+    fn tracing_progress(&self, done: u32, total: u32) {
+        let _ = (done, total);
+    }
+    /// That render is over.
+    fn tracing_finished(&self) {}
 }
 
-/// The sRGB transfer function of a linear value in [0, 1].
-pub fn srgb_encode(v: f32) -> f32 {
-    let v = if v.is_finite() {
-        v.clamp(0.0, 1.0)
+/// A [`Log`] that drops everything (for tests and library callers).
+pub struct Quiet;
+
+impl Log for Quiet {
+    fn note(&self, _text: &str) {}
+}
+
+/// What can stop a run.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    Scene(#[from] piaf_tracer::SceneError),
+    #[error(transparent)]
+    Settings(#[from] piaf_tracer::SettingsError),
+    #[error(transparent)]
+    Capture(#[from] piaf_format::CaptureError),
+    #[error(transparent)]
+    Rejection(#[from] piaf_rejection::RejectionError),
+    #[error(transparent)]
+    Filter(#[from] piaf_filter::FilterError),
+    #[error(transparent)]
+    Image(#[from] piaf_metrics::ImageError),
+    #[error("{what} {}: {source}", path.display())]
+    Io {
+        what: &'static str,
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Plan(String),
+}
+
+/// Writes `bytes` to `path` atomically, naming the file in the error.
+pub(crate) fn write_file(path: &std::path::Path, bytes: &[u8]) -> Result<(), EvalError> {
+    piaf_format::write_file_atomically(path, bytes).map_err(|source| EvalError::Io {
+        what: "writing",
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+pub(crate) fn create_dir(path: &std::path::Path) -> Result<(), EvalError> {
+    std::fs::create_dir_all(path).map_err(|source| EvalError::Io {
+        what: "creating",
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// The command line that regenerates a page, with the OIDN feature when this build has it.
+pub fn eval_command(args: &str) -> String {
+    let features = if piaf_filter::OIDN_AVAILABLE {
+        " --features oidn"
     } else {
-        0.0
+        ""
     };
-    if v <= 0.003_130_8 {
-        12.92 * v
-    } else {
-        1.055 * v.powf(1.0 / 2.4) - 0.055
-    }
-}
-
-/// The displayed image: each channel clamped to [0, 1] and sRGB-encoded (non-finite
-/// values show as black).
-pub fn display(pixels: &[[f32; 3]]) -> Vec<[f32; 3]> {
-    pixels
-        .iter()
-        .map(|p| [srgb_encode(p[0]), srgb_encode(p[1]), srgb_encode(p[2])])
-        .collect()
+    format!("cargo run --release -p piaf-cli{features} -- {args}")
 }

@@ -6,8 +6,10 @@
 //! `piaf-rejection`, or none) are left out of the Poisson filter, and `keep_energy`
 //! spreads their energy back over its image. The image is linear RGB, row 0 at the top.
 //!
-//! For a denoiser from outside (OIDN), it also gives the path-traced image without the
-//! outlier clusters (`image_without_outliers`) and the per-pixel albedo (`albedo`).
+//! For a denoiser from outside, Intel Open Image Denoise (`oidn_denoise`, behind the
+//! `oidn` feature), it also gives the path-traced image without the outlier clusters
+//! (`image_without_outliers`) and the per-pixel albedo (`albedo`); `oidn` runs it on a
+//! capture.
 
 // One `unsafe` block, in `poisson::gather`: the call of the copy compiled for
 // x86-64-v3, made only where the CPU has it (`simd`).
@@ -16,6 +18,7 @@
 mod cross_bilateral;
 mod energy;
 mod geometry;
+mod oidn;
 mod outliers;
 mod poisson;
 mod simd;
@@ -23,6 +26,7 @@ mod simd;
 pub use cross_bilateral::{albedo, cross_bilateral};
 pub use energy::{EnergyParams, EnergyReport, keep_energy};
 pub use geometry::GeometryParams;
+pub use oidn::{OIDN_AVAILABLE, oidn_denoise};
 pub use outliers::image_without_outliers;
 pub use poisson::{PoissonFilter, poisson_filter, poisson_filter_layer};
 
@@ -121,6 +125,27 @@ pub enum FilterError {
     Params(String),
     #[error(transparent)]
     Capture(#[from] CaptureError),
+    /// Open Image Denoise failed, or this build does not have it.
+    #[error("{0}")]
+    Oidn(String),
+}
+
+/// Open Image Denoise on `color` (the capture's path-traced image, or the image without
+/// its outlier clusters), with the capture's albedo and first-hit normal.
+pub fn oidn(
+    capture: &piaf_format::Capture,
+    color: &[[f32; 3]],
+) -> Result<Vec<[f32; 3]>, FilterError> {
+    let h = capture.header();
+    let albedo = albedo(capture);
+    oidn_denoise(
+        h.width as usize,
+        h.height as usize,
+        color,
+        &albedo,
+        capture.normal(),
+    )
+    .map_err(FilterError::Oidn)
 }
 
 /// Runs `method` on `capture`.

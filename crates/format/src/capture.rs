@@ -291,6 +291,18 @@ impl Capture {
     /// Writes the capture as it is now in memory (e.g. with outlier bits set) to `path`
     /// atomically, with fresh checksums. `path` must not be the file this capture maps.
     pub fn write_atomic(&self, path: &Path, header: &CaptureHeader) -> Result<(), CaptureError> {
+        self.stage(path, header)?
+            .commit()
+            .map_err(|e| CaptureError::new(path, Problem::Io(e)))
+    }
+
+    /// [`Capture::write_atomic`] up to the rename: nothing at `path` changes until the
+    /// staged file is committed.
+    pub fn stage(
+        &self,
+        path: &Path,
+        header: &CaptureHeader,
+    ) -> Result<crate::StagedFile, CaptureError> {
         header
             .check()
             .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e.to_string())))?;
@@ -303,7 +315,7 @@ impl Capture {
                 Problem::Inconsistent("a new header must keep the image size and layers".into()),
             ));
         }
-        write::write_atomically(path, header, &self.section_refs())
+        write::stage(path, header, &self.section_refs())
     }
 
     /// An owned copy of every section.

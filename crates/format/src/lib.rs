@@ -13,6 +13,7 @@ mod error;
 mod example;
 mod header;
 mod layout;
+mod staged;
 mod stats;
 mod verify;
 mod write;
@@ -30,4 +31,5 @@ pub use layout::{
     ElementType, MAGIC, PRELUDE_LEN, Prelude, SECTION_ALIGN, SECTION_ENTRY_LEN, SUMS_TAG,
     SectionEntry, SectionKind, VERSION_MAJOR, VERSION_MINOR,
 };
+pub use staged::{StagedFile, write_file_atomically};
 pub use stats::{CaptureStatistics, LayerStatistics};

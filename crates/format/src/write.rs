@@ -14,6 +14,7 @@ use crate::layout::{
     ElementType, PRELUDE_LEN, Prelude, SECTION_ENTRY_LEN, SectionEntry, SectionKind, VERSION_MAJOR,
     VERSION_MINOR, align_up,
 };
+use crate::staged::StagedFile;
 
 /// One section's bytes, borrowed from wherever they live (owned data or a mapping).
 #[derive(Debug, Clone, Copy)]
@@ -120,37 +121,34 @@ pub(crate) fn encode(
 
 use io::Read as _;
 
-/// Writes a capture to `path` atomically: the bytes go to a temporary file in the same
-/// directory, which is fsynced and renamed over `path` only when complete. An
-/// interrupted or failed write leaves any earlier file of that name untouched.
+/// Stages a capture for `path`: the bytes go to a temporary file in the same directory,
+/// synced, which [`StagedFile::commit`] renames over `path`. An interrupted or failed
+/// write leaves any earlier file of that name untouched.
+pub(crate) fn stage(
+    path: &Path,
+    header: &CaptureHeader,
+    sections: &[SectionRef<'_>],
+) -> Result<StagedFile, CaptureError> {
+    let fail = |e: io::Error| CaptureError::new(path, Problem::Io(e));
+    let mut staged = StagedFile::new(path).map_err(fail)?;
+    {
+        let mut w = io::BufWriter::with_capacity(1 << 20, staged.file());
+        encode(header, sections, &mut w).map_err(fail)?;
+        w.flush().map_err(fail)?;
+    }
+    staged.sync().map_err(fail)?;
+    Ok(staged)
+}
+
+/// [`stage`], then commit.
 pub(crate) fn write_atomically(
     path: &Path,
     header: &CaptureHeader,
     sections: &[SectionRef<'_>],
 ) -> Result<(), CaptureError> {
-    let fail = |e: io::Error| CaptureError::new(path, Problem::Io(e));
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".piaf-capture-")
-        .suffix(".partial")
-        .permissions(finished_file_permissions())
-        .tempfile_in(dir)
-        .map_err(fail)?;
-    {
-        let mut w = io::BufWriter::with_capacity(1 << 20, tmp.as_file_mut());
-        encode(header, sections, &mut w).map_err(fail)?;
-        w.flush().map_err(fail)?;
-    }
-    tmp.as_file().sync_all().map_err(fail)?;
-    tmp.persist(path).map_err(|e| fail(e.error))?;
-    // Make the rename itself durable; not every file system lets a directory be synced.
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
+    stage(path, header, sections)?
+        .commit()
+        .map_err(|e| CaptureError::new(path, Problem::Io(e)))
 }
 
 impl CaptureData {
@@ -169,23 +167,12 @@ impl CaptureData {
             .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e)))?;
         write_atomically(path, &self.header, &sections_of(self))
     }
-}
 
-/// Temporary files are private (0600) by default; the finished file should read like any
-/// other output (0644). Elsewhere only a read-only bit exists: keep it off.
-fn finished_file_permissions() -> std::fs::Permissions {
-    #[cfg(unix)]
-    let permissions = {
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::Permissions::from_mode(0o644)
-    };
-    #[cfg(not(unix))]
-    let permissions = {
-        let mut p = std::fs::metadata(std::env::temp_dir())
-            .map(|m| m.permissions())
-            .expect("the temporary directory exists");
-        p.set_readonly(false);
-        p
-    };
-    permissions
+    /// Checks the data, then stages it for `path` (see [`StagedFile`]): nothing at
+    /// `path` changes until the staged file is committed.
+    pub fn stage(&self, path: &Path) -> Result<StagedFile, CaptureError> {
+        self.check_consistent()
+            .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e)))?;
+        stage(path, &self.header, &sections_of(self))
+    }
 }

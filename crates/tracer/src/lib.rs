@@ -15,6 +15,7 @@ pub mod bsdf;
 pub mod camera;
 pub mod clusters;
 pub mod integrator;
+mod locate;
 mod merge;
 mod render;
 mod resume;
@@ -25,6 +26,7 @@ pub mod texture;
 pub use camera::{Camera, CameraSpec};
 pub use clusters::{ClusterParams, GradientDifference};
 pub use integrator::{Estimator, LightSampling, MAX_TRACE_LAYERS, PathSample, PathSettings};
+pub use locate::{BUNDLED_SCENES, check_fits_in_memory, load_scene};
 pub use merge::{MergeError, merge_captures};
 pub use render::{
     Checkpoint, RenderControl, RenderOutput, RenderSettings, RenderState, SettingsError, render,

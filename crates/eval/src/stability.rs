@@ -7,15 +7,16 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
-use piaf_eval::{REL_MSE_EPSILON, rel_mse};
 use piaf_format::Capture;
-use piaf_tracer::{RenderControl, RenderSettings, Scene, render};
+use piaf_metrics::{
+    REL_MSE_EPSILON, bad_values, energy_ratio, read_exr, rel_mse, rel_mse_percentile,
+};
+use piaf_tracer::{RenderControl, RenderSettings, Scene, load_scene, render};
 
-use crate::eval::METHODS;
-use crate::output;
-use crate::reference::{ensure, reference_settings};
-use crate::render::load_scene;
+use crate::reference::{ensure_reference, reference_settings};
+use crate::{EvalError, Log, Method, create_dir, eval_command, write_file};
+
+type Result<T> = std::result::Result<T, EvalError>;
 
 /// A case of the suite.
 struct Case {
@@ -119,7 +120,7 @@ fn write_obj(
     mtl: &str,
     groups: &[(&str, Vec<[[f32; 3]; 4]>)],
 ) -> Result<PathBuf> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    create_dir(dir)?;
     let mut vertices = Vec::new();
     let mut body = String::new();
     for (material, quads) in groups {
@@ -133,10 +134,10 @@ fn write_obj(
         let _ = writeln!(obj, "v {} {} {}", p[0], p[1], p[2]);
     }
     obj += &body;
-    output::write_atomically(&dir.join(format!("{name}.mtl")), mtl.as_bytes())?;
-    output::write_atomically(&dir.join("camera.json"), CAMERA.as_bytes())?;
+    write_file(&dir.join(format!("{name}.mtl")), mtl.as_bytes())?;
+    write_file(&dir.join("camera.json"), CAMERA.as_bytes())?;
     let path = dir.join(format!("{name}.obj"));
-    output::write_atomically(&path, obj.as_bytes())?;
+    write_file(&path, obj.as_bytes())?;
     Ok(path)
 }
 
@@ -195,7 +196,7 @@ fn tiny_light(dir: &Path) -> Result<PathBuf> {
 
 /// A checker floor whose dark squares are pure black (T = 0), under an area light.
 fn black_texture(dir: &Path) -> Result<PathBuf> {
-    std::fs::create_dir_all(dir)?;
+    create_dir(dir)?;
     let img = image::RgbImage::from_fn(64, 64, |x, y| {
         if (x / 8 + y / 8) % 2 == 0 {
             image::Rgb([0, 0, 0])
@@ -204,8 +205,9 @@ fn black_texture(dir: &Path) -> Result<PathBuf> {
         }
     });
     let mut png = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
-    output::write_atomically(&dir.join("checker.png"), &png)?;
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .map_err(|e| EvalError::Plan(format!("encoding checker.png: {e}")))?;
+    write_file(&dir.join("checker.png"), &png)?;
     let mtl = "newmtl floor\nmap_Kd checker.png\nnewmtl light\nKe 6 6 6\n";
     let obj = write_obj(
         dir,
@@ -225,7 +227,11 @@ fn black_texture(dir: &Path) -> Result<PathBuf> {
         ],
     )?;
     // The floor's texture coordinates: add vt and use them on the floor's faces.
-    let text = std::fs::read_to_string(&obj)?;
+    let text = std::fs::read_to_string(&obj).map_err(|source| EvalError::Io {
+        what: "reading",
+        path: obj.clone(),
+        source,
+    })?;
     let text = text
         .replacen(
             "usemtl floor\n",
@@ -233,7 +239,7 @@ fn black_texture(dir: &Path) -> Result<PathBuf> {
             1,
         )
         .replacen("f 1 2 3\nf 1 3 4\n", "f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n", 1);
-    output::write_atomically(&obj, text.as_bytes())?;
+    write_file(&obj, text.as_bytes())?;
     Ok(obj)
 }
 
@@ -275,80 +281,51 @@ fn indirect_only(dir: &Path) -> Result<PathBuf> {
 }
 
 fn scene_of(case: &Case, cache: &Path) -> Result<Scene> {
-    match case.scene {
-        Source::Bundled(name) => load_scene(name, None),
+    Ok(match case.scene {
+        Source::Bundled(name) => load_scene(name, None)?,
         Source::Generated(write) => {
             let dir = cache.join(case.name);
             let obj = write(&dir)?;
-            load_scene(
-                obj.to_str().expect("a UTF-8 path"),
-                Some(&dir.join("camera.json")),
-            )
+            piaf_tracer::Scene::from_obj(&obj, &dir.join("camera.json"))?
         }
-    }
-    .with_context(|| format!("loading the scene of case {}", case.name))
+    })
 }
 
-fn luminance_mean(image: &[[f32; 3]]) -> f64 {
-    image
-        .iter()
-        .map(|p| piaf_format::luminance(*p) as f64)
-        .sum::<f64>()
-        / image.len().max(1) as f64
-}
-
-fn outcome(
-    case: &Case,
-    method: &'static str,
-    image: &[[f32; 3]],
-    reference: &[[f32; 3]],
-) -> Outcome {
-    let mut per_pixel: Vec<f64> = image
-        .iter()
-        .zip(reference)
-        .map(|(x, r)| rel_mse(&[*x], &[*r], REL_MSE_EPSILON))
-        .collect();
-    per_pixel.sort_by(f64::total_cmp);
-    let at = ((per_pixel.len() as f64 * 0.999) as usize).min(per_pixel.len() - 1);
+fn outcome(case: &Case, method: Method, image: &[[f32; 3]], reference: &[[f32; 3]]) -> Outcome {
     Outcome {
         case: case.name,
-        method,
+        method: method.label(),
         spp: case.spp,
         rel_mse: rel_mse(image, reference, REL_MSE_EPSILON),
-        worst_0_1_percent: per_pixel[at],
-        energy_ratio: luminance_mean(image) / luminance_mean(reference).max(1e-12),
-        bad_values: image
-            .iter()
-            .flatten()
-            .filter(|v| !v.is_finite() || **v < 0.0)
-            .count(),
+        worst_0_1_percent: rel_mse_percentile(image, reference, REL_MSE_EPSILON, 0.999),
+        energy_ratio: energy_ratio(image, reference),
+        bad_values: bad_values(image),
     }
 }
 
 /// Runs the suite at `size` × `size` with references of `reference_spp`; writes
 /// `stability.md` and `stability.json` into `out`.
-pub fn run(size: u32, reference_spp: u32, out: &Path) -> Result<Vec<Outcome>> {
+pub fn stability(size: u32, reference_spp: u32, out: &Path, log: &dyn Log) -> Result<Vec<Outcome>> {
     let cache = Path::new(".piaf-cache/stability");
     let mut outcomes = Vec::new();
     for case in &CASES {
-        eprintln!("piaf: stability case {} ({} spp)", case.name, case.spp);
+        log.note(&format!("stability case {} ({} spp)", case.name, case.spp));
         let scene = scene_of(case, cache)?;
         let ref_settings =
             reference_settings(&scene, reference_spp, 1_000_003, (Some(size), Some(size)));
-        let (ref_path, _) = ensure(&scene, &ref_settings)?;
-        let (_, _, reference) = output::read_exr(&ref_path)?;
+        let (ref_path, _) = ensure_reference(&scene, &ref_settings, log)?;
+        let (_, _, reference) = read_exr(&ref_path)?;
         let mut settings = RenderSettings::defaults_for(&scene);
         (settings.width, settings.height, settings.spp, settings.seed) = (size, size, case.spp, 1);
         let rendered = render(&scene, &settings, &RenderControl::default())?;
         let mut capture = Capture::from_data(&rendered.capture.expect("clustering is on"))?;
-        let (w, h) = (size as usize, size as usize);
-        for run in crate::eval::run_methods(&mut capture, &rendered.image, w, h)? {
+        for run in crate::run_methods(&mut capture, &rendered.image)? {
             outcomes.push(outcome(case, run.method, &run.image, &reference));
         }
     }
     let mut md = format!(
         "# Stability where methods fail\n\nGenerated by `{}` at {size} × {size}, references of {reference_spp} spp (plain path tracing). Per case and method: relMSE (ε = 0.01), the 99.9th percentile of the per-pixel relMSE, the energy ratio (mean luminance of the output over the reference's) and the count of NaN, infinite or negative values.\n\n| case | what | spp | method | relMSE | worst 0.1 % | energy | bad values |\n|---|---|---|---|---|---|---|---|\n",
-        crate::eval::eval_command("eval --stability")
+        eval_command("eval --stability")
     );
     for o in &outcomes {
         let what = CASES
@@ -376,7 +353,8 @@ pub fn run(size: u32, reference_spp: u32, out: &Path) -> Result<Vec<Outcome>> {
                 .iter()
                 .find(|o| o.case == case.name && o.method == m)
         };
-        if let (Some(pt), Some(piaf)) = (get(METHODS[0]), get(METHODS[3]))
+        if let (Some(pt), Some(piaf)) =
+            (get(Method::PathTracing.label()), get(Method::Piaf.label()))
             && piaf.rel_mse > pt.rel_mse
         {
             any = true;
@@ -390,11 +368,13 @@ pub fn run(size: u32, reference_spp: u32, out: &Path) -> Result<Vec<Outcome>> {
     if !any {
         let _ = writeln!(md, "Nowhere in this run.");
     }
-    std::fs::create_dir_all(out)?;
-    output::write_atomically(&out.join("stability.md"), md.as_bytes())?;
-    output::write_atomically(
+    create_dir(out)?;
+    write_file(&out.join("stability.md"), md.as_bytes())?;
+    write_file(
         &out.join("stability.json"),
-        serde_json::to_string_pretty(&outcomes)?.as_bytes(),
+        serde_json::to_string_pretty(&outcomes)
+            .expect("outcomes serialise")
+            .as_bytes(),
     )?;
     Ok(outcomes)
 }

@@ -1,43 +1,17 @@
-//! `piaf reference`: a converged image of a scene by plain path tracing (same camera and
+//! References (`piaf reference`): a converged image of a scene by plain path tracing (same camera and
 //! max depth as `piaf render`), cached under `.piaf-cache/references/` keyed by the scene's
 //! content hash, the render settings and the tracer revision, with its spp and time in a
 //! JSON file beside it. A second call with the same key renders nothing.
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
-use clap::Args;
-use piaf_tracer::{RenderControl, RenderSettings, TRACER_REVISION, render};
+use piaf_tracer::{RenderControl, RenderSettings, TRACER_REVISION, check_fits_in_memory, render};
 use sha2::{Digest, Sha256};
 
-use crate::output;
-use crate::render::{check_memory, load_scene, tracing_bar};
+use crate::{EvalError, Log, create_dir, write_file};
 
 /// Where references are cached, relative to the working directory (git-ignored).
-const CACHE: &str = ".piaf-cache/references";
-
-#[derive(Debug, Args)]
-pub struct ReferenceArgs {
-    /// A bundled scene name, a scene.toml or its directory, or an OBJ with --camera.
-    pub scene: String,
-    #[arg(long)]
-    pub camera: Option<PathBuf>,
-    #[arg(long, default_value_t = 4096)]
-    pub spp: u32,
-    /// Override the scene's image width.
-    #[arg(long)]
-    pub width: Option<u32>,
-    /// Override the scene's image height.
-    #[arg(long)]
-    pub height: Option<u32>,
-    /// The seed; differs from the default render seed so that a reference never shares
-    /// samples with the renders it measures.
-    #[arg(long, default_value_t = 1_000_003)]
-    pub seed: u64,
-    /// Also copy the reference EXR here.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-}
+pub const CACHE: &str = ".piaf-cache/references";
 
 /// What a cached reference records beside its image.
 #[derive(Debug, serde::Serialize, serde::Deserialize)]
@@ -90,10 +64,11 @@ fn cache_dir(scene: &piaf_tracer::Scene, settings: &RenderSettings) -> PathBuf {
 
 /// The cached reference of `scene` with `settings`, rendered first if it is not cached.
 /// Returns the EXR path and its record.
-pub fn ensure(
+pub fn ensure_reference(
     scene: &piaf_tracer::Scene,
     settings: &RenderSettings,
-) -> Result<(PathBuf, ReferenceRecord)> {
+    log: &dyn Log,
+) -> Result<(PathBuf, ReferenceRecord), EvalError> {
     let dir = cache_dir(scene, settings);
     let (exr, json) = (dir.join("reference.exr"), dir.join("reference.json"));
     if exr.is_file()
@@ -103,28 +78,26 @@ pub fn ensure(
         return Ok((exr, record));
     }
     settings.check()?;
-    check_memory(settings)?;
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    eprintln!(
-        "piaf: rendering the reference of {} at {} × {}, {} spp (cached in {})",
+    check_fits_in_memory(settings)?;
+    create_dir(&dir)?;
+    log.note(&format!(
+        "rendering the reference of {} at {} × {}, {} spp (cached in {})",
         scene.name,
         settings.width,
         settings.height,
         settings.spp,
         dir.display()
-    );
+    ));
     let pixels = settings.width as u64 * settings.height as u64;
-    let bar = tracing_bar(settings);
-    let progress = |done: u32, total: u32| {
-        bar.set_position(done as u64 * pixels);
-        bar.set_message(format!("{done}/{total} spp"));
-    };
+    log.tracing_started(settings.spp as u64 * pixels);
+    let progress = |done: u32, total: u32| log.tracing_progress(done, total);
     let control = RenderControl {
         progress: Some(&progress),
         ..RenderControl::default()
     };
-    let out = render(scene, settings, &control)?;
-    bar.finish_and_clear();
+    let out = render(scene, settings, &control);
+    log.tracing_finished();
+    let out = out?;
     let record = ReferenceRecord {
         scene: scene.name.clone(),
         content_hash: scene.content_hash.clone(),
@@ -138,29 +111,8 @@ pub fn ensure(
         seconds: out.trace_seconds,
     };
     // The image first, the record last: a record means a whole reference.
-    output::write_exr(&exr, out.width, out.height, &out.image)?;
-    output::write_atomically(&json, serde_json::to_string_pretty(&record)?.as_bytes())?;
+    piaf_metrics::write_exr(&exr, out.width, out.height, &out.image)?;
+    let text = serde_json::to_string_pretty(&record).expect("a record serialises");
+    write_file(&json, text.as_bytes())?;
     Ok((exr, record))
-}
-
-pub fn run(args: &ReferenceArgs) -> Result<()> {
-    if args.spp == 0 {
-        bail!("--spp must be at least 1");
-    }
-    let scene = load_scene(&args.scene, args.camera.as_deref())
-        .with_context(|| format!("loading scene {}", args.scene))?;
-    let settings = reference_settings(&scene, args.spp, args.seed, (args.width, args.height));
-    settings.check()?;
-    let (exr, record) = ensure(&scene, &settings)?;
-    if let Some(out) = &args.out {
-        let bytes = std::fs::read(&exr).with_context(|| format!("reading {}", exr.display()))?;
-        output::write_atomically(out, &bytes)?;
-    }
-    eprintln!(
-        "piaf: reference {} ({} spp, traced in {:.1} s)",
-        exr.display(),
-        record.spp,
-        record.seconds
-    );
-    crate::output::print_stdout(&format!("{}\n", exr.display()))
 }

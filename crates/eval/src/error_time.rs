@@ -6,37 +6,40 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
-use clap::Args;
-use piaf_eval::{ImageRef, Series, display, error_against_time_svg, hdr_flip, rel_mse};
-use piaf_filter::{EnergyParams, FilterParams, Method, filter, keep_energy};
 use piaf_format::{Capture, CaptureStatistics};
-use piaf_rejection::{RejectionParams, reject};
-use piaf_tracer::{RenderControl, RenderSettings, Scene, render};
+use piaf_metrics::{ImageRef, display, hdr_flip, read_exr, rel_mse};
+use piaf_tracer::{RenderControl, RenderSettings, Scene, load_scene, render};
 
-use crate::output;
-use crate::reference::{ensure, reference_settings};
-use crate::render::load_scene;
+use crate::reference::{ensure_reference, reference_settings};
+use crate::{
+    EvalError, Log, Method, Series, create_dir, error_against_time_svg, eval_command, run_methods,
+    write_file,
+};
 
-#[derive(Debug, Args)]
-pub struct EvalArgs {
-    /// A few minutes instead of about half an hour: 64 × 64 images, 1–16 spp,
-    /// 256-spp references.
-    #[arg(long)]
+/// What `piaf eval` runs.
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    /// A few minutes instead of about half an hour: 64 × 64 images, 1–16 spp, 256-spp
+    /// references.
     pub quick: bool,
-    /// Only the suite of failure cases (few samples, caustics, fireflies, hard shadows,
-    /// glossy, black textures, indirect light): writes stability.md and stability.json.
-    #[arg(long)]
-    pub stability: bool,
-    /// Scenes to evaluate, comma-separated (default: every bundled scene).
-    #[arg(long, value_delimiter = ',')]
-    pub scenes: Option<Vec<String>>,
+    /// Scenes to evaluate (bundled names, scene files or directories).
+    pub scenes: Vec<String>,
     /// Directory for results.md; charts and crops go to its results/ folder.
-    #[arg(long, default_value = "docs")]
     pub out: PathBuf,
 }
 
-const SCENES: [&str; 4] = ["cornell", "spheres", "bars", "water"];
+/// Every bundled scene, in the order of the page.
+pub const SCENES: [&str; 4] = ["cornell", "spheres", "bars", "water"];
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        Self {
+            quick: false,
+            scenes: SCENES.iter().map(|s| s.to_string()).collect(),
+            out: PathBuf::from("docs"),
+        }
+    }
+}
 
 /// The sizes of a run.
 struct Plan {
@@ -67,89 +70,10 @@ impl Plan {
     }
 }
 
-/// The methods compared, in chart order; the two OIDN ones last, when this build has
-/// it: OIDN alone, and OIDN after piaf's noise removal (on the image without the outlier
-/// clusters).
-pub(crate) const METHODS: [&str; 6] = [
-    "path tracing",
-    "cross-bilateral",
-    "Poisson, no rejection",
-    "Poisson + rejection (d = 4)",
-    "OIDN",
-    "rejection + OIDN",
-];
-
-fn methods() -> &'static [&'static str] {
-    if piaf_eval::peers::OIDN_AVAILABLE {
-        &METHODS
-    } else {
-        &METHODS[..4]
-    }
-}
-
-/// One method's image of a render, and the time its own stages took.
-pub(crate) struct MethodRun {
-    pub method: &'static str,
-    pub image: Vec<[f32; 3]>,
-    pub rejection_s: f64,
-    pub filter_s: f64,
-    /// Whether it needs the clustered render (path tracing and OIDN do not).
-    pub uses_clusters: bool,
-}
-
-/// Every method of `methods()`, in order, on one render: its path-traced `image` and
-/// its `capture`, whose outlier bits the noise removal sets on the way.
-pub(crate) fn run_methods(
-    capture: &mut Capture,
-    image: &[[f32; 3]],
-    width: usize,
-    height: usize,
-) -> Result<Vec<MethodRun>> {
-    let params = FilterParams::paper();
-    let run = |method, image, rejection_s, filter_s, uses_clusters| MethodRun {
-        method,
-        image,
-        rejection_s,
-        filter_s,
-        uses_clusters,
-    };
-    let mut runs = vec![run(METHODS[0], image.to_vec(), 0.0, 0.0, false)];
-    let (cb, cb_s) = time(|| filter(capture, Method::CrossBilateral, &params));
-    runs.push(run(METHODS[1], cb?, 0.0, cb_s, true));
-    let (raw, raw_s) = time(|| filter(capture, Method::Poisson, &params));
-    runs.push(run(METHODS[2], raw?, 0.0, raw_s, true));
-    let (rejected, rej_s) = time(|| reject(capture, &RejectionParams::paper()));
-    rejected?;
-    // What `piaf filter` gives users: the energy step follows noise removal.
-    let (piaf, piaf_s) = time(|| {
-        let mut image = filter(capture, Method::Poisson, &params)?;
-        keep_energy(capture, &mut image, &EnergyParams::default()).map(|_| image)
-    });
-    runs.push(run(METHODS[3], piaf?, rej_s, piaf_s, true));
-    if piaf_eval::peers::OIDN_AVAILABLE {
-        let albedo = piaf_filter::albedo(capture);
-        let oidn = |color: &[[f32; 3]]| {
-            piaf_eval::peers::oidn_denoise(width, height, color, &albedo, capture.normal())
-                .map_err(anyhow::Error::msg)
-        };
-        let (denoised, oidn_s) = time(|| oidn(image));
-        runs.push(run(METHODS[4], denoised?, 0.0, oidn_s, false));
-        // The capture's outlier bits are still those of the noise removal above; the
-        // energy step follows it, as for piaf's filter.
-        let (denoised, oidn_s) = time(|| {
-            let mut image = oidn(&piaf_filter::image_without_outliers(capture))?;
-            keep_energy(capture, &mut image, &EnergyParams::default())?;
-            anyhow::Ok(image)
-        });
-        runs.push(run(METHODS[5], denoised?, rej_s, oidn_s, true));
-    }
-    Ok(runs)
-}
-
 /// One method at one sample count.
 #[derive(Debug, Clone)]
 struct Measurement {
-    method: &'static str,
+    method: Method,
     spp: u32,
     trace_s: f64,
     rejection_s: f64,
@@ -188,25 +112,12 @@ struct SceneResult {
     strip: String,
 }
 
-/// A wall time for a person: seconds under a minute (a run on cached references can
-/// take a few), else minutes.
-fn duration(seconds: f64) -> String {
-    if seconds < 60.0 {
-        format!("{seconds:.1} s")
-    } else {
-        format!("{:.1} min", seconds / 60.0)
-    }
-}
-
-fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
-    let start = Instant::now();
-    let value = f();
-    (value, start.elapsed().as_secs_f64())
-}
-
 fn errors(image: &[[f32; 3]], reference: &[[f32; 3]], w: usize, h: usize) -> (f64, f64) {
     let flip = hdr_flip(&ImageRef::new(w, h, image), &ImageRef::new(w, h, reference)).mean;
-    (rel_mse(image, reference, piaf_eval::REL_MSE_EPSILON), flip)
+    (
+        rel_mse(image, reference, piaf_metrics::REL_MSE_EPSILON),
+        flip,
+    )
 }
 
 fn settings_for(scene: &Scene, plan: &Plan, spp: u32, clusters: bool) -> RenderSettings {
@@ -222,59 +133,44 @@ fn settings_for(scene: &Scene, plan: &Plan, spp: u32, clusters: bool) -> RenderS
     s
 }
 
-pub fn run(args: &EvalArgs) -> Result<()> {
-    if args.stability {
-        let (size, reference_spp) = if args.quick { (48, 256) } else { (128, 4096) };
-        let start = Instant::now();
-        crate::stability::run(size, reference_spp, &args.out)?;
-        eprintln!(
-            "piaf: wrote {} in {}",
-            args.out.join("stability.md").display(),
-            duration(start.elapsed().as_secs_f64())
-        );
-        return Ok(());
+/// Error against time of every method on `options.scenes`: writes `results.md` into
+/// `options.out` and the charts and crops into its `results/` folder; returns the page.
+pub fn error_against_time(options: &EvalOptions, log: &dyn Log) -> Result<PathBuf, EvalError> {
+    let plan = Plan::new(options.quick);
+    if options.scenes.is_empty() {
+        return Err(EvalError::Plan("--scenes lists no scene".into()));
     }
-    let plan = Plan::new(args.quick);
-    let names: Vec<String> = match &args.scenes {
-        Some(list) => list.clone(),
-        None => SCENES.iter().map(|s| s.to_string()).collect(),
-    };
-    if names.is_empty() {
-        bail!("--scenes lists no scene");
-    }
-    let results_dir = args.out.join("results");
-    std::fs::create_dir_all(&results_dir)
-        .with_context(|| format!("creating {}", results_dir.display()))?;
+    let results_dir = options.out.join("results");
+    create_dir(&results_dir)?;
     let start = Instant::now();
     let mut results = Vec::new();
-    for name in &names {
-        let scene = load_scene(name, None).with_context(|| format!("loading scene {name}"))?;
-        results.push(evaluate_scene(&scene, &plan, &results_dir)?);
+    for name in &options.scenes {
+        let scene = load_scene(name, None)?;
+        results.push(evaluate_scene(&scene, &plan, &results_dir, log)?);
     }
     let minutes = start.elapsed().as_secs_f64() / 60.0;
-    let md = results_markdown(&results, &plan, args.quick, minutes);
-    let md_path = args.out.join("results.md");
-    output::write_atomically(&md_path, md.as_bytes())?;
-    eprintln!(
-        "piaf: wrote {} and {} in {}",
-        md_path.display(),
-        results_dir.display(),
-        duration(minutes * 60.0)
-    );
-    Ok(())
+    let md = results_markdown(&results, &plan, options.quick, minutes);
+    let md_path = options.out.join("results.md");
+    write_file(&md_path, md.as_bytes())?;
+    Ok(md_path)
 }
 
-fn evaluate_scene(scene: &Scene, plan: &Plan, dir: &Path) -> Result<SceneResult> {
+fn evaluate_scene(
+    scene: &Scene,
+    plan: &Plan,
+    dir: &Path,
+    log: &dyn Log,
+) -> Result<SceneResult, EvalError> {
     let ref_settings =
         reference_settings(scene, plan.reference_spp, 1_000_003, (plan.size, plan.size));
-    let (ref_path, record) = ensure(scene, &ref_settings)?;
-    let (rw, rh, reference) = output::read_exr(&ref_path)?;
+    let (ref_path, record) = ensure_reference(scene, &ref_settings, log)?;
+    let (rw, rh, reference) = read_exr(&ref_path)?;
     let (w, h) = (rw as usize, rh as usize);
     let mut rows = Vec::new();
     let mut kept = None;
     let mut tables = None;
     for &spp in &plan.spp {
-        eprintln!("piaf: eval {} at {spp} spp", scene.name);
+        log.note(&format!("eval {} at {spp} spp", scene.name));
         // Path tracing alone is timed without clustering (the image is the same).
         let plain = render(
             scene,
@@ -289,14 +185,14 @@ fn evaluate_scene(scene: &Scene, plan: &Plan, dir: &Path) -> Result<SceneResult>
         let data = out.capture.expect("clustering was on");
         let capture_bytes = data.to_bytes()?.len() as u64;
         let mut capture = Capture::from_data(&data)?;
-        let runs = run_methods(&mut capture, &out.image, w, h)?;
+        let runs = run_methods(&mut capture, &out.image)?;
         for run in &runs {
             let (rel_mse, flip) = errors(&run.image, &reference, w, h);
             rows.push(Measurement {
                 method: run.method,
                 spp,
                 // Path tracing and OIDN need no clusters: they are timed on the plain trace.
-                trace_s: if run.uses_clusters {
+                trace_s: if run.method.uses_clusters() {
                     out.trace_seconds
                 } else {
                     plain.trace_seconds
@@ -307,7 +203,7 @@ fn evaluate_scene(scene: &Scene, plan: &Plan, dir: &Path) -> Result<SceneResult>
                 flip,
             });
         }
-        let image_of = |method: &str| {
+        let image_of = |method: Method| {
             runs.iter()
                 .find(|r| r.method == method)
                 .map(|r| r.image.clone())
@@ -317,7 +213,7 @@ fn evaluate_scene(scene: &Scene, plan: &Plan, dir: &Path) -> Result<SceneResult>
             let piaf = rows
                 .iter()
                 .rev()
-                .find(|r| r.method == METHODS[3])
+                .find(|r| r.method == Method::Piaf)
                 .expect("piaf was measured");
             let (rej_s, piaf_s, e_piaf) = (piaf.rejection_s, piaf.filter_s, piaf.rel_mse);
             let total = out.trace_seconds + rej_s + piaf_s;
@@ -342,9 +238,9 @@ fn evaluate_scene(scene: &Scene, plan: &Plan, dir: &Path) -> Result<SceneResult>
             });
             kept = Some((
                 out.image.clone(),
-                image_of(METHODS[1]).expect("measured"),
-                image_of(METHODS[3]).expect("measured"),
-                image_of(METHODS[4]),
+                image_of(Method::CrossBilateral).expect("measured"),
+                image_of(Method::Piaf).expect("measured"),
+                image_of(Method::Oidn),
             ));
         }
     }
@@ -359,12 +255,12 @@ fn evaluate_scene(scene: &Scene, plan: &Plan, dir: &Path) -> Result<SceneResult>
         ),
         ("flip", "HDR-FLIP (mean)", |m: &Measurement| m.flip),
     ] {
-        let series: Vec<Series> = methods()
-            .iter()
-            .map(|&method| {
+        let series: Vec<Series> = Method::available()
+            .into_iter()
+            .map(|method| {
                 let rows: Vec<&Measurement> = rows.iter().filter(|r| r.method == method).collect();
                 Series {
-                    label: method.to_string(),
+                    label: method.label().to_string(),
                     points: rows.iter().map(|r| (r.total_s(), pick(r))).collect(),
                     spp: rows.iter().map(|r| r.spp).collect(),
                 }
@@ -372,7 +268,7 @@ fn evaluate_scene(scene: &Scene, plan: &Plan, dir: &Path) -> Result<SceneResult>
             .collect();
         let title = format!("{}: {label} against time ({} × {})", scene.name, w, h);
         let svg = error_against_time_svg(&title, label, &series);
-        output::write_atomically(
+        write_file(
             &dir.join(format!("{}-{metric}.svg", scene.name)),
             svg.as_bytes(),
         )?;
@@ -423,7 +319,12 @@ fn crop_window(w: usize, h: usize, images: &[&Vec<[f32; 3]>]) -> (usize, usize, 
 
 /// reference | path tracing | cross-bilateral | piaf (| OIDN), the same crop of each,
 /// enlarged.
-fn write_strip(path: &Path, w: usize, h: usize, images: &[&Vec<[f32; 3]>]) -> Result<()> {
+fn write_strip(
+    path: &Path,
+    w: usize,
+    h: usize,
+    images: &[&Vec<[f32; 3]>],
+) -> Result<(), EvalError> {
     let (x0, y0, side) = crop_window(w, h, images);
     let scale = (160 / side).max(1);
     let (tile, gap) = (side * scale, 6);
@@ -444,18 +345,8 @@ fn write_strip(path: &Path, w: usize, h: usize, images: &[&Vec<[f32; 3]>]) -> Re
         &mut std::io::Cursor::new(&mut bytes),
         image::ImageFormat::Png,
     )
-    .context("encoding the crop strip")?;
-    output::write_atomically(path, &bytes)
-}
-
-/// The command line that regenerates a page, with the OIDN feature when this build has it.
-pub(crate) fn eval_command(args: &str) -> String {
-    let features = if piaf_eval::peers::OIDN_AVAILABLE {
-        " --features piaf-eval/oidn"
-    } else {
-        ""
-    };
-    format!("cargo run --release -p piaf-cli{features} -- {args}")
+    .map_err(|e| EvalError::Plan(format!("encoding the crop strip: {e}")))?;
+    write_file(path, &bytes)
 }
 
 fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: f64) -> String {
@@ -468,7 +359,7 @@ fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: 
     );
     let _ = writeln!(
         md,
-        "**Metrics**: relMSE = mean over pixels and channels of (x − r)² / (r² + 0.01); HDR-FLIP = the mean of NVIDIA's FLIP over ACES exposures (`crates/eval`). **Methods**: path tracing alone (timed without clustering); the paper's cross-bilateral filter; piaf's Poisson filter without and with noise removal (d = 4, µ = 0.5, σ = 11); Intel Open Image Denoise 2.5.1 (`RT` filter, HDR, with the capture's albedo and normal; its time is the plain trace plus its own) alone and after piaf's noise removal (on the image without the outlier clusters; its time adds the clustered trace and the noise removal), when built with the `oidn` feature. Every capture is seed 1; references are plain path tracing at {} spp, seed 1000003.\n",
+        "**Metrics**: relMSE = mean over pixels and channels of (x − r)² / (r² + 0.01); HDR-FLIP = the mean of NVIDIA's FLIP over ACES exposures (`crates/metrics`). **Methods**: path tracing alone (timed without clustering); the paper's cross-bilateral filter; piaf's Poisson filter without and with noise removal (d = 4, µ = 0.5, σ = 11); Intel Open Image Denoise 2.5.1 (`RT` filter, HDR, with the capture's albedo and normal; its time is the plain trace plus its own) alone and after piaf's noise removal (on the image without the outlier clusters; its time adds the clustered trace and the noise removal), when built with the `oidn` feature. Every capture is seed 1; references are plain path tracing at {} spp, seed 1000003.\n",
         plan.reference_spp
     );
     for r in results {
@@ -486,7 +377,7 @@ fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: 
                 md,
                 "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.5} | {:.4} |",
                 m.spp,
-                m.method,
+                m.method.label(),
                 m.trace_s,
                 m.rejection_s,
                 m.filter_s,
@@ -499,7 +390,7 @@ fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: 
             md,
             "\nCrops at {} spp, where piaf and the cross-bilateral filter differ most: reference, path tracing, cross-bilateral, piaf{}.\n\n![crops](results/{})\n",
             plan.table_spp,
-            if piaf_eval::peers::OIDN_AVAILABLE {
+            if piaf_filter::OIDN_AVAILABLE {
                 ", OIDN"
             } else {
                 ""
@@ -557,18 +448,21 @@ fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: 
             let at: Vec<&Measurement> = r.rows.iter().filter(|m| m.spp == spp).collect();
             let piaf = at
                 .iter()
-                .find(|m| m.method == METHODS[3])
+                .find(|m| m.method == Method::Piaf)
                 .expect("measured");
             for other in at
                 .iter()
-                .filter(|m| m.method != METHODS[3] && m.method != METHODS[2])
+                .filter(|m| m.method != Method::Piaf && m.method != Method::PoissonAlone)
             {
                 if other.rel_mse < piaf.rel_mse {
                     losses += 1;
                     let _ = writeln!(
                         md,
                         "- {} at {spp} spp: {} has relMSE {:.5}, piaf {:.5}.",
-                        r.name, other.method, other.rel_mse, piaf.rel_mse
+                        r.name,
+                        other.method.label(),
+                        other.rel_mse,
+                        piaf.rel_mse
                     );
                 }
             }

@@ -1,6 +1,6 @@
 //! The denoiser a user would pick instead of piaf: Intel Open Image Denoise (a learned
-//! filter), fed the path-traced colour with the capture's albedo (texture) and
-//! first-hit normal buffers. Behind the `oidn` feature; without it `oidn_denoise` says so.
+//! filter), fed a colour image with the capture's albedo (texture) and first-hit normal
+//! buffers. Behind the `oidn` feature; without it `oidn_denoise` says so.
 
 /// Whether this build includes Open Image Denoise.
 pub const OIDN_AVAILABLE: bool = cfg!(feature = "oidn");
@@ -84,9 +84,14 @@ mod tests {
         let albedo = vec![[0.8f32; 3]; w * h];
         let normal = vec![[0.0f32, 0.0, 1.0]; w * h];
         let out = oidn_denoise(w, h, &noisy, &albedo, &normal).unwrap();
-        let clean = vec![[0.5f32; 3]; w * h];
-        let before = crate::rel_mse(&noisy, &clean, 0.01);
-        let after = crate::rel_mse(&out, &clean, 0.01);
+        // relMSE (ε = 0.01) against the flat image.
+        let rel_mse = |x: &[[f32; 3]]| {
+            x.iter()
+                .flatten()
+                .map(|&v| ((v - 0.5) as f64).powi(2) / 0.26)
+                .sum::<f64>()
+        };
+        let (before, after) = (rel_mse(&noisy), rel_mse(&out));
         assert!(after < 0.2 * before, "{before} → {after}");
         let mean: f32 = out.iter().map(|p| p[1]).sum::<f32>() / (w * h) as f32;
         assert!((mean - 0.5).abs() < 0.05, "{mean}");

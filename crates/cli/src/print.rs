@@ -1,0 +1,58 @@
+//! What the command line shows: standard output that ends quietly on a closed pipe,
+//! progress bars, and the harness's log.
+
+use anyhow::Result;
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Writes `text` to standard output. A closed pipe (`piaf inspect … | head`) ends the
+/// output quietly instead of panicking, as a Unix tool does.
+pub fn print_stdout(text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
+}
+
+/// The progress bar of a render of `samples` samples (spp × pixels).
+pub fn tracing_bar(samples: u64) -> ProgressBar {
+    let bar = ProgressBar::new(samples);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} tracing [{bar:30}] {msg} {per_sec} samples, ETA {eta}",
+        )
+        .expect("a valid progress template")
+        .progress_chars("=> "),
+    );
+    bar
+}
+
+/// The harness's log on standard error, with a bar for long renders.
+#[derive(Default)]
+pub struct ErrLog {
+    bar: std::sync::Mutex<Option<(ProgressBar, u64)>>,
+}
+
+impl piaf::Log for ErrLog {
+    fn note(&self, text: &str) {
+        match &*self.bar.lock().expect("the bar's lock") {
+            Some((bar, _)) => bar.println(format!("piaf: {text}")),
+            None => eprintln!("piaf: {text}"),
+        }
+    }
+    fn tracing_started(&self, samples: u64) {
+        *self.bar.lock().expect("the bar's lock") = Some((tracing_bar(samples), samples));
+    }
+    fn tracing_progress(&self, done: u32, total: u32) {
+        if let Some((bar, samples)) = &*self.bar.lock().expect("the bar's lock") {
+            bar.set_position(samples / total.max(1) as u64 * done as u64);
+            bar.set_message(format!("{done}/{total} spp"));
+        }
+    }
+    fn tracing_finished(&self) {
+        if let Some((bar, _)) = self.bar.lock().expect("the bar's lock").take() {
+            bar.finish_and_clear();
+        }
+    }
+}

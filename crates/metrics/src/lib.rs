@@ -1,0 +1,74 @@
+//! Images: error metrics against a reference, and reading and writing them (EXR, PNG
+//! previews). Images are linear RGB, one `[f32; 3]` per
+//! pixel, row-major from the top left, of equal size.
+//!
+//! Conventions differ between papers; piaf's are (`docs/results.md` repeats them):
+//! - **relMSE**: mean over pixels and channels of (x − r)² / (r² + ε), ε = 0.01.
+//! - **SMAPE**: mean over pixels and channels of |x − r| / (|x| + |r| + ε), ε = 0.01;
+//!   0 (equal) to 1 (one of the two is black).
+//! - **PSNR** and **SSIM** on the displayed image: clamped to [0, 1] and sRGB-encoded,
+//!   as the PNG previews are; PSNR over the three channels, SSIM on the luma (8-bit,
+//!   `image-compare`'s mean SSIM over 8 × 8 windows).
+//! - **FLIP**: HDR-FLIP (Andersson et al. 2021): LDR-FLIP (NVIDIA's implementation, through
+//!   `nv-flip`) of the two images tone-mapped with ACES at exposures spread from the one
+//!   that keeps the reference's brightest pixel below 0.85 to the one that lifts its
+//!   median to 0.85, the per-pixel maximum over exposures, then the mean.
+
+#![forbid(unsafe_code)]
+
+mod flip;
+mod io;
+mod metrics;
+mod outcome;
+
+pub use flip::{hdr_flip, ldr_flip};
+pub use io::{
+    ImageError, MAX_IMAGE_PIXELS, encode_exr, encode_png_preview, read_exr, write_exr,
+    write_png_preview,
+};
+pub use metrics::{Metrics, REL_MSE_EPSILON, SMAPE_EPSILON, psnr, rel_mse, smape, ssim};
+pub use outcome::{bad_values, energy_ratio, luminance_mean, rel_mse_percentile};
+
+/// An image to measure: linear RGB pixels, `width × height` of them.
+#[derive(Debug, Clone, Copy)]
+pub struct ImageRef<'a> {
+    pub width: usize,
+    pub height: usize,
+    pub pixels: &'a [[f32; 3]],
+}
+
+impl<'a> ImageRef<'a> {
+    /// # Panics
+    /// If `pixels` does not hold `width × height` pixels.
+    pub fn new(width: usize, height: usize, pixels: &'a [[f32; 3]]) -> Self {
+        assert_eq!(pixels.len(), width * height, "width × height pixels");
+        Self {
+            width,
+            height,
+            pixels,
+        }
+    }
+}
+
+/// The sRGB transfer function of a linear value in [0, 1].
+pub fn srgb_encode(v: f32) -> f32 {
+    let v = if v.is_finite() {
+        v.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// The displayed image: each channel clamped to [0, 1] and sRGB-encoded (non-finite
+/// values show as black).
+pub fn display(pixels: &[[f32; 3]]) -> Vec<[f32; 3]> {
+    pixels
+        .iter()
+        .map(|p| [srgb_encode(p[0]), srgb_encode(p[1]), srgb_encode(p[2])])
+        .collect()
+}

@@ -1,0 +1,494 @@
+//! Noise removal and filtering of a capture, retuned after the render: `filter` (an
+//! image), `reject` (a capture with the outlier bits set) and `sweep` (several noise
+//! removal settings from one mapping). Captures are opened copy-on-write and verified
+//! first, so the file on disk is never modified (only `reject --in-place` replaces it,
+//! atomically, by rename) and a damaged capture gets a clear error instead of an image
+//! of garbage.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use piaf_filter::{EnergyParams, EnergyReport, FilterParams, Mixing};
+use piaf_format::Capture;
+use piaf_rejection::{RejectionParams, RejectionReport};
+
+use crate::error::{Context, Error, ErrorKind, Result};
+use crate::outputs::{FileKind, OutputSet};
+
+/// Which method makes the image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FilterMethod {
+    /// The illumination-aware Poisson filter.
+    Poisson,
+    /// The paper's baseline: a cross-bilateral filter on the radiance.
+    CrossBilateral,
+    /// Intel Open Image Denoise on the path-traced image, with the capture's albedo and
+    /// normal; after noise removal only when a density is given. Needs the `oidn` feature.
+    Oidn,
+    /// The path-traced image, unfiltered.
+    None,
+}
+
+/// A filter's parameters. [`FilterRequest::default`] is the paper's setting with the
+/// consistent mixing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FilterRequest {
+    pub method: FilterMethod,
+    /// Window width σ in pixels (odd, 1..=127).
+    pub sigma: u32,
+    /// Luminance similarity µ, a fraction.
+    pub mu: f32,
+    /// Density threshold d of the noise removal; `None` is the default (4), except with
+    /// OIDN, which runs alone unless a density is given.
+    pub density: Option<u32>,
+    /// How the Poisson filter mixes the luminance bands.
+    pub mixing: Mixing,
+    /// Noise removal in front of the filter (Poisson and OIDN only).
+    pub rejection: bool,
+    /// Spread the energy of the rejected clusters back over the image.
+    pub energy_keep: bool,
+}
+
+impl Default for FilterRequest {
+    fn default() -> Self {
+        let paper = FilterParams::paper();
+        Self {
+            method: FilterMethod::Poisson,
+            sigma: paper.window_px,
+            mu: paper.mu,
+            density: None,
+            mixing: paper.mixing,
+            rejection: true,
+            energy_keep: true,
+        }
+    }
+}
+
+/// Noise removal's parameters with a window and µ checked.
+pub fn rejection_params(density: u32, mu: f32, sigma: u32) -> Result<RejectionParams> {
+    let p = RejectionParams {
+        density,
+        mu,
+        window_px: sigma,
+    };
+    p.check()?;
+    Ok(p)
+}
+
+/// The filter's parameters for a window σ and µ, checked.
+pub fn filter_params(mu: f32, sigma: u32) -> Result<FilterParams> {
+    let p = FilterParams {
+        mu,
+        ..FilterParams::with_window(sigma)
+    };
+    p.check()?;
+    Ok(p)
+}
+
+/// What noise removal did.
+#[derive(Debug, Clone, Copy)]
+pub struct RejectionRun {
+    pub params: RejectionParams,
+    pub report: RejectionReport,
+    pub seconds: f64,
+}
+
+/// A filtered image and what made it.
+#[derive(Debug, Clone)]
+pub struct Filtered {
+    pub width: u32,
+    pub height: u32,
+    pub image: Vec<[f32; 3]>,
+    pub rejection: Option<RejectionRun>,
+    pub energy: Option<EnergyReport>,
+    pub filter_seconds: f64,
+    /// What made the image, for a person ("Poisson filter (σ = 11, µ = 0.5, consistent
+    /// mixing)").
+    pub description: String,
+}
+
+impl FilterRequest {
+    /// Checks every parameter; the noise removal's, when it runs.
+    pub fn check(&self) -> Result<(FilterParams, Option<RejectionParams>)> {
+        if self.method == FilterMethod::Oidn && !piaf_filter::OIDN_AVAILABLE {
+            return Err(Error::new(
+                ErrorKind::Unavailable,
+                "--method oidn: this piaf was built without the `oidn` feature; build it with `cargo build --release -p piaf-cli --features oidn` after the README's set-up, which installs the OIDN library",
+            ));
+        }
+        // The filter's own limits first: they are the narrower ones (σ ≤ 127).
+        let params = FilterParams {
+            mixing: self.mixing,
+            ..filter_params(self.mu, self.sigma)?
+        };
+        params.check()?;
+        let density = self.density.unwrap_or(RejectionParams::paper().density);
+        let checked = rejection_params(density, self.mu, self.sigma)?;
+        let rejection = match (self.rejection, self.method, self.density) {
+            (false, _, _) | (true, FilterMethod::Oidn, None) => None,
+            (true, FilterMethod::Poisson | FilterMethod::Oidn, _) => Some(checked),
+            // The other methods do not use noise removal.
+            (true, _, _) => None,
+        };
+        Ok((params, rejection))
+    }
+}
+
+/// Opens a capture copy-on-write and verifies every checksum and invariant first.
+/// Verifying reads the file once, a small cost next to filtering it.
+pub fn open_verified(path: &Path) -> Result<Capture> {
+    let capture = Capture::open_copy_on_write(path).context("opening the capture")?;
+    capture.verify().context("verifying the capture")?;
+    Ok(capture)
+}
+
+/// Filters an opened capture (its outlier bits are set, or cleared, on the way).
+pub fn filter_capture(capture: &mut Capture, request: &FilterRequest) -> Result<Filtered> {
+    let (params, rejection) = request.check()?;
+    let start = Instant::now();
+    let rejection = match rejection {
+        Some(r) => {
+            let report = piaf_rejection::reject(capture, &r)?;
+            Some(RejectionRun {
+                params: r,
+                report,
+                seconds: start.elapsed().as_secs_f64(),
+            })
+        }
+        None => {
+            piaf_rejection::clear(capture)?;
+            None
+        }
+    };
+    let t = Instant::now();
+    let h = capture.header().clone();
+    let keep_energy = rejection.is_some() && request.energy_keep;
+    let (mut image, description) = match request.method {
+        FilterMethod::Oidn => {
+            // Without noise removal the image without outliers would be the path-traced
+            // image to rounding; the capture holds the exact one.
+            let (color, input) = if rejection.is_some() {
+                (
+                    piaf_filter::image_without_outliers(capture),
+                    "the image without outliers",
+                )
+            } else {
+                (capture.radiance().to_vec(), "the path-traced image")
+            };
+            (
+                piaf_filter::oidn(capture, &color)?,
+                format!("OIDN on {input}"),
+            )
+        }
+        method => {
+            let (filter, name) = match method {
+                FilterMethod::Poisson => (piaf_filter::Method::Poisson, "Poisson"),
+                FilterMethod::CrossBilateral => {
+                    (piaf_filter::Method::CrossBilateral, "CrossBilateral")
+                }
+                _ => (piaf_filter::Method::None, "None"),
+            };
+            let mixing = match (method, params.mixing) {
+                (FilterMethod::Poisson, Mixing::Prior(tau)) => format!(", mixture prior τ = {tau}"),
+                (FilterMethod::Poisson, m) => format!(", {m:?} mixing").to_lowercase(),
+                _ => String::new(),
+            };
+            (
+                piaf_filter::filter(capture, filter, &params)?,
+                format!(
+                    "{name} filter (σ = {}, µ = {}{mixing})",
+                    request.sigma, request.mu
+                ),
+            )
+        }
+    };
+    let energy = if keep_energy {
+        Some(piaf_filter::keep_energy(
+            capture,
+            &mut image,
+            &EnergyParams::default(),
+        )?)
+    } else {
+        None
+    };
+    Ok(Filtered {
+        width: h.width,
+        height: h.height,
+        image,
+        rejection,
+        energy,
+        filter_seconds: t.elapsed().as_secs_f64(),
+        description,
+    })
+}
+
+/// A PNG preview to write beside an image.
+#[derive(Debug, Clone)]
+pub struct Preview {
+    pub path: PathBuf,
+    pub exposure: f32,
+}
+
+fn check_exposure(exposure: f32) -> Result<()> {
+    if !(exposure.is_finite() && exposure > 0.0) {
+        return Err(Error::parameter(format!(
+            "--exposure {exposure} must be a positive number"
+        )));
+    }
+    Ok(())
+}
+
+/// `piaf filter`: filters the capture at `path` into the EXR `out` (and a preview).
+pub fn filter_file(
+    path: &Path,
+    request: &FilterRequest,
+    out: &Path,
+    preview: Option<&Preview>,
+) -> Result<Filtered> {
+    // Every parameter and output is checked before any work.
+    request.check()?;
+    if let Some(p) = preview {
+        check_exposure(p.exposure)?;
+    }
+    let mut outputs = OutputSet::new(&[path]);
+    outputs.plan("--out", out, FileKind::Exr)?;
+    if let Some(p) = preview {
+        outputs.plan("--png", &p.path, FileKind::Png)?;
+    }
+    let mut capture = open_verified(path)?;
+    let filtered = filter_capture(&mut capture, request)?;
+    let (w, h) = (filtered.width, filtered.height);
+    outputs.stage_bytes(out, &piaf_metrics::encode_exr(out, w, h, &filtered.image)?)?;
+    if let Some(p) = preview {
+        let png = piaf_metrics::encode_png_preview(&p.path, w, h, &filtered.image, p.exposure)?;
+        outputs.stage_bytes(&p.path, &png)?;
+    }
+    outputs.commit()?;
+    Ok(filtered)
+}
+
+/// `piaf reject`: noise removal written into a new capture (or over `path` when `out` is
+/// `None`), with the parameters in its metadata.
+pub fn reject_file(
+    path: &Path,
+    params: &RejectionParams,
+    out: Option<&Path>,
+) -> Result<RejectionRun> {
+    params.check()?;
+    let mut outputs = OutputSet::new(&[path]);
+    let out = match out {
+        Some(out) => {
+            outputs.plan("--out", out, FileKind::Capture)?;
+            out
+        }
+        None => {
+            outputs.plan_replacing(path)?;
+            path
+        }
+    };
+    let mut capture = open_verified(path)?;
+    let start = Instant::now();
+    let report = piaf_rejection::reject(&mut capture, params)?;
+    let seconds = start.elapsed().as_secs_f64();
+    let mut header = capture.header().clone();
+    header
+        .metadata
+        .insert("rejection.density".into(), params.density.to_string());
+    header
+        .metadata
+        .insert("rejection.mu".into(), params.mu.to_string());
+    header
+        .metadata
+        .insert("rejection.sigma".into(), params.window_px.to_string());
+    header.timings.push(piaf_format::StageTiming {
+        stage: "rejection".into(),
+        seconds,
+    });
+    // Writing goes to a new file renamed over `out`; the mapping of the old file stays valid.
+    outputs.stage_file(capture.stage(out, &header).context("writing the capture")?);
+    outputs.commit()?;
+    Ok(RejectionRun {
+        params: *params,
+        report,
+        seconds,
+    })
+}
+
+/// `piaf sweep`: the settings to try.
+#[derive(Debug, Clone)]
+pub struct SweepRequest {
+    pub densities: Vec<u32>,
+    pub sigmas: Vec<u32>,
+    pub mu: f32,
+    /// A reference image (EXR) to measure relMSE against.
+    pub reference: Option<PathBuf>,
+    /// Directory for the images, the contact sheet and the table.
+    pub out: PathBuf,
+    pub exposure: f32,
+}
+
+impl SweepRequest {
+    /// The density thresholds a sweep tries unless told: the paper's d = 4 and two
+    /// doublings either side.
+    pub const DEFAULT_DENSITIES: [u32; 5] = [1, 2, 4, 8, 16];
+}
+
+/// What a sweep wrote.
+#[derive(Debug, Clone)]
+pub struct SweepSummary {
+    /// The table, as Markdown.
+    pub table: String,
+    pub n_images: usize,
+}
+
+/// Tries every (d, σ) from one copy-on-write mapping: an image each, a contact sheet,
+/// `sweep.md` and `sweep.csv` in `request.out`. `progress` is called after each setting.
+pub fn sweep_file(
+    path: &Path,
+    request: &SweepRequest,
+    progress: &dyn Fn(usize, usize),
+) -> Result<SweepSummary> {
+    let a = request;
+    let mut settings = Vec::new();
+    for &sigma in &a.sigmas {
+        filter_params(a.mu, sigma)?;
+        for &d in &a.densities {
+            settings.push(rejection_params(d, a.mu, sigma)?);
+        }
+    }
+    if settings.is_empty() {
+        return Err(Error::parameter(
+            "nothing to sweep: give --density and --sigma values",
+        ));
+    }
+    check_exposure(a.exposure)?;
+    let mut capture = open_verified(path)?;
+    let (w, h) = (capture.header().width, capture.header().height);
+    let reference = match &a.reference {
+        Some(reference) => {
+            let (rw, rh, px) = piaf_metrics::read_exr(reference)?;
+            if (rw, rh) != (w, h) {
+                return Err(Error::input(format!(
+                    "reference {} is {rw} × {rh}, the capture {w} × {h}",
+                    reference.display()
+                )));
+            }
+            Some(px)
+        }
+        None => None,
+    };
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| Error::output(format!("creating {}: {e}", a.out.display())))?;
+    let name_of = |r: &RejectionParams| a.out.join(format!("d{}-s{}.exr", r.density, r.window_px));
+    let mut inputs = vec![path];
+    inputs.extend(a.reference.as_deref());
+    let mut outputs = OutputSet::new(&inputs);
+    for r in &settings {
+        outputs.plan("--out", &name_of(r), FileKind::Exr)?;
+    }
+    let (sheet_path, md_path, csv_path) = (
+        a.out.join("contact-sheet.png"),
+        a.out.join("sweep.md"),
+        a.out.join("sweep.csv"),
+    );
+    outputs.plan("--out", &sheet_path, FileKind::Png)?;
+    outputs.plan("--out", &md_path, FileKind::Text)?;
+    outputs.plan("--out", &csv_path, FileKind::Text)?;
+    let trace_s: f64 = capture
+        .header()
+        .timings
+        .iter()
+        .filter(|t| t.stage == "trace")
+        .map(|t| t.seconds)
+        .sum();
+    let mut table = String::from(
+        "| d | σ | outlier samples | rejection s | filter s | total s | share of render | relMSE |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut csv = String::from(
+        "density,sigma,outlier_sample_share,rejection_s,filter_s,total_s,share_of_render,rel_mse\n",
+    );
+    let mut previews = Vec::new();
+    for (i, r) in settings.iter().enumerate() {
+        let t0 = Instant::now();
+        let report = piaf_rejection::reject(&mut capture, r)?;
+        let rejection_s = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let mut image = piaf_filter::filter(
+            &capture,
+            piaf_filter::Method::Poisson,
+            &filter_params(a.mu, r.window_px)?,
+        )?;
+        // As `piaf filter` does after noise removal, so that a setting chosen here gives
+        // the image `piaf filter` gives with it.
+        piaf_filter::keep_energy(&capture, &mut image, &EnergyParams::default())?;
+        let filter_s = t1.elapsed().as_secs_f64();
+        let exr = name_of(r);
+        outputs.stage_bytes(&exr, &piaf_metrics::encode_exr(&exr, w, h, &image)?)?;
+        let err = reference.as_ref().map(|reference| {
+            piaf_metrics::rel_mse(&image, reference, piaf_metrics::REL_MSE_EPSILON)
+        });
+        let total = rejection_s + filter_s;
+        let share = if trace_s > 0.0 {
+            format!("{:.2} %", 100.0 * total / trace_s)
+        } else {
+            "–".into()
+        };
+        let err_text = err.map_or("–".into(), |e| format!("{e:.6}"));
+        let _ = writeln!(
+            table,
+            "| {} | {} | {:.4} % | {rejection_s:.3} | {filter_s:.3} | {total:.3} | {share} | {err_text} |",
+            r.density,
+            r.window_px,
+            100.0 * report.sample_share()
+        );
+        let _ = writeln!(
+            csv,
+            "{},{},{},{rejection_s},{filter_s},{total},{},{}",
+            r.density,
+            r.window_px,
+            report.sample_share(),
+            if trace_s > 0.0 {
+                (total / trace_s).to_string()
+            } else {
+                String::new()
+            },
+            err.map_or(String::new(), |e| e.to_string())
+        );
+        previews.push(image);
+        progress(i + 1, settings.len());
+    }
+    let cols = a.densities.len().max(1) as u32;
+    let rows = previews.len().div_ceil(cols as usize) as u32;
+    let mut sheet = vec![[0.0f32; 3]; (w * cols * h * rows) as usize];
+    for (i, img) in previews.iter().enumerate() {
+        let (cx, cy) = (i as u32 % cols, i as u32 / cols);
+        for y in 0..h {
+            for x in 0..w {
+                sheet[((cy * h + y) * w * cols + cx * w + x) as usize] = img[(y * w + x) as usize];
+            }
+        }
+    }
+    let png =
+        piaf_metrics::encode_png_preview(&sheet_path, w * cols, h * rows, &sheet, a.exposure)?;
+    outputs.stage_bytes(&sheet_path, &png)?;
+    let list = |v: &[u32]| {
+        v.iter()
+            .map(|d| d.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let header = format!(
+        "# Sweep of {}\n\nNoise removal + Poisson filter from one copy-on-write mapping; the capture took {trace_s:.3} s to trace.\nContact sheet: one column per d ({}), one row per σ ({}).\n\n",
+        path.display(),
+        list(&a.densities),
+        list(&a.sigmas)
+    );
+    outputs.stage_bytes(&md_path, format!("{header}{table}").as_bytes())?;
+    outputs.stage_bytes(&csv_path, csv.as_bytes())?;
+    outputs.commit()?;
+    Ok(SweepSummary {
+        table,
+        n_images: settings.len(),
+    })
+}

@@ -1,0 +1,225 @@
+//! `inspect` and `compare` as data: what a capture holds, and what differs between two,
+//! as structures the command line prints as text or JSON (and Python returns).
+
+use std::path::Path;
+
+use piaf_format::{Capture, CaptureHeader, CaptureStatistics};
+use serde::Serialize;
+use serde_json::Value;
+
+use crate::error::{Context, Error, Result};
+
+/// The format version and size of a capture file.
+#[derive(Debug, Clone, Serialize)]
+pub struct FormatVersion {
+    pub file_len: u64,
+    pub flags: u32,
+    pub major: u16,
+    pub minor: u16,
+}
+
+/// One entry of the section table.
+#[derive(Debug, Clone, Serialize)]
+pub struct SectionSummary {
+    pub crc32: u32,
+    pub element_count: u64,
+    pub element_size: u32,
+    pub element_type: u32,
+    /// Whether this version of piaf knows the tag (unknown sections are skipped).
+    pub known: bool,
+    pub length: u64,
+    pub offset: u64,
+    pub tag: String,
+}
+
+/// What `piaf inspect` shows. Fields are in alphabetical order, as the JSON has them.
+#[derive(Debug, Clone, Serialize)]
+pub struct Inspection {
+    pub format: FormatVersion,
+    pub header: CaptureHeader,
+    /// The capture's path, as text (lossy where it is not UTF-8).
+    pub path: String,
+    pub sections: Vec<SectionSummary>,
+    pub statistics: CaptureStatistics,
+    /// Whether every checksum and invariant was checked (and held).
+    pub verified: bool,
+}
+
+/// Opens the capture at `path` (verifying it first when `verify`) and describes it.
+pub fn inspect(path: &Path, verify: bool) -> Result<Inspection> {
+    let capture = Capture::open(path).context("opening the capture")?;
+    if verify {
+        capture.verify().context("verifying the capture")?;
+    }
+    let statistics = CaptureStatistics::of(&capture);
+    let p = capture.prelude();
+    Ok(Inspection {
+        format: FormatVersion {
+            file_len: p.file_len,
+            flags: p.flags,
+            major: p.major,
+            minor: p.minor,
+        },
+        header: capture.header().clone(),
+        path: capture.path().to_string_lossy().into_owned(),
+        sections: capture
+            .sections()
+            .iter()
+            .map(|e| SectionSummary {
+                crc32: e.crc32,
+                element_count: e.element_count,
+                element_size: e.element_size,
+                element_type: e.element_type,
+                known: e.kind().is_some(),
+                length: e.length,
+                offset: e.offset,
+                tag: e.tag_name(),
+            })
+            .collect(),
+        statistics,
+        verified: verify,
+    })
+}
+
+/// One header field that differs.
+#[derive(Debug, Clone, Serialize)]
+pub struct HeaderDifference {
+    pub field: String,
+    pub a: Value,
+    pub b: Value,
+}
+
+/// One layer of both captures.
+#[derive(Debug, Clone, Serialize)]
+pub struct LayerDifference {
+    pub layer: usize,
+    pub name: String,
+    pub clusters_a: u64,
+    pub clusters_b: u64,
+    /// Mean layer radiance (luminance) of A and B: the layer's share of the image.
+    pub energy_a: f64,
+    pub energy_b: f64,
+    /// (B − A) / A, or 0 when both are 0.
+    pub energy_relative_difference: f64,
+}
+
+/// The per-pixel difference of the path-traced images.
+#[derive(Debug, Clone, Serialize)]
+pub struct RadianceDifference {
+    /// Mean over pixels of the per-pixel difference, mean over channels of |A − B|.
+    pub mean_abs: f64,
+    /// Largest per-pixel difference and where it is.
+    pub max_abs: f64,
+    pub max_at: [u32; 2],
+}
+
+/// What `piaf compare` shows.
+#[derive(Debug, Clone, Serialize)]
+pub struct Comparison {
+    pub a: String,
+    pub b: String,
+    pub header: Vec<HeaderDifference>,
+    pub layers: Vec<LayerDifference>,
+    pub radiance: RadianceDifference,
+}
+
+/// Compares the captures at `a_path` and `b_path`, of the same image size.
+pub fn compare(a_path: &Path, b_path: &Path) -> Result<Comparison> {
+    let a = Capture::open(a_path).context("opening the first capture")?;
+    let b = Capture::open(b_path).context("opening the second capture")?;
+    let (ha, hb) = (a.header(), b.header());
+    if (ha.width, ha.height) != (hb.width, hb.height) {
+        return Err(Error::input(format!(
+            "cannot compare captures of different resolutions: {} is {} × {}, {} is {} × {}",
+            a.path().display(),
+            ha.width,
+            ha.height,
+            b.path().display(),
+            hb.width,
+            hb.height
+        )));
+    }
+    let to_value = |h: &CaptureHeader| serde_json::to_value(h).expect("a header serialises");
+    let mut header = Vec::new();
+    diff_values("", &to_value(ha), &to_value(hb), &mut header);
+
+    let (sa, sb) = (CaptureStatistics::of(&a), CaptureStatistics::of(&b));
+    let lum = |c: [f64; 3]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+    let layers = sa
+        .layers
+        .iter()
+        .zip(&sb.layers)
+        .enumerate()
+        .map(|(layer, (la, lb))| {
+            let (ea, eb) = (lum(la.mean_radiance), lum(lb.mean_radiance));
+            LayerDifference {
+                layer,
+                name: la.name.clone(),
+                clusters_a: la.n_clusters,
+                clusters_b: lb.n_clusters,
+                energy_a: ea,
+                energy_b: eb,
+                energy_relative_difference: if ea == 0.0 && eb == 0.0 {
+                    0.0
+                } else {
+                    (eb - ea) / ea.abs().max(f64::MIN_POSITIVE)
+                },
+            }
+        })
+        .collect();
+
+    let mut radiance = RadianceDifference {
+        mean_abs: 0.0,
+        max_abs: 0.0,
+        max_at: [0, 0],
+    };
+    let n_pixels = a.radiance().len();
+    for (i, (pa, pb)) in a.radiance().iter().zip(b.radiance()).enumerate() {
+        let d = (0..3).map(|c| (pa[c] - pb[c]).abs() as f64).sum::<f64>() / 3.0;
+        radiance.mean_abs += d / n_pixels as f64;
+        if d > radiance.max_abs {
+            radiance.max_abs = d;
+            radiance.max_at = [i as u32 % ha.width, i as u32 / ha.width];
+        }
+    }
+    Ok(Comparison {
+        a: a.path().display().to_string(),
+        b: b.path().display().to_string(),
+        header,
+        layers,
+        radiance,
+    })
+}
+
+/// Lists the leaves where `a` and `b` differ, with dotted paths (`camera.eye`).
+fn diff_values(path: &str, a: &Value, b: &Value, out: &mut Vec<HeaderDifference>) {
+    let join = |k: &str| {
+        if path.is_empty() {
+            k.to_string()
+        } else {
+            format!("{path}.{k}")
+        }
+    };
+    match (a, b) {
+        (Value::Object(ma), Value::Object(mb)) => {
+            let mut keys: Vec<&String> = ma.keys().chain(mb.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            for k in keys {
+                let null = Value::Null;
+                diff_values(
+                    &join(k),
+                    ma.get(k).unwrap_or(&null),
+                    mb.get(k).unwrap_or(&null),
+                    out,
+                );
+            }
+        }
+        _ if a != b => out.push(HeaderDifference {
+            field: path.to_string(),
+            a: a.clone(),
+            b: b.clone(),
+        }),
+        _ => {}
+    }
+}

@@ -1,0 +1,45 @@
+//! piaf: render Monte Carlo images once, denoise them many times. This crate is the set
+//! of operations a user runs — render (new, resumed, with checkpoints), merge, filter,
+//! reject, sweep, inspect, compare, metrics, reference, eval — each with typed parameters
+//! (their defaults and ranges defined once, here or in the library below), a typed
+//! [`Error`], and outputs checked before the work and written as one set
+//! ([`outputs`]). The command line and the Python module only wrap it: they parse
+//! arguments, show progress and print what these functions return.
+//!
+//! Below it: `piaf-format` (the capture), `piaf-tracer`, `piaf-rejection`,
+//! `piaf-filter`, `piaf-metrics` and the harness `piaf-eval`; see ARCHITECTURE.md.
+
+#![forbid(unsafe_code)]
+
+mod error;
+mod filter;
+mod harness;
+mod inspect;
+mod measure;
+pub mod outputs;
+mod render;
+
+pub use error::{Context, Error, ErrorKind, Result};
+pub use filter::{
+    FilterMethod, FilterRequest, Filtered, Preview, RejectionRun, SweepRequest, SweepSummary,
+    filter_capture, filter_file, filter_params, open_verified, reject_file, rejection_params,
+    sweep_file,
+};
+pub use harness::{
+    EvalOptions, Log, Outcome, Quiet, ReferenceRecord, ReferenceRequest, eval, reference, stability,
+};
+pub use inspect::{
+    Comparison, FormatVersion, HeaderDifference, Inspection, LayerDifference, RadianceDifference,
+    SectionSummary, compare, inspect,
+};
+pub use measure::{Measurement, Merged, measure, merge};
+pub use render::{
+    RenderJob, RenderObserver, RenderPaths, RenderRequest, RenderSummary, ResumeRequest, Writing,
+    prepare_render, prepare_resume,
+};
+
+/// The types of the libraries below that appear in the parameters above.
+pub use piaf_filter::{Mixing, OIDN_AVAILABLE};
+pub use piaf_format::{Capture, CaptureStatistics};
+pub use piaf_rejection::RejectionParams;
+pub use piaf_tracer::{ClusterParams, Estimator, GradientDifference, LightSampling};

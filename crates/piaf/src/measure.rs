@@ -1,0 +1,98 @@
+//! `metrics` and `merge`: every error metric of an image against a reference; and the
+//! captures of one scene rendered with different seeds joined into one.
+
+use std::path::Path;
+
+use piaf_format::Capture;
+use piaf_metrics::{ImageRef, Metrics, read_exr};
+use piaf_tracer::{MergeError, merge_captures};
+use serde::Serialize;
+
+use crate::error::{Context, Error, Result};
+use crate::outputs::{FileKind, OutputSet};
+
+/// What `piaf metrics` shows.
+#[derive(Debug, Clone, Serialize)]
+pub struct Measurement {
+    pub test: String,
+    pub reference: String,
+    pub width: usize,
+    pub height: usize,
+    pub metrics: Metrics,
+    /// NaN, infinite or negative channel values in the test image.
+    pub non_finite_or_negative_values: usize,
+}
+
+/// Measures the EXR `test` against the EXR `reference`, of the same size.
+pub fn measure(test: &Path, reference: &Path) -> Result<Measurement> {
+    let (tw, th, t) = read_exr(test).with_context(|| format!("reading {}", test.display()))?;
+    let (rw, rh, r) =
+        read_exr(reference).with_context(|| format!("reading {}", reference.display()))?;
+    if (tw, th) != (rw, rh) {
+        return Err(Error::input(format!(
+            "{} is {tw} × {th} and {} is {rw} × {rh}: the images must be the same size",
+            test.display(),
+            reference.display()
+        )));
+    }
+    let (w, h) = (tw as usize, th as usize);
+    Ok(Measurement {
+        test: test.display().to_string(),
+        reference: reference.display().to_string(),
+        width: w,
+        height: h,
+        metrics: Metrics::compute(&ImageRef::new(w, h, &t), &ImageRef::new(w, h, &r)),
+        non_finite_or_negative_values: piaf_metrics::bad_values(&t),
+    })
+}
+
+/// What a merge wrote.
+#[derive(Debug, Clone)]
+pub struct Merged {
+    pub n_captures: usize,
+    pub spp: u32,
+    /// The seeds of the merged renders, as the header records them.
+    pub seeds: String,
+}
+
+/// Merges the captures at `paths` (each verified first) into `out`.
+pub fn merge(paths: &[&Path], out: &Path) -> Result<Merged> {
+    let mut outputs = OutputSet::new(paths);
+    outputs.plan("--out", out, FileKind::Capture)?;
+    let opened: Vec<Capture> = paths
+        .iter()
+        .map(|path| {
+            let c = Capture::open(path)?;
+            c.verify()?;
+            Ok(c)
+        })
+        .collect::<Result<_>>()?;
+    let refs: Vec<&Capture> = opened.iter().collect();
+    let name = |index: usize| paths[index - 1].display().to_string();
+    let merged = merge_captures(&refs).map_err(|e| match &e {
+        MergeError::Capture { index, source } => {
+            Error::input(format!("{} cannot be merged: {source}", name(*index)))
+        }
+        MergeError::Mismatch { index, what } => Error::input(format!(
+            "{} is not a render of the same scene and settings as {}: {what}",
+            name(*index),
+            name(1)
+        )),
+        _ => Error::from(e),
+    })?;
+    outputs.stage_file(
+        merged
+            .stage(out)
+            .with_context(|| format!("writing the merged capture {}", out.display()))?,
+    );
+    outputs.commit()?;
+    Ok(Merged {
+        n_captures: opened.len(),
+        spp: merged.header.samples_per_pixel,
+        seeds: merged
+            .header
+            .metadata
+            .get("merged seeds")
+            .map_or("?".into(), String::clone),
+    })
+}

@@ -1,0 +1,69 @@
+//! Finding what a user names: a scene given as a bundled name, a `scene.toml` (or its
+//! directory) or an OBJ with a camera; and whether a render fits in this machine's memory.
+
+use std::path::{Path, PathBuf};
+
+use crate::render::{RenderSettings, SettingsError};
+use crate::scene::{Scene, SceneError};
+
+/// Where the bundled scenes live, relative to the working directory.
+pub const BUNDLED_SCENES: &str = "scenes";
+
+/// Loads `spec`: an OBJ file (then `camera`, a camera.json, is required), a directory with
+/// a `scene.toml`, a scene file, or the name of a bundled scene under [`BUNDLED_SCENES`].
+/// The scene's warnings are in [`Scene::warnings`].
+pub fn load_scene(spec: &str, camera: Option<&Path>) -> Result<Scene, SceneError> {
+    let path = PathBuf::from(spec);
+    let bundled = Path::new(BUNDLED_SCENES).join(spec).join("scene.toml");
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("obj"))
+    {
+        let Some(camera) = camera else {
+            return Err(SceneError {
+                path,
+                problem: "an OBJ scene needs --camera camera.json".into(),
+            });
+        };
+        Scene::from_obj(&path, camera)
+    } else if path.is_dir() {
+        Scene::from_scene_file(&path.join("scene.toml"))
+    } else if path.is_file() {
+        Scene::from_scene_file(&path)
+    } else if bundled.is_file() {
+        Scene::from_scene_file(&bundled)
+    } else {
+        Err(SceneError {
+            path,
+            problem: format!(
+                "no scene {spec:?}: not a file, a directory with scene.toml, or a bundled scene under {BUNDLED_SCENES}/ (run from the repository root)"
+            ),
+        })
+    }
+}
+
+/// Refuses, before any allocation, a render that would not fit in the memory this
+/// machine has available (Linux's MemAvailable; elsewhere the check is skipped).
+pub fn check_fits_in_memory(settings: &RenderSettings) -> Result<(), SettingsError> {
+    let need = settings.memory_estimate();
+    if let Some(available) = available_memory()
+        && need > available
+    {
+        return Err(SettingsError(format!(
+            "a {} × {} render needs about {:.1} GiB of memory and this machine has {:.1} GiB available; lower the resolution or --max-clusters (docs/limits.md)",
+            settings.width,
+            settings.height,
+            need as f64 / (1u64 << 30) as f64,
+            available as f64 / (1u64 << 30) as f64
+        )));
+    }
+    Ok(())
+}
+
+/// MemAvailable from /proc/meminfo, in bytes.
+fn available_memory() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
