@@ -4,7 +4,7 @@
 //! The output is byte-for-byte deterministic, so the committed copies under `scenes/`
 //! can be checked against a fresh generation (`UPDATE_SCENES=1 cargo test -p
 //! piaf-scenegen` rewrites them). File conventions are those the tracer reads: see
-//! `scenes.rs` for the camera and light rules and `obj.rs` for the MTL mapping.
+//! `scenes/mod.rs` for the camera and light rules and `obj.rs` for the MTL mapping.
 
 use std::path::Path;
 
@@ -43,7 +43,18 @@ pub fn generate(name: &str, root: &Path) -> std::io::Result<()> {
 /// The files of one scene as (file name relative to the scene's directory, bytes),
 /// without touching the disk; `None` for an unknown name.
 pub fn scene_files(name: &str) -> Option<Vec<(String, Vec<u8>)>> {
-    scenes::build(name).map(|s| s.files())
+    build(name).map(|s| s.files())
+}
+
+/// Builds a bundled scene by name.
+pub(crate) fn build(name: &str) -> Option<scenes::Scene> {
+    match name {
+        "cornell" => Some(scenes::cornell::cornell()),
+        "spheres" => Some(scenes::spheres::spheres()),
+        "bars" => Some(scenes::bars::bars()),
+        "water" => Some(scenes::water::water()),
+        _ => None,
+    }
 }
 
 #[cfg(test)]
