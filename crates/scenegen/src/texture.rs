@@ -1,7 +1,8 @@
 //! Procedural textures and their PNG encoding.
 //!
 //! The brick texture is the spheres scene's high-frequency detail: thin dark mortar
-//! lines a filter must not blur away. Texel values are sRGB-encoded 8-bit, as the tracer
+//! lines a filter must not blur away. The checker is the black-texture stability scene's:
+//! squares where the texture is exactly zero. Texel values are sRGB-encoded 8-bit, as the tracer
 //! decodes `map_Kd` images.
 
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
@@ -74,6 +75,17 @@ impl Bricks {
     }
 }
 
+/// A `size` × `size` checkerboard of `square`-texel squares, `dark` at texel (0, 0).
+pub fn checker(size: u32, square: u32, dark: [u8; 3], light: [u8; 3]) -> RgbImage {
+    RgbImage::from_fn(size, size, |x, y| {
+        image::Rgb(if (x / square + y / square).is_multiple_of(2) {
+            dark
+        } else {
+            light
+        })
+    })
+}
+
 /// Encodes an RGB image as PNG with fixed settings (not the crate's defaults, which may
 /// change between versions and would change the committed bytes).
 pub fn encode_png(img: &RgbImage) -> Vec<u8> {
@@ -128,6 +140,17 @@ mod tests {
         }
         // The brick cut by the right edge continues at the left edge on odd courses.
         assert_eq!(img.get_pixel(63, 12).0, img.get_pixel(3, 12).0);
+    }
+
+    #[test]
+    fn checker_alternates_every_square() {
+        let img = checker(64, 8, [0; 3], [220; 3]);
+        assert_eq!(img.dimensions(), (64, 64));
+        for (x, y, dark) in [(0, 0, true), (7, 7, true), (8, 0, false), (0, 8, false)] {
+            let expected = if dark { [0; 3] } else { [220; 3] };
+            assert_eq!(img.get_pixel(x, y).0, expected, "({x}, {y})");
+        }
+        assert_eq!(img.get_pixel(63, 63).0, [0; 3]);
     }
 
     #[test]

@@ -17,7 +17,7 @@ pub fn bars() -> Scene {
             fov_y_deg: 40.0,
             width: 256,
             height: 256,
-            max_depth: 8,
+            max_depth: Some(8),
         },
         64,
     );

@@ -18,7 +18,7 @@ pub(super) fn cornell_camera(max_depth: u32) -> Camera {
         fov_y_deg: 39.3077,
         width: 256,
         height: 256,
-        max_depth,
+        max_depth: Some(max_depth),
     }
 }
 

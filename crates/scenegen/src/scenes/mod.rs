@@ -9,6 +9,7 @@ pub(crate) mod bars;
 mod bust;
 pub(crate) mod cornell;
 pub(crate) mod spheres;
+pub(crate) mod stability;
 pub(crate) mod water;
 
 use std::fmt::Write;
@@ -27,7 +28,9 @@ pub struct Camera {
     pub fov_y_deg: f64,
     pub width: u32,
     pub height: u32,
-    pub max_depth: u32,
+    /// `None` leaves the path length to the tracer's default (the stability scenes, as
+    /// their `camera.json` did before scenegen wrote them).
+    pub max_depth: Option<u32>,
 }
 
 impl Camera {
@@ -54,7 +57,11 @@ pub struct Scene {
     pub name: &'static str,
     pub description: &'static str,
     pub camera: Camera,
-    pub spp: u32,
+    /// The `[render]` default; `None` writes no `[render]` table.
+    pub spp: Option<u32>,
+    /// Bundled scenes are committed under `scenes/`; the others (the stability scenes)
+    /// are written wherever their caller asks. Only the files' header comment differs.
+    pub bundled: bool,
     /// Materials in MTL order.
     pub materials: Vec<(String, Material)>,
     /// Objects in OBJ order.
@@ -69,7 +76,8 @@ impl Scene {
             name,
             description,
             camera,
-            spp,
+            spp: Some(spp),
+            bundled: true,
             materials: Vec::new(),
             objects: Vec::new(),
             textures: Vec::new(),
@@ -111,10 +119,12 @@ impl Scene {
     /// The files of the scene in a fixed order: `scene.toml`, the OBJ, the MTL, textures.
     pub fn files(&self) -> Vec<(String, Vec<u8>)> {
         let (obj_name, mtl_name) = (format!("{}.obj", self.name), format!("{}.mtl", self.name));
-        let header = format!(
-            "piaf bundled scene `{}`, written by piaf-scenegen",
-            self.name
-        );
+        let kind = if self.bundled {
+            "bundled scene"
+        } else {
+            "test scene"
+        };
+        let header = format!("piaf {kind} `{}`, written by piaf-scenegen", self.name);
         let mut obj = ObjWriter::new(&header, &mtl_name);
         for o in &self.objects {
             // The tracer's rule: an emitter's side comes from its winding alone.
@@ -156,9 +166,13 @@ impl Scene {
         writeln!(s, "fov_y_deg = {}", float(c.fov_y_deg)).unwrap();
         writeln!(s, "width = {}", c.width).unwrap();
         writeln!(s, "height = {}", c.height).unwrap();
-        writeln!(s, "max_depth = {}", c.max_depth).unwrap();
-        writeln!(s, "\n[render]").unwrap();
-        writeln!(s, "spp = {}", self.spp).unwrap();
+        if let Some(max_depth) = c.max_depth {
+            writeln!(s, "max_depth = {max_depth}").unwrap();
+        }
+        if let Some(spp) = self.spp {
+            writeln!(s, "\n[render]").unwrap();
+            writeln!(s, "spp = {spp}").unwrap();
+        }
         s
     }
 }

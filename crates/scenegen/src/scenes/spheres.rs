@@ -25,7 +25,7 @@ pub fn spheres() -> Scene {
             fov_y_deg: 45.0,
             width: 256,
             height: 256,
-            max_depth: 16,
+            max_depth: Some(16),
         },
         64,
     );
