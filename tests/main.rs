@@ -10,5 +10,6 @@ mod longrun;
 mod mitsuba;
 mod scenes;
 mod stability;
+mod stability_scenes;
 mod support;
 mod tracer;
