@@ -15,20 +15,11 @@ use bytemuck::cast;
 use wide::{f32x4, i32x4};
 
 use super::bands::LaneBands;
-use super::stripe::WindowCluster;
+use super::stripe::RowClusters;
 use super::target::Target;
 use super::{BLACK, LANES, PoissonFilter, SLOT_INDEX};
 use crate::geometry::exp_neg;
 use crate::simd::Instructions;
-
-/// One window row: its clusters' luminance intervals and sums, in the columns that
-/// the four targets' windows cover together.
-pub(super) struct RowClusters<'a> {
-    pub min: &'a [f32],
-    pub max: &'a [f32],
-    pub clusters: &'a [WindowCluster],
-    pub columns: &'a [u32],
-}
 
 /// What each target has so far of the run of clusters it is in, lane t for target t. A
 /// pixel's clusters are sorted and their slots never descend, so what a pixel gives a

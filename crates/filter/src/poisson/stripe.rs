@@ -5,7 +5,6 @@
 use piaf_format::{ClusterStatistics, luminance};
 use wide::f32x4;
 
-use super::gather::RowClusters;
 use super::{BLACK, Layer, f_s_of};
 
 /// What the filter adds up of one usable window cluster, in 32 bytes: Σ Î and the
@@ -36,6 +35,15 @@ impl WindowCluster {
             ]),
         }
     }
+}
+
+/// One window row of a [`Stripe`] ([`Stripe::row`]): its clusters' luminance intervals
+/// and sums, in the columns that the four targets' windows cover together.
+pub(super) struct RowClusters<'a> {
+    pub min: &'a [f32],
+    pub max: &'a [f32],
+    pub clusters: &'a [WindowCluster],
+    pub columns: &'a [u32],
 }
 
 /// Rows `y0..y0 + rows` of one layer, pixel after pixel.
