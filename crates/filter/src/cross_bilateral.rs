@@ -7,7 +7,7 @@ use piaf_format::{Capture, luminance};
 use rayon::prelude::*;
 
 use crate::geometry::Geometry;
-use crate::{FilterError, FilterParams};
+use crate::params::{FilterError, FilterParams};
 
 /// Width of the texture range weight on |T_p − T_c|.
 const TEXTURE_SIGMA: f32 = 0.1;

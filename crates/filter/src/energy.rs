@@ -50,7 +50,7 @@
 use piaf_format::Capture;
 use rayon::prelude::*;
 
-use crate::FilterError;
+use crate::params::FilterError;
 
 /// Parameters of the energy step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -392,7 +392,8 @@ fn box_pass<const N: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{FilterParams, poisson_filter};
+    use crate::params::FilterParams;
+    use crate::poisson::poisson_filter;
     use piaf_format::{
         CaptureBuilder, CaptureHeader, ClusterStatistics, luminance, random_capture,
     };

@@ -5,7 +5,12 @@
 use bytemuck::cast;
 use wide::{f32x4, i32x4};
 
-use super::LANES;
+/// Target pixels filtered together, one per SIMD lane.
+pub(super) const LANES: usize = 4;
+
+/// Arrays indexed by slot in the inner loop have this many entries, a power of two
+/// above [`SLOTS`], so that a masked index needs no bounds check.
+pub(super) const SLOT_INDEX: usize = 128;
 
 /// Most bands per pixel layer; p's clusters past it widen the brightest band.
 pub(super) const MAX_BANDS: usize = 32;

@@ -14,10 +14,11 @@
 use bytemuck::cast;
 use wide::{f32x4, i32x4};
 
-use super::bands::LaneBands;
+use super::bands::{LANES, LaneBands, SLOT_INDEX};
+use super::layer::BLACK;
 use super::stripe::RowClusters;
 use super::target::Target;
-use super::{BLACK, LANES, PoissonFilter, SLOT_INDEX};
+use super::weights::PoissonFilter;
 use crate::geometry::exp_neg;
 use crate::simd::Instructions;
 

@@ -27,40 +27,31 @@
 
 mod bands;
 mod gather;
+mod layer;
 mod stripe;
 mod target;
 mod weights;
 
-use piaf_format::{Capture, LayerClusters};
+use piaf_format::Capture;
 use rayon::prelude::*;
 use wide::f32x4;
 
 use crate::geometry::{Geometry, LaneWindow};
+use crate::params::{FilterError, FilterParams, Mixing};
 use crate::simd::Instructions;
-use crate::{FilterError, FilterParams, Mixing};
-use bands::LaneBands;
+use bands::{LANES, LaneBands};
+use layer::Layer;
 use stripe::Stripe;
 use target::Target;
 pub use weights::PoissonFilter;
 
-/// Texture values at or below this carry no information about illumination.
-const BLACK: f32 = 1e-6;
-
 /// Image rows per stripe: each stripe also copies the window's rows above and below it.
 const STRIPE_ROWS: usize = 16;
-
-/// Target pixels filtered together, one per SIMD lane.
-const LANES: usize = 4;
 
 /// Columns of the block of target pixels filtered together (two rows of two): their
 /// windows cover 12 × 12 pixels together, against 14 × 11 for a row of four, so that
 /// fewer window clusters are read for a target outside its own window.
 const BLOCK_COLUMNS: usize = 2;
-
-/// Arrays indexed by slot in the inner loop have this many entries, a power of two
-/// above `bands::SLOTS`, so that a masked index needs no bounds check.
-const SLOT_INDEX: usize = 128;
-
 /// The Poisson-filtered image: every layer filtered, plus the emission buffer.
 pub fn poisson_filter(
     capture: &Capture,
@@ -79,12 +70,6 @@ pub fn poisson_filter_layer(
         return Err(FilterError::Params(format!("layer {layer} does not exist")));
     }
     run(capture, params, layer..layer + 1, false)
-}
-
-/// One layer's inputs to the filter.
-struct Layer<'a> {
-    clusters: LayerClusters<'a>,
-    texture: &'a [[f32; 3]],
 }
 
 /// Per-thread working memory, reused from stripe to stripe, never allocated per pixel.
@@ -272,16 +257,6 @@ fn filter_pixels(
     }
 }
 
-/// Eqn. 12 as a scalar, from luminances: f̂_s = lum(R̂) / lum(Î · T); 0 where Î · T is
-/// black (no information about the BSDF).
-#[inline(always)]
-fn f_s_of(radiance_lum: f32, lit_lum: f32) -> f32 {
-    // Without a branch: which way it goes depends on the data (measured 2.3 M
-    // mispredictions in 7 M window clusters as a branch).
-    let informative = (lit_lum > BLACK) as u32 as f32;
-    informative * radiance_lum / lit_lum.max(BLACK)
-}
-
 /// The path-traced value of pixel `p` in `layer`.
 fn path_traced(layer: &Layer, p: usize, spp: u32) -> [f32; 3] {
     let spp = spp.max(1) as f32;
@@ -296,8 +271,9 @@ fn path_traced(layer: &Layer, p: usize, spp: u32) -> [f32; 3] {
 
 #[cfg(test)]
 mod tests {
+    use super::layer::BLACK;
     use super::*;
-    use crate::GeometryParams;
+    use crate::geometry::GeometryParams;
     use piaf_format::{luminance, random_capture};
 
     /// p's bands: [lo, hi], N_p, Σ R̂ and Σ Î of each.

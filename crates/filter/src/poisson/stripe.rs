@@ -5,7 +5,7 @@
 use piaf_format::{ClusterStatistics, luminance};
 use wide::f32x4;
 
-use super::{BLACK, Layer, f_s_of};
+use super::layer::{BLACK, Layer, f_s_of};
 
 /// What the filter adds up of one usable window cluster, in 32 bytes: Σ Î and the
 /// count N, and the luminances f̂_s of a gap is made of (Eqn. 12).

@@ -5,9 +5,10 @@
 use piaf_format::luminance;
 use wide::f32x4;
 
-use super::bands::{Bands, MAX_BANDS, SLOTS};
-use super::{Layer, PoissonFilter, SLOT_INDEX, f_s_of};
-use crate::Mixing;
+use super::bands::{Bands, MAX_BANDS, SLOT_INDEX, SLOTS};
+use super::layer::{Layer, f_s_of};
+use super::weights::PoissonFilter;
+use crate::params::Mixing;
 
 pub(super) struct Target {
     pub bands: Bands,
