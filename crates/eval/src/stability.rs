@@ -5,7 +5,7 @@
 //! `stability.md` and `stability.json`.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use piaf_format::Capture;
 use piaf_metrics::{
@@ -28,8 +28,9 @@ struct Case {
 
 enum Source {
     Bundled(&'static str),
-    /// Written by the function into the given directory; returns the OBJ.
-    Generated(fn(&Path) -> Result<PathBuf>),
+    /// One of scenegen's stability scenes (`piaf_scenegen::STABILITY_SCENE_NAMES`),
+    /// written into the cache.
+    Generated(&'static str),
 }
 
 const CASES: [Case; 9] = [
@@ -60,7 +61,7 @@ const CASES: [Case; 9] = [
     Case {
         name: "tiny-light",
         what: "fireflies: a tiny bright light seen through a mirror",
-        scene: Source::Generated(tiny_light),
+        scene: Source::Generated("tiny-light"),
         spp: 16,
     },
     Case {
@@ -78,13 +79,13 @@ const CASES: [Case; 9] = [
     Case {
         name: "black-texture",
         what: "a texture with pure black squares",
-        scene: Source::Generated(black_texture),
+        scene: Source::Generated("black-texture"),
         spp: 16,
     },
     Case {
         name: "indirect-only",
         what: "a light facing the ceiling: only indirect light reaches the floor",
-        scene: Source::Generated(indirect_only),
+        scene: Source::Generated("indirect-only"),
         spp: 16,
     },
 ];
@@ -104,189 +105,19 @@ pub struct Outcome {
     pub bad_values: usize,
 }
 
-const CAMERA: &str = r#"{"eye": [0, 2.2, -3.2], "target": [0, 0.3, 0], "up": [0, 1, 0], "fov_y_deg": 50, "width": 64, "height": 64}"#;
-
-/// The floor quad and the two triangles of each extra quad, as OBJ text.
-fn quad(v: &mut Vec<[f32; 3]>, faces: &mut String, corners: [[f32; 3]; 4]) {
-    let base = v.len() + 1;
-    v.extend(corners);
-    let _ = writeln!(faces, "f {} {} {}", base, base + 1, base + 2);
-    let _ = writeln!(faces, "f {} {} {}", base, base + 2, base + 3);
-}
-
-fn write_obj(
-    dir: &Path,
-    name: &str,
-    mtl: &str,
-    groups: &[(&str, Vec<[[f32; 3]; 4]>)],
-) -> Result<PathBuf> {
-    create_dir(dir)?;
-    let mut vertices = Vec::new();
-    let mut body = String::new();
-    for (material, quads) in groups {
-        let _ = writeln!(body, "usemtl {material}");
-        for q in quads {
-            quad(&mut vertices, &mut body, *q);
-        }
-    }
-    let mut obj = format!("mtllib {name}.mtl\n");
-    for p in &vertices {
-        let _ = writeln!(obj, "v {} {} {}", p[0], p[1], p[2]);
-    }
-    obj += &body;
-    write_file(&dir.join(format!("{name}.mtl")), mtl.as_bytes())?;
-    write_file(&dir.join("camera.json"), CAMERA.as_bytes())?;
-    let path = dir.join(format!("{name}.obj"));
-    write_file(&path, obj.as_bytes())?;
-    Ok(path)
-}
-
-/// Counter-clockwise seen from above (+y): faces up.
-const FLOOR: [[f32; 3]; 4] = [
-    [-2.0, 0.0, -2.0],
-    [-2.0, 0.0, 2.0],
-    [2.0, 0.0, 2.0],
-    [2.0, 0.0, -2.0],
-];
-
-/// A floor, a dim overhead light, a tilted mirror and a tiny light 4 000 times
-/// brighter facing it: the caustic the mirror throws is found only by BSDF sampling.
-fn tiny_light(dir: &Path) -> Result<PathBuf> {
-    let mtl = "newmtl floor\nKd 0.7 0.7 0.7\nnewmtl sky\nKe 0.5 0.5 0.5\nnewmtl mirror\nillum 5\nKs 0.9 0.9 0.9\nnewmtl tiny\nKe 2000 2000 2000\n";
-    let s = 0.03;
-    write_obj(
-        dir,
-        "tiny",
-        mtl,
-        &[
-            ("floor", vec![FLOOR]),
-            // Facing down (clockwise from above).
-            (
-                "sky",
-                vec![[
-                    [-1.0, 3.0, -1.0],
-                    [1.0, 3.0, -1.0],
-                    [1.0, 3.0, 1.0],
-                    [-1.0, 3.0, 1.0],
-                ]],
-            ),
-            // A mirror leaning back at the far side, facing the camera and the floor.
-            (
-                "mirror",
-                vec![[
-                    [-1.0, 0.0, 1.5],
-                    [1.0, 0.0, 1.5],
-                    [1.0, 1.5, 2.2],
-                    [-1.0, 1.5, 2.2],
-                ]],
-            ),
-            // The tiny light, facing the mirror (+z).
-            (
-                "tiny",
-                vec![[
-                    [-s, 1.0 - s, 0.0],
-                    [s, 1.0 - s, 0.0],
-                    [s, 1.0 + s, 0.0],
-                    [-s, 1.0 + s, 0.0],
-                ]],
-            ),
-        ],
-    )
-}
-
-/// A checker floor whose dark squares are pure black (T = 0), under an area light.
-fn black_texture(dir: &Path) -> Result<PathBuf> {
-    create_dir(dir)?;
-    let img = image::RgbImage::from_fn(64, 64, |x, y| {
-        if (x / 8 + y / 8) % 2 == 0 {
-            image::Rgb([0, 0, 0])
-        } else {
-            image::Rgb([220, 220, 220])
-        }
-    });
-    let mut png = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .map_err(|e| EvalError::Plan(format!("encoding checker.png: {e}")))?;
-    write_file(&dir.join("checker.png"), &png)?;
-    let mtl = "newmtl floor\nmap_Kd checker.png\nnewmtl light\nKe 6 6 6\n";
-    let obj = write_obj(
-        dir,
-        "black",
-        mtl,
-        &[
-            ("floor", vec![FLOOR]),
-            (
-                "light",
-                vec![[
-                    [-0.5, 2.5, -0.5],
-                    [0.5, 2.5, -0.5],
-                    [0.5, 2.5, 0.5],
-                    [-0.5, 2.5, 0.5],
-                ]],
-            ),
-        ],
-    )?;
-    // The floor's texture coordinates: add vt and use them on the floor's faces.
-    let text = std::fs::read_to_string(&obj).map_err(|source| EvalError::Io {
-        what: "reading",
-        path: obj.clone(),
-        source,
-    })?;
-    let text = text
-        .replacen(
-            "usemtl floor\n",
-            "vt 0 0\nvt 0 4\nvt 4 4\nvt 4 0\nusemtl floor\n",
-            1,
-        )
-        .replacen("f 1 2 3\nf 1 3 4\n", "f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n", 1);
-    write_file(&obj, text.as_bytes())?;
-    Ok(obj)
-}
-
-/// A room whose only light faces the ceiling: the floor sees only light bounced off the
-/// ceiling and walls.
-fn indirect_only(dir: &Path) -> Result<PathBuf> {
-    let mtl = "newmtl white\nKd 0.75 0.75 0.75\nnewmtl light\nKe 30 30 30\n";
-    let (h, r) = (2.5f32, 2.0f32);
-    write_obj(
-        dir,
-        "indirect",
-        mtl,
-        &[
-            (
-                "white",
-                vec![
-                    FLOOR,
-                    // Ceiling, facing down.
-                    [[-r, h, -r], [r, h, -r], [r, h, r], [-r, h, r]],
-                    // Back wall (z = r), facing -z.
-                    [[-r, 0.0, r], [-r, h, r], [r, h, r], [r, 0.0, r]],
-                    // Side walls facing inward.
-                    [[-r, 0.0, -r], [-r, h, -r], [-r, h, r], [-r, 0.0, r]],
-                    [[r, 0.0, -r], [r, 0.0, r], [r, h, r], [r, h, -r]],
-                ],
-            ),
-            // The light, facing up (counter-clockwise from above), just under the ceiling.
-            (
-                "light",
-                vec![[
-                    [-0.4, 2.0, -0.4],
-                    [-0.4, 2.0, 0.4],
-                    [0.4, 2.0, 0.4],
-                    [0.4, 2.0, -0.4],
-                ]],
-            ),
-        ],
-    )
-}
-
 fn scene_of(case: &Case, cache: &Path) -> Result<Scene> {
     Ok(match case.scene {
         Source::Bundled(name) => load_scene(name, None)?,
-        Source::Generated(write) => {
+        Source::Generated(name) => {
             let dir = cache.join(case.name);
-            let obj = write(&dir)?;
-            piaf_tracer::Scene::from_obj(&obj, &dir.join("camera.json"))?
+            let files = piaf_scenegen::stability_scene_files(name)
+                .ok_or_else(|| EvalError::Plan(format!("scenegen has no scene {name}")))?;
+            piaf_scenegen::write_scene_files(&dir, &files).map_err(|source| EvalError::Io {
+                what: "writing the scene into",
+                path: dir.clone(),
+                source,
+            })?;
+            piaf_tracer::Scene::from_scene_file(&dir.join("scene.toml"))?
         }
     })
 }

@@ -2,6 +2,27 @@
 //! filter), fed a colour image with the capture's albedo (texture) and first-hit normal
 //! buffers. Behind the `oidn` feature; without it `oidn_denoise` says so.
 
+use crate::cross_bilateral::albedo;
+use crate::params::FilterError;
+
+/// Open Image Denoise on `color` (the capture's path-traced image, or the image without
+/// its outlier clusters), with the capture's albedo and first-hit normal.
+pub fn oidn(
+    capture: &piaf_format::Capture,
+    color: &[[f32; 3]],
+) -> Result<Vec<[f32; 3]>, FilterError> {
+    let h = capture.header();
+    let albedo = albedo(capture);
+    oidn_denoise(
+        h.width as usize,
+        h.height as usize,
+        color,
+        &albedo,
+        capture.normal(),
+    )
+    .map_err(FilterError::Oidn)
+}
+
 /// Whether this build includes Open Image Denoise.
 pub const OIDN_AVAILABLE: bool = cfg!(feature = "oidn");
 
