@@ -8,6 +8,7 @@ mod filter;
 mod format;
 mod longrun;
 mod mitsuba;
+mod outputs;
 mod scenes;
 mod stability;
 mod stability_scenes;

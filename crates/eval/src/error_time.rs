@@ -10,11 +10,10 @@ use piaf_format::{Capture, CaptureStatistics};
 use piaf_metrics::{ImageRef, display, hdr_flip, read_exr, rel_mse};
 use piaf_tracer::{RenderControl, RenderSettings, Scene, load_scene, render};
 
+use crate::chart::{Series, error_against_time_svg};
+use crate::log::{EvalError, Log, create_dir, eval_command, write_file};
+use crate::methods::{Method, run_methods};
 use crate::reference::{ensure_reference, reference_settings};
-use crate::{
-    EvalError, Log, Method, Series, create_dir, error_against_time_svg, eval_command, run_methods,
-    write_file,
-};
 
 /// What `piaf eval` runs.
 #[derive(Debug, Clone)]

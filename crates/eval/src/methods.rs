@@ -7,7 +7,7 @@ use piaf_filter::{EnergyParams, FilterParams, keep_energy};
 use piaf_format::Capture;
 use piaf_rejection::{RejectionParams, reject};
 
-use crate::EvalError;
+use crate::log::EvalError;
 
 /// A compared method, in chart order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

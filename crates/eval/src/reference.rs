@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use piaf_tracer::{RenderControl, RenderSettings, TRACER_REVISION, check_fits_in_memory, render};
 use sha2::{Digest, Sha256};
 
-use crate::{EvalError, Log, create_dir, write_file};
+use crate::log::{EvalError, Log, create_dir, write_file};
 
 /// Where references are cached, relative to the working directory (git-ignored).
 pub const CACHE: &str = ".piaf-cache/references";

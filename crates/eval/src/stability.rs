@@ -13,8 +13,9 @@ use piaf_metrics::{
 };
 use piaf_tracer::{RenderControl, RenderSettings, Scene, load_scene, render};
 
+use crate::log::{EvalError, Log, create_dir, eval_command, write_file};
+use crate::methods::{Method, run_methods};
 use crate::reference::{ensure_reference, reference_settings};
-use crate::{EvalError, Log, Method, create_dir, eval_command, write_file};
 
 type Result<T> = std::result::Result<T, EvalError>;
 
@@ -150,7 +151,7 @@ pub fn stability(size: u32, reference_spp: u32, out: &Path, log: &dyn Log) -> Re
         (settings.width, settings.height, settings.spp, settings.seed) = (size, size, case.spp, 1);
         let rendered = render(&scene, &settings, &RenderControl::default())?;
         let mut capture = Capture::from_data(&rendered.capture.expect("clustering is on"))?;
-        for run in crate::run_methods(&mut capture, &rendered.image)? {
+        for run in run_methods(&mut capture, &rendered.image)? {
             outcomes.push(outcome(case, run.method, &run.image, &reference));
         }
     }

@@ -1,0 +1,142 @@
+//! A command's outputs (issue: no lost file): none may be an input or another output, a
+//! capture is never written under an image's name, every output path is checked before
+//! the work, and a capture that is a symbolic link stays one.
+
+use std::path::Path;
+
+use piaf_format::random_capture;
+
+use crate::support::{piaf, stderr, temp_dir};
+
+fn capture_in(dir: &Path, name: &str) -> std::path::PathBuf {
+    let path = dir.join(name);
+    random_capture(8, 8, 3, 8, 4, 11)
+        .write_atomic(&path)
+        .unwrap();
+    path
+}
+
+#[test]
+fn no_output_replaces_an_input_or_another_output() {
+    let dir = temp_dir();
+    let capture = capture_in(dir.path(), "a.capture");
+    let before = std::fs::read(&capture).unwrap();
+    let exr = dir.path().join("f.exr");
+    let c = capture.to_str().unwrap();
+    let e = exr.to_str().unwrap();
+    for (args, expect) in [
+        (
+            vec!["filter", c, "--out", e, "--png", c],
+            "must name a .png",
+        ),
+        (vec!["filter", c, "--out", c], "must name an .exr"),
+        (vec!["reject", c, "--out", c], "also an input"),
+        (vec!["reject", c, "--out", e], "names an image"),
+        (vec!["merge", c, c, "--out", c], "also an input"),
+    ] {
+        let o = piaf(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(expect), "{args:?}: {}", stderr(&o));
+        assert_eq!(std::fs::read(&capture).unwrap(), before, "{args:?}");
+        assert!(!exr.exists(), "{args:?} wrote {e}");
+    }
+    // A preview beside the image, spelled through "./", is a different file: accepted.
+    let png = dir.path().join(".").join("f.png");
+    let o = piaf(&["filter", c, "--out", e, "--png", png.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&capture).unwrap(), before);
+    // The image spelled through "./" is the same file as --out: refused.
+    let again = dir.path().join(".").join("f.exr");
+    let o = piaf(&["filter", c, "--out", e, "--png", again.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+}
+
+#[test]
+fn an_output_folder_that_cannot_take_the_file_is_refused_before_the_work() {
+    let dir = temp_dir();
+    let capture = capture_in(dir.path(), "a.capture");
+    let missing = dir.path().join("no-such-folder").join("f.exr");
+    let o = piaf(&[
+        "filter",
+        capture.to_str().unwrap(),
+        "--out",
+        missing.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(
+        err.contains("does not exist") && err.contains("no-such-folder"),
+        "{err}"
+    );
+    // Checked before noise removal: nothing was computed, and no temporary name is shown.
+    assert!(
+        !err.contains("noise removal") && !err.contains(".partial"),
+        "{err}"
+    );
+    let o = piaf(&[
+        "render",
+        "scenes/cornell",
+        "--spp",
+        "1",
+        "--out",
+        dir.path().join("gone").join("c.capture").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(!stderr(&o).contains("rendering"), "{}", stderr(&o));
+}
+
+#[test]
+fn the_filters_window_limit_is_the_one_quoted() {
+    let dir = temp_dir();
+    let capture = capture_in(dir.path(), "a.capture");
+    let o = piaf(&[
+        "filter",
+        capture.to_str().unwrap(),
+        "--sigma",
+        "1000000",
+        "--out",
+        dir.path().join("f.exr").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("1..=127"), "{}", stderr(&o));
+}
+
+#[cfg(unix)]
+#[test]
+fn reject_in_place_writes_through_a_symbolic_link() {
+    let dir = temp_dir();
+    let real = capture_in(dir.path(), "real.capture");
+    let link = dir.path().join("link.capture");
+    std::os::unix::fs::symlink(&real, &link).unwrap();
+    let before = std::fs::read(&real).unwrap();
+    let o = piaf(&["reject", link.to_str().unwrap(), "--in-place"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(link.is_symlink(), "the link was replaced by a file");
+    assert_ne!(
+        std::fs::read(&real).unwrap(),
+        before,
+        "the target holds the new capture"
+    );
+    let o = piaf(&["inspect", "--verify", real.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[cfg(unix)]
+#[test]
+fn inspect_json_takes_a_path_that_is_not_utf8() {
+    use std::os::unix::ffi::OsStrExt;
+    let dir = temp_dir();
+    let name = std::ffi::OsStr::from_bytes(b"caf\xe9.capture");
+    let path = dir.path().join(name);
+    random_capture(4, 4, 3, 8, 4, 3)
+        .write_atomic(&path)
+        .unwrap();
+    let o = std::process::Command::new(crate::support::piaf_bin())
+        .args(["inspect", "--json"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["path"].as_str().unwrap().ends_with(".capture"));
+}
