@@ -140,3 +140,33 @@ fn inspect_json_takes_a_path_that_is_not_utf8() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(v["path"].as_str().unwrap().ends_with(".capture"));
 }
+
+/// Two renders to the same --out at once leave the capture and the images of one of
+/// them: the path-traced image in the capture is the one in the EXR beside it.
+#[test]
+fn two_renders_to_one_name_leave_one_render_s_set() {
+    let dir = temp_dir();
+    let out = dir.path().join("c.capture");
+    let render = |seed: &str| {
+        std::process::Command::new(crate::support::piaf_bin())
+            .current_dir(crate::support::repo_root())
+            .args([
+                "render", "cornell", "--width", "24", "--height", "24", "--spp", "2", "--seed",
+                seed, "--out",
+            ])
+            .arg(&out)
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    for trial in 0..5 {
+        let (mut a, mut b) = (render("1"), render("2"));
+        assert!(a.wait().unwrap().success() && b.wait().unwrap().success());
+        let capture = piaf_format::Capture::open(&out).unwrap();
+        let (_, _, exr) = piaf_metrics::read_exr(&out.with_extension("exr")).unwrap();
+        assert!(
+            capture.radiance() == exr.as_slice(),
+            "trial {trial}: the capture and the EXR beside it are of different renders"
+        );
+    }
+}

@@ -130,8 +130,27 @@ impl OutputSet {
         self.staged.push(staged);
     }
 
-    /// Renames every staged file into place.
+    /// Renames every staged file into place. Each folder written into is locked (an
+    /// advisory lock, which other piaf commands take too) for the renames, so two
+    /// commands writing the same names at once leave one's whole set, never a capture
+    /// beside an image of the other.
     pub fn commit(self) -> Result<()> {
+        let mut folders: Vec<PathBuf> = self
+            .staged
+            .iter()
+            .map(|s| resolved(folder_of(s.target())))
+            .collect();
+        folders.sort();
+        folders.dedup();
+        // In a fixed order, so that two commands never wait for each other's second lock.
+        let _locks: Vec<std::fs::File> = folders
+            .iter()
+            .filter_map(|dir| {
+                let f = std::fs::File::open(dir).ok()?;
+                f.lock().ok()?;
+                Some(f)
+            })
+            .collect();
         for staged in self.staged {
             let target = staged.target().to_path_buf();
             staged.commit().map_err(|e| {
@@ -142,6 +161,13 @@ impl OutputSet {
             })?;
         }
         Ok(())
+    }
+}
+
+fn folder_of(path: &Path) -> &Path {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
     }
 }
 
