@@ -170,3 +170,28 @@ fn two_renders_to_one_name_leave_one_render_s_set() {
         );
     }
 }
+
+/// `--in-memory` reads captures whole instead of mapping them, with the same results.
+#[test]
+fn in_memory_reading_gives_the_same_image() {
+    let dir = temp_dir();
+    let capture = capture_in(dir.path(), "a.capture");
+    let c = capture.to_str().unwrap();
+    let (mapped, memory) = (dir.path().join("m.exr"), dir.path().join("i.exr"));
+    let o = piaf(&["filter", c, "--out", mapped.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = piaf(&[
+        "--in-memory",
+        "filter",
+        c,
+        "--out",
+        memory.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read(&mapped).unwrap(),
+        std::fs::read(&memory).unwrap()
+    );
+    let o = piaf(&["inspect", "--verify", "--in-memory", c]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}

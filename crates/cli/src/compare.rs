@@ -10,8 +10,8 @@ use piaf::Comparison;
 
 use crate::print::print_stdout;
 
-pub fn run(a_path: &Path, b_path: &Path, as_json: bool) -> Result<()> {
-    let comparison = piaf::compare(a_path, b_path)?;
+pub fn run(a_path: &Path, b_path: &Path, as_json: bool, read: piaf::ReadMode) -> Result<()> {
+    let comparison = piaf::compare(a_path, b_path, read)?;
     if as_json {
         let json = serde_json::to_string_pretty(&comparison)?;
         print_stdout(&format!("{json}\n"))

@@ -88,7 +88,7 @@ pub struct FilterArgs {
     pub exposure: f32,
 }
 
-pub fn run_filter(a: &FilterArgs) -> Result<()> {
+pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
     let request = FilterRequest {
         method: a.method.method(),
         sigma: a.sigma,
@@ -109,7 +109,7 @@ pub fn run_filter(a: &FilterArgs) -> Result<()> {
     if preview.is_none() && !(a.exposure.is_finite() && a.exposure > 0.0) {
         anyhow::bail!("--exposure {} must be a positive number", a.exposure);
     }
-    let filtered = piaf::filter_file(&a.capture, &request, &a.out, preview.as_ref())?;
+    let filtered = piaf::filter_file(&a.capture, &request, &a.out, preview.as_ref(), read)?;
     if let Some(r) = &filtered.rejection {
         eprintln!(
             "piaf: noise removal (d = {}, µ = {}, σ = {}): {} of {} samples flagged ({:.3} %), {:.3} s",
@@ -162,10 +162,10 @@ pub struct RejectArgs {
     pub in_place: bool,
 }
 
-pub fn run_reject(a: &RejectArgs) -> Result<()> {
+pub fn run_reject(a: &RejectArgs, read: piaf::ReadMode) -> Result<()> {
     let params = piaf::rejection_params(a.density, a.mu, a.sigma)?;
     let out = if a.in_place { None } else { a.out.as_deref() };
-    let run = piaf::reject_file(&a.capture, &params, out)?;
+    let run = piaf::reject_file(&a.capture, &params, out, read)?;
     let report = run.report;
     eprintln!(
         "piaf: {} of {} samples ({:.3} %), {} of {} clusters flagged; wrote {}",
@@ -200,7 +200,7 @@ pub struct SweepArgs {
     pub exposure: f32,
 }
 
-pub fn run_sweep(a: &SweepArgs) -> Result<()> {
+pub fn run_sweep(a: &SweepArgs, read: piaf::ReadMode) -> Result<()> {
     let request = SweepRequest {
         densities: a.density.clone(),
         sigmas: a.sigma.clone(),
@@ -214,7 +214,7 @@ pub fn run_sweep(a: &SweepArgs) -> Result<()> {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     };
-    let summary = piaf::sweep_file(&a.capture, &request, &progress);
+    let summary = piaf::sweep_file(&a.capture, &request, read, &progress);
     bar.finish_and_clear();
     let summary = summary?;
     print_stdout(&summary.table)?;

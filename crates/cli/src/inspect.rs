@@ -9,8 +9,8 @@ use piaf::Inspection;
 
 use crate::print::print_stdout;
 
-pub fn run(path: &Path, verify: bool, as_json: bool) -> Result<()> {
-    let inspection = piaf::inspect(path, verify)?;
+pub fn run(path: &Path, verify: bool, as_json: bool, read: piaf::ReadMode) -> Result<()> {
+    let inspection = piaf::inspect(path, verify, read)?;
     if as_json {
         let json = serde_json::to_string_pretty(&inspection)?;
         print_stdout(&format!("{json}\n"))

@@ -24,6 +24,10 @@ use clap::{Parser, Subcommand};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Read captures into memory instead of mapping them: safe when another program
+    /// might truncate a capture while piaf reads it (formats/capture.md).
+    #[arg(long, global = true)]
+    in_memory: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -88,20 +92,25 @@ fn main() -> ExitCode {
         eprintln!("piaf: internal error (a bug in piaf, not in your input); please report it");
     }));
     let cli = Cli::parse();
+    let read = if cli.in_memory {
+        piaf::ReadMode::InMemory
+    } else {
+        piaf::ReadMode::Mapped
+    };
     let result = match cli.command {
-        Command::Render(args) => render::run(&args),
-        Command::Merge { captures, out } => merge(&captures, &out),
+        Command::Render(args) => render::run(&args, read),
+        Command::Merge { captures, out } => merge(&captures, &out, read),
         Command::Eval(args) => harness::run_eval(&args),
         Command::Reference(args) => harness::run_reference(&args),
-        Command::Filter(args) => filter::run_filter(&args),
-        Command::Reject(args) => filter::run_reject(&args),
-        Command::Sweep(args) => filter::run_sweep(&args),
+        Command::Filter(args) => filter::run_filter(&args, read),
+        Command::Reject(args) => filter::run_reject(&args, read),
+        Command::Sweep(args) => filter::run_sweep(&args, read),
         Command::Inspect {
             capture,
             verify,
             json,
-        } => inspect::run(&capture, verify, json),
-        Command::Compare { a, b, json } => compare::run(&a, &b, json),
+        } => inspect::run(&capture, verify, json, read),
+        Command::Compare { a, b, json } => compare::run(&a, &b, json, read),
         Command::Metrics {
             test,
             reference,
@@ -117,9 +126,9 @@ fn main() -> ExitCode {
     }
 }
 
-fn merge(captures: &[PathBuf], out: &std::path::Path) -> anyhow::Result<()> {
+fn merge(captures: &[PathBuf], out: &std::path::Path, read: piaf::ReadMode) -> anyhow::Result<()> {
     let paths: Vec<&std::path::Path> = captures.iter().map(PathBuf::as_path).collect();
-    let merged = piaf::merge(&paths, out)?;
+    let merged = piaf::merge(&paths, out, read)?;
     eprintln!(
         "piaf: merged {} captures ({} spp in all, seeds {}) into {}",
         merged.n_captures,

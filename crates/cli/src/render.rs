@@ -150,7 +150,7 @@ impl RenderArgs {
     }
 }
 
-pub fn run(args: &RenderArgs) -> Result<()> {
+pub fn run(args: &RenderArgs, read: piaf::ReadMode) -> Result<()> {
     let job = match (&args.resume, &args.scene, &args.out) {
         (Some(path), _, _) => piaf::prepare_resume(&piaf::ResumeRequest {
             capture: path.clone(),
@@ -159,6 +159,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
             out: args.out.clone(),
             spp: args.spp,
             writing: args.writing(),
+            read,
         })?,
         (None, Some(scene), Some(out)) => piaf::prepare_render(&args.request(scene, out))?,
         _ => bail!("give a SCENE and --out, or --resume CAPTURE"),

@@ -14,6 +14,7 @@ use piaf_format::Capture;
 use piaf_rejection::{RejectionParams, RejectionReport};
 
 use crate::error::{Context, Error, ErrorKind, Result};
+use crate::open::{ReadMode, open_verified};
 use crate::outputs::{FileKind, OutputSet};
 
 /// Which method makes the image.
@@ -135,14 +136,6 @@ impl FilterRequest {
     }
 }
 
-/// Opens a capture copy-on-write and verifies every checksum and invariant first.
-/// Verifying reads the file once, a small cost next to filtering it.
-pub fn open_verified(path: &Path) -> Result<Capture> {
-    let capture = Capture::open_copy_on_write(path).context("opening the capture")?;
-    capture.verify().context("verifying the capture")?;
-    Ok(capture)
-}
-
 /// Filters an opened capture (its outlier bits are set, or cleared, on the way).
 pub fn filter_capture(capture: &mut Capture, request: &FilterRequest) -> Result<Filtered> {
     let (params, rejection) = request.check()?;
@@ -245,6 +238,7 @@ pub fn filter_file(
     request: &FilterRequest,
     out: &Path,
     preview: Option<&Preview>,
+    read: ReadMode,
 ) -> Result<Filtered> {
     // Every parameter and output is checked before any work.
     request.check()?;
@@ -256,7 +250,7 @@ pub fn filter_file(
     if let Some(p) = preview {
         outputs.plan("--png", &p.path, FileKind::Png)?;
     }
-    let mut capture = open_verified(path)?;
+    let mut capture = open_verified(path, read)?;
     let filtered = filter_capture(&mut capture, request)?;
     let (w, h) = (filtered.width, filtered.height);
     outputs.stage_bytes(out, &piaf_metrics::encode_exr(out, w, h, &filtered.image)?)?;
@@ -274,6 +268,7 @@ pub fn reject_file(
     path: &Path,
     params: &RejectionParams,
     out: Option<&Path>,
+    read: ReadMode,
 ) -> Result<RejectionRun> {
     params.check()?;
     let mut outputs = OutputSet::new(&[path]);
@@ -287,7 +282,7 @@ pub fn reject_file(
             path
         }
     };
-    let mut capture = open_verified(path)?;
+    let mut capture = open_verified(path, read)?;
     let start = Instant::now();
     let report = piaf_rejection::reject(&mut capture, params)?;
     let seconds = start.elapsed().as_secs_f64();
@@ -347,6 +342,7 @@ pub struct SweepSummary {
 pub fn sweep_file(
     path: &Path,
     request: &SweepRequest,
+    read: ReadMode,
     progress: &dyn Fn(usize, usize),
 ) -> Result<SweepSummary> {
     let a = request;
@@ -363,7 +359,7 @@ pub fn sweep_file(
         ));
     }
     check_exposure(a.exposure)?;
-    let mut capture = open_verified(path)?;
+    let mut capture = open_verified(path, read)?;
     let (w, h) = (capture.header().width, capture.header().height);
     let reference = match &a.reference {
         Some(reference) => {

@@ -3,11 +3,12 @@
 
 use std::path::Path;
 
-use piaf_format::{Capture, CaptureHeader, CaptureStatistics};
+use piaf_format::{CaptureHeader, CaptureStatistics};
 use serde::Serialize;
 use serde_json::Value;
 
 use crate::error::{Context, Error, Result};
+use crate::open::ReadMode;
 
 /// The format version and size of a capture file.
 #[derive(Debug, Clone, Serialize)]
@@ -46,8 +47,8 @@ pub struct Inspection {
 }
 
 /// Opens the capture at `path` (verifying it first when `verify`) and describes it.
-pub fn inspect(path: &Path, verify: bool) -> Result<Inspection> {
-    let capture = Capture::open(path).context("opening the capture")?;
+pub fn inspect(path: &Path, verify: bool, read: ReadMode) -> Result<Inspection> {
+    let capture = read.open(path, false).context("opening the capture")?;
     if verify {
         capture.verify().context("verifying the capture")?;
     }
@@ -124,9 +125,13 @@ pub struct Comparison {
 }
 
 /// Compares the captures at `a_path` and `b_path`, of the same image size.
-pub fn compare(a_path: &Path, b_path: &Path) -> Result<Comparison> {
-    let a = Capture::open(a_path).context("opening the first capture")?;
-    let b = Capture::open(b_path).context("opening the second capture")?;
+pub fn compare(a_path: &Path, b_path: &Path, read: ReadMode) -> Result<Comparison> {
+    let a = read
+        .open(a_path, false)
+        .context("opening the first capture")?;
+    let b = read
+        .open(b_path, false)
+        .context("opening the second capture")?;
     let (ha, hb) = (a.header(), b.header());
     if (ha.width, ha.height) != (hb.width, hb.height) {
         return Err(Error::input(format!(

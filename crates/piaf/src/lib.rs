@@ -16,14 +16,14 @@ mod filter;
 mod harness;
 mod inspect;
 mod measure;
+mod open;
 pub mod outputs;
 mod render;
 
 pub use error::{Context, Error, ErrorKind, Result};
 pub use filter::{
     FilterMethod, FilterRequest, Filtered, Preview, RejectionRun, SweepRequest, SweepSummary,
-    filter_capture, filter_file, filter_params, open_verified, reject_file, rejection_params,
-    sweep_file,
+    filter_capture, filter_file, filter_params, reject_file, rejection_params, sweep_file,
 };
 pub use harness::{
     EvalOptions, Log, Outcome, Quiet, ReferenceRecord, ReferenceRequest, eval, reference, stability,
@@ -33,6 +33,7 @@ pub use inspect::{
     SectionSummary, compare, inspect,
 };
 pub use measure::{Measurement, Merged, measure, merge};
+pub use open::{ReadMode, open_verified};
 pub use render::{
     RenderJob, RenderObserver, RenderPaths, RenderRequest, RenderSummary, ResumeRequest, Writing,
     prepare_render, prepare_resume,

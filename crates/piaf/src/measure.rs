@@ -9,6 +9,7 @@ use piaf_tracer::{MergeError, merge_captures};
 use serde::Serialize;
 
 use crate::error::{Context, Error, Result};
+use crate::open::ReadMode;
 use crate::outputs::{FileKind, OutputSet};
 
 /// What `piaf metrics` shows.
@@ -56,13 +57,13 @@ pub struct Merged {
 }
 
 /// Merges the captures at `paths` (each verified first) into `out`.
-pub fn merge(paths: &[&Path], out: &Path) -> Result<Merged> {
+pub fn merge(paths: &[&Path], out: &Path, read: ReadMode) -> Result<Merged> {
     let mut outputs = OutputSet::new(paths);
     outputs.plan("--out", out, FileKind::Capture)?;
     let opened: Vec<Capture> = paths
         .iter()
         .map(|path| {
-            let c = Capture::open(path)?;
+            let c = read.open(path, false)?;
             c.verify()?;
             Ok(c)
         })

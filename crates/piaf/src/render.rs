@@ -6,13 +6,14 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use piaf_format::{Capture, CaptureData};
+use piaf_format::CaptureData;
 use piaf_tracer::{
     Checkpoint, ClusterParams, Estimator, LightSampling, RenderControl, RenderSettings,
     RenderState, Scene, check_fits_in_memory, load_scene, render_from,
 };
 
 use crate::error::{Context, Error, ErrorKind, Result};
+use crate::open::ReadMode;
 use crate::outputs::{FileKind, OutputSet};
 
 /// A new render. [`RenderRequest::new`] gives the defaults; `None` fields take the
@@ -52,6 +53,7 @@ pub struct ResumeRequest {
     /// the error says how many the capture has).
     pub spp: Option<u32>,
     pub writing: Writing,
+    pub read: ReadMode,
 }
 
 /// How a render writes its outputs.
@@ -232,7 +234,7 @@ pub fn prepare_resume(request: &ResumeRequest) -> Result<RenderJob> {
     let out = request.out.clone().unwrap_or_else(|| capture_path.clone());
     warn_misnamed_capture(&out)?;
     let cannot = || format!("{} cannot be resumed", capture_path.display());
-    let capture = Capture::open(capture_path)?;
+    let capture = request.read.open(capture_path, false)?;
     capture.verify().with_context(cannot)?;
     check_fits_in_memory(&piaf_tracer::resume_settings(&capture).with_context(cannot)?)?;
     let (mut settings, state) = RenderState::from_capture(&capture).with_context(cannot)?;
