@@ -142,7 +142,8 @@ fn inspect_json_takes_a_path_that_is_not_utf8() {
 }
 
 /// Two renders to the same --out at once leave the capture and the images of one of
-/// them: the path-traced image in the capture is the one in the EXR beside it.
+/// them: the path-traced image in the capture is the one in the EXR beside it. (At this
+/// size the release build of the code before staged outputs mixed them in 2 of 5 trials.)
 #[test]
 fn two_renders_to_one_name_leave_one_render_s_set() {
     let dir = temp_dir();
@@ -151,7 +152,7 @@ fn two_renders_to_one_name_leave_one_render_s_set() {
         std::process::Command::new(crate::support::piaf_bin())
             .current_dir(crate::support::repo_root())
             .args([
-                "render", "cornell", "--width", "24", "--height", "24", "--spp", "2", "--seed",
+                "render", "cornell", "--width", "200", "--height", "200", "--spp", "1", "--seed",
                 seed, "--out",
             ])
             .arg(&out)
