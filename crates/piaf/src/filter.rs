@@ -31,6 +31,75 @@ pub enum FilterMethod {
     None,
 }
 
+impl FilterMethod {
+    /// Every method with its name, as the command line (`--method`) and Python
+    /// (`method=`) spell it.
+    pub const NAMES: [(&'static str, FilterMethod); 4] = [
+        ("poisson", FilterMethod::Poisson),
+        ("cross-bilateral", FilterMethod::CrossBilateral),
+        ("oidn", FilterMethod::Oidn),
+        ("none", FilterMethod::None),
+    ];
+
+    /// The method named `name` (one of [`FilterMethod::NAMES`]).
+    pub fn from_name(name: &str) -> Result<Self> {
+        Self::NAMES
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|&(_, m)| m)
+            .ok_or_else(|| {
+                Error::parameter(format!(
+                    "unknown filter method {name:?}: expected one of {}",
+                    names(&Self::NAMES)
+                ))
+            })
+    }
+
+    pub fn name(self) -> &'static str {
+        Self::NAMES
+            .iter()
+            .find(|&&(_, m)| m == self)
+            .map(|&(n, _)| n)
+            .expect("every method has a name in NAMES")
+    }
+}
+
+/// The two mixings that have a name (`--mixing`, `mixing=`); the mixture prior is given
+/// by its τ instead (`--mixture-prior`, `mixture_prior=`).
+pub const MIXING_NAMES: [(&str, Mixing); 2] =
+    [("consistent", Mixing::Consistent), ("paper", Mixing::Paper)];
+
+/// The mixing for a name of [`MIXING_NAMES`], or the mixture prior of weight `prior`
+/// samples when that is given (it replaces the named mixing, as on the command line).
+pub fn mixing_from_name(name: &str, prior: Option<f32>) -> Result<Mixing> {
+    let named = MIXING_NAMES
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|&(_, m)| m)
+        .ok_or_else(|| {
+            Error::parameter(format!(
+                "unknown mixing {name:?}: expected one of {}",
+                names(&MIXING_NAMES)
+            ))
+        })?;
+    Ok(prior.map_or(named, Mixing::Prior))
+}
+
+/// The name of a mixing ([`MIXING_NAMES`]); `prior` for the mixture prior.
+pub fn mixing_name(mixing: Mixing) -> &'static str {
+    MIXING_NAMES
+        .iter()
+        .find(|&&(_, m)| m == mixing)
+        .map_or("prior", |&(n, _)| n)
+}
+
+fn names<T>(list: &[(&str, T)]) -> String {
+    list.iter()
+        .map(|(n, _)| format!("{n:?}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// A filter's parameters. [`FilterRequest::default`] is the paper's setting with the
 /// consistent mixing.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -262,6 +331,19 @@ pub fn filter_file(
     Ok(filtered)
 }
 
+/// Noise removal on an opened capture (writable: copy-on-write or in memory, e.g. from
+/// [`crate::working_copy`]): sets its outlier bits, clearing the old ones.
+pub fn reject_capture(capture: &mut Capture, params: &RejectionParams) -> Result<RejectionRun> {
+    params.check()?;
+    let start = Instant::now();
+    let report = piaf_rejection::reject(capture, params)?;
+    Ok(RejectionRun {
+        params: *params,
+        report,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
 /// `piaf reject`: noise removal written into a new capture (or over `path` when `out` is
 /// `None`), with the parameters in its metadata.
 pub fn reject_file(
@@ -283,9 +365,9 @@ pub fn reject_file(
         }
     };
     let mut capture = open_verified(path, read)?;
-    let start = Instant::now();
-    let report = piaf_rejection::reject(&mut capture, params)?;
-    let seconds = start.elapsed().as_secs_f64();
+    let RejectionRun {
+        report, seconds, ..
+    } = reject_capture(&mut capture, params)?;
     let mut header = capture.header().clone();
     header
         .metadata
@@ -487,4 +569,55 @@ pub fn sweep_file(
         table,
         n_images: settings.len(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use piaf_format::random_capture;
+
+    #[test]
+    fn method_and_mixing_names_round_trip() {
+        for (name, method) in FilterMethod::NAMES {
+            assert_eq!(FilterMethod::from_name(name).unwrap(), method);
+            assert_eq!(method.name(), name);
+        }
+        for (name, mixing) in MIXING_NAMES {
+            assert_eq!(mixing_from_name(name, None).unwrap(), mixing);
+            assert_eq!(mixing_name(mixing), name);
+        }
+        assert_eq!(
+            mixing_from_name("consistent", Some(2.0)).unwrap(),
+            Mixing::Prior(2.0)
+        );
+        let e = FilterMethod::from_name("gauss").unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::Parameter);
+        assert!(e.to_string().contains("\"poisson\""), "{e}");
+        assert!(mixing_from_name("mean", None).is_err());
+    }
+
+    #[test]
+    fn reject_capture_sets_the_bits_filter_capture_sets() {
+        let data = random_capture(9, 7, 3, 6, 12, 3);
+        let params = rejection_params(4, 0.5, 5).unwrap();
+        let mut a = Capture::from_data(&data).unwrap();
+        let run = reject_capture(&mut a, &params).unwrap();
+        assert!(run.report.n_samples > 0);
+        let mut b = Capture::from_data(&data).unwrap();
+        let request = FilterRequest {
+            density: Some(4),
+            sigma: 5,
+            ..FilterRequest::default()
+        };
+        filter_capture(&mut b, &request).unwrap();
+        assert_eq!(a.clusters(), b.clusters());
+        let bad = RejectionParams {
+            window_px: 4,
+            ..params
+        };
+        assert_eq!(
+            reject_capture(&mut a, &bad).unwrap_err().kind(),
+            ErrorKind::Parameter
+        );
+    }
 }

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use piaf_format::{CaptureHeader, CaptureStatistics};
+use piaf_format::{Capture, CaptureHeader, CaptureStatistics};
 use serde::Serialize;
 use serde_json::Value;
 
@@ -52,9 +52,16 @@ pub fn inspect(path: &Path, verify: bool, read: ReadMode) -> Result<Inspection> 
     if verify {
         capture.verify().context("verifying the capture")?;
     }
-    let statistics = CaptureStatistics::of(&capture);
+    Ok(describe(&capture, verify))
+}
+
+/// What `piaf inspect` shows of an already open capture; `verified` says whether the
+/// caller verified it (this reads the cluster index and clusters for the statistics,
+/// and checks nothing).
+pub fn describe(capture: &Capture, verified: bool) -> Inspection {
+    let statistics = CaptureStatistics::of(capture);
     let p = capture.prelude();
-    Ok(Inspection {
+    Inspection {
         format: FormatVersion {
             file_len: p.file_len,
             flags: p.flags,
@@ -78,8 +85,8 @@ pub fn inspect(path: &Path, verify: bool, read: ReadMode) -> Result<Inspection> 
             })
             .collect(),
         statistics,
-        verified: verify,
-    })
+        verified,
+    }
 }
 
 /// One header field that differs.

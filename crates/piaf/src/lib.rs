@@ -14,6 +14,7 @@
 mod error;
 mod filter;
 mod harness;
+mod image;
 mod inspect;
 mod measure;
 mod open;
@@ -22,18 +23,20 @@ mod render;
 
 pub use error::{Context, Error, ErrorKind, Result};
 pub use filter::{
-    FilterMethod, FilterRequest, Filtered, Preview, RejectionRun, SweepRequest, SweepSummary,
-    filter_capture, filter_file, filter_params, reject_file, rejection_params, sweep_file,
+    FilterMethod, FilterRequest, Filtered, MIXING_NAMES, Preview, RejectionRun, SweepRequest,
+    SweepSummary, filter_capture, filter_file, filter_params, mixing_from_name, mixing_name,
+    reject_capture, reject_file, rejection_params, sweep_file,
 };
 pub use harness::{
     EvalOptions, Log, Outcome, Quiet, ReferenceRecord, ReferenceRequest, eval, reference, stability,
 };
+pub use image::{read_exr, write_exr};
 pub use inspect::{
     Comparison, FormatVersion, HeaderDifference, Inspection, LayerDifference, RadianceDifference,
-    SectionSummary, compare, inspect,
+    SectionSummary, compare, describe, inspect,
 };
-pub use measure::{Measurement, Merged, measure, merge};
-pub use open::{ReadMode, open_verified};
+pub use measure::{Measurement, Merged, measure, measure_pixels, merge};
+pub use open::{ReadMode, open_verified, working_copy};
 pub use render::{
     RenderJob, RenderObserver, RenderPaths, RenderRequest, RenderSummary, ResumeRequest, Writing,
     prepare_render, prepare_resume,
@@ -41,6 +44,6 @@ pub use render::{
 
 /// The types of the libraries below that appear in the parameters above.
 pub use piaf_filter::{Mixing, OIDN_AVAILABLE};
-pub use piaf_format::{Capture, CaptureStatistics};
+pub use piaf_format::{Capture, CaptureStatistics, ClusterStatistics, SUMS_TAG};
 pub use piaf_rejection::RejectionParams;
 pub use piaf_tracer::{ClusterParams, Estimator, GradientDifference, LightSampling};

@@ -36,14 +36,38 @@ pub fn measure(test: &Path, reference: &Path) -> Result<Measurement> {
             reference.display()
         )));
     }
-    let (w, h) = (tw as usize, th as usize);
+    measure_pixels(
+        (&test.display().to_string(), &t),
+        (&reference.display().to_string(), &r),
+        tw,
+        th,
+    )
+}
+
+/// [`measure`] of images already in memory, both `width` × `height`, row 0 at the top;
+/// each comes with the name the result and the errors give it.
+pub fn measure_pixels(
+    (test_name, test): (&str, &[[f32; 3]]),
+    (reference_name, reference): (&str, &[[f32; 3]]),
+    width: u32,
+    height: u32,
+) -> Result<Measurement> {
+    let (w, h) = (width as usize, height as usize);
+    for (name, pixels) in [(test_name, test), (reference_name, reference)] {
+        if pixels.len() != w * h {
+            return Err(Error::parameter(format!(
+                "{name} has {} pixels, not {width} × {height}",
+                pixels.len()
+            )));
+        }
+    }
     Ok(Measurement {
-        test: test.display().to_string(),
-        reference: reference.display().to_string(),
+        test: test_name.to_string(),
+        reference: reference_name.to_string(),
         width: w,
         height: h,
-        metrics: Metrics::compute(&ImageRef::new(w, h, &t), &ImageRef::new(w, h, &r)),
-        non_finite_or_negative_values: piaf_metrics::bad_values(&t),
+        metrics: Metrics::compute(&ImageRef::new(w, h, test), &ImageRef::new(w, h, reference)),
+        non_finite_or_negative_values: piaf_metrics::bad_values(test),
     })
 }
 

@@ -1,12 +1,13 @@
 //! How a command reads a capture: mapped (the default: opening is O(1) and pages load on
 //! demand) or read into memory, which `formats/capture.md` recommends where another
-//! program might truncate the file while piaf reads it (a mapping then dies of SIGBUS).
+//! program might truncate the file while piaf reads it (a mapping then dies of SIGBUS);
+//! and the writable working copy of an already open capture that noise removal needs.
 
 use std::path::Path;
 
 use piaf_format::{Capture, OpenMode};
 
-use crate::error::{Context, Result};
+use crate::error::{Context, Error, Result};
 
 /// How to read a capture.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -38,4 +39,54 @@ pub fn open_verified(path: &Path, read: ReadMode) -> Result<Capture> {
     let capture = read.open(path, true).context("opening the capture")?;
     capture.verify().context("verifying the capture")?;
     Ok(capture)
+}
+
+/// A writable, verified working copy of the already open `capture`, for noise removal
+/// (the outlier bits are set in the copy's memory, never in the file, and never in
+/// `capture`, whose views other code may be reading): its file opened again as `read`
+/// says, copy-on-write or into memory.
+///
+/// Callers that keep a capture open for a long time (the Python module) use it instead
+/// of [`open_verified`] so that what they filter is what they opened: it is refused if
+/// the file at the capture's path no longer holds that capture (piaf replaces files by
+/// rename, so another render or merge may have put a new one there). Identical preludes
+/// mean the same file length and header and table checksums, and through the table
+/// every section's checksum.
+pub fn working_copy(capture: &Capture, read: ReadMode) -> Result<Capture> {
+    let path = capture.path();
+    let copy = open_verified(path, read)?;
+    if copy.prelude() != capture.prelude() {
+        return Err(Error::input(format!(
+            "{} has been replaced since it was opened: open it again to use the new capture",
+            path.display()
+        )));
+    }
+    Ok(copy)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ErrorKind;
+    use piaf_format::random_capture;
+
+    #[test]
+    fn a_working_copy_is_writable_and_refused_once_the_file_is_replaced() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.capture");
+        random_capture(4, 3, 3, 4, 8, 1)
+            .write_atomic(&path)
+            .unwrap();
+        let opened = ReadMode::Mapped.open(&path, false).unwrap();
+        for read in [ReadMode::Mapped, ReadMode::InMemory] {
+            let mut copy = working_copy(&opened, read).unwrap();
+            assert!(copy.clusters_mut().is_some());
+        }
+        random_capture(4, 3, 3, 4, 8, 2)
+            .write_atomic(&path)
+            .unwrap();
+        let e = working_copy(&opened, ReadMode::Mapped).unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::Input);
+        assert!(e.to_string().contains("has been replaced"), "{e}");
+    }
 }
