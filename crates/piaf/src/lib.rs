@@ -35,7 +35,7 @@ pub use inspect::{
     Comparison, FormatVersion, HeaderDifference, Inspection, LayerDifference, RadianceDifference,
     SectionSummary, compare, describe, inspect,
 };
-pub use measure::{Measurement, Merged, measure, measure_pixels, merge};
+pub use measure::{Measurement, Merged, NamedImage, measure, measure_pixels, merge};
 pub use open::{ReadMode, open_verified, working_copy};
 pub use render::{
     RenderJob, RenderObserver, RenderPaths, RenderRequest, RenderSummary, ResumeRequest, Writing,

@@ -29,45 +29,64 @@ pub fn measure(test: &Path, reference: &Path) -> Result<Measurement> {
     let (tw, th, t) = read_exr(test).with_context(|| format!("reading {}", test.display()))?;
     let (rw, rh, r) =
         read_exr(reference).with_context(|| format!("reading {}", reference.display()))?;
-    if (tw, th) != (rw, rh) {
-        return Err(Error::input(format!(
-            "{} is {tw} × {th} and {} is {rw} × {rh}: the images must be the same size",
-            test.display(),
-            reference.display()
-        )));
-    }
+    let (test, reference) = (test.display().to_string(), reference.display().to_string());
     measure_pixels(
-        (&test.display().to_string(), &t),
-        (&reference.display().to_string(), &r),
-        tw,
-        th,
+        &NamedImage {
+            name: &test,
+            width: tw,
+            height: th,
+            pixels: &t,
+        },
+        &NamedImage {
+            name: &reference,
+            width: rw,
+            height: rh,
+            pixels: &r,
+        },
     )
 }
 
-/// [`measure`] of images already in memory, both `width` × `height`, row 0 at the top;
-/// each comes with the name the result and the errors give it.
-pub fn measure_pixels(
-    (test_name, test): (&str, &[[f32; 3]]),
-    (reference_name, reference): (&str, &[[f32; 3]]),
-    width: u32,
-    height: u32,
-) -> Result<Measurement> {
-    let (w, h) = (width as usize, height as usize);
-    for (name, pixels) in [(test_name, test), (reference_name, reference)] {
-        if pixels.len() != w * h {
+/// An image in memory, linear RGB, row 0 at the top, with the name results and errors
+/// give it.
+#[derive(Debug, Clone, Copy)]
+pub struct NamedImage<'a> {
+    pub name: &'a str,
+    pub width: u32,
+    pub height: u32,
+    pub pixels: &'a [[f32; 3]],
+}
+
+/// [`measure`] of images already in memory, of the same size.
+pub fn measure_pixels(test: &NamedImage, reference: &NamedImage) -> Result<Measurement> {
+    for i in [test, reference] {
+        if i.pixels.len() as u64 != i.width as u64 * i.height as u64 {
             return Err(Error::parameter(format!(
-                "{name} has {} pixels, not {width} × {height}",
-                pixels.len()
+                "{} has {} pixels, not {} × {}",
+                i.name,
+                i.pixels.len(),
+                i.width,
+                i.height
             )));
         }
     }
+    let (t, r) = (test, reference);
+    if (t.width, t.height) != (r.width, r.height) {
+        return Err(Error::input(format!(
+            "{} is {} × {} and {} is {} × {}: the images must be the same size",
+            t.name, t.width, t.height, r.name, r.width, r.height
+        )));
+    }
+    let (w, h) = (t.width as usize, t.height as usize);
     Ok(Measurement {
-        test: test_name.to_string(),
-        reference: reference_name.to_string(),
+        test: t.name.to_string(),
+        reference: r.name.to_string(),
         width: w,
         height: h,
-        metrics: Metrics::compute(&ImageRef::new(w, h, test), &ImageRef::new(w, h, reference)),
-        non_finite_or_negative_values: piaf_metrics::bad_values(test),
+        metrics: Metrics::compute(
+            &ImageRef::new(w, h, t.pixels),
+            &ImageRef::new(w, h, r.pixels),
+        ),
+        non_finite_or_negative_values: piaf_metrics::bad_values(t.pixels),
     })
 }
 
@@ -120,4 +139,40 @@ pub fn merge(paths: &[&Path], out: &Path, read: ReadMode) -> Result<Merged> {
             .get("merged seeds")
             .map_or("?".into(), String::clone),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ErrorKind;
+
+    #[test]
+    fn images_in_memory_are_measured_and_checked_for_size() {
+        let pixels: Vec<[f32; 3]> = (0..64).map(|i| [i as f32 / 64.0, 0.5, 2.0]).collect();
+        let a = NamedImage {
+            name: "a",
+            width: 8,
+            height: 8,
+            pixels: &pixels,
+        };
+        let m = measure_pixels(&a, &a).unwrap();
+        assert_eq!((m.test.as_str(), m.width, m.metrics.rel_mse), ("a", 8, 0.0));
+        let b = NamedImage {
+            name: "b",
+            width: 4,
+            height: 16,
+            ..a
+        };
+        let e = measure_pixels(&a, &b).unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::Input);
+        assert_eq!(
+            e.to_string(),
+            "a is 8 × 8 and b is 4 × 16: the images must be the same size"
+        );
+        let c = NamedImage { width: 9, ..a };
+        assert_eq!(
+            measure_pixels(&c, &a).unwrap_err().kind(),
+            ErrorKind::Parameter
+        );
+    }
 }
