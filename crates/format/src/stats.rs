@@ -61,6 +61,11 @@ impl CaptureStatistics {
             };
             for (pixel, &n_pixel) in spp.iter().enumerate() {
                 let clusters = capture.clusters_of(layer, pixel);
+                // A damaged index (which only `verify` reports) can give a pixel layer
+                // more than max_clusters; the histogram shows it rather than panicking.
+                if clusters.len() >= histogram.len() {
+                    histogram.resize(clusters.len() + 1, 0);
+                }
                 histogram[clusters.len()] += 1;
                 let mut sum = [0.0f64; 3];
                 for c in clusters {
@@ -121,5 +126,27 @@ impl CaptureStatistics {
             clusters_per_pixel_layer: histogram,
             layers,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Capture, random_capture};
+
+    #[test]
+    fn a_damaged_index_step_past_max_clusters_is_counted_not_a_panic() {
+        let data = random_capture(4, 3, 3, 2, 8, 1);
+        let mut bytes = data.to_bytes().unwrap();
+        let index = Capture::from_bytes(&bytes).unwrap().sections()[0];
+        assert_eq!(index.kind(), Some(SectionKind::ClusterIndex));
+        // CLINDEX[1..=6] = 0 gives pixel layer 6 the clusters of the first seven, at
+        // least one each: more than max_clusters = 2.
+        let start = index.offset as usize + 4;
+        bytes[start..start + 24].fill(0);
+        let capture = Capture::from_bytes(&bytes).unwrap();
+        assert!(capture.verify().is_err());
+        let stats = CaptureStatistics::of(&capture);
+        assert!(stats.clusters_per_pixel_layer.len() > 3);
     }
 }
