@@ -364,9 +364,9 @@ impl PyCapture {
     }
 
     /// Noise removal, then the filter: the image as a new (height, width, 3) float32
-    /// array, what `piaf filter` writes with the same options. Defaults are the library's
-    /// (`piaf.FILTER_DEFAULTS`): the Poisson filter, σ = 11, µ = 0.5, consistent mixing,
-    /// noise removal with d = 4 and the energy of the rejected clusters kept. `method`:
+    /// array, what `piaf filter` writes with the same options. Defaults are the
+    /// library's, `piaf.FILTER_DEFAULTS` (the paper's setting with the consistent
+    /// mixing; density None: the noise removal's default d). `method`:
     /// "poisson", "cross-bilateral", "oidn" (builds with the `oidn` feature) or "none";
     /// `mixing`: "consistent" or "paper"; `mixture_prior`: τ, replacing `mixing`. The
     /// capture's own arrays are not changed. Releases the GIL while it runs.
@@ -412,7 +412,7 @@ impl PyCapture {
 
     /// Noise removal alone, as `piaf reject` runs it: the outlier flag it sets on every
     /// cluster, a (n_clusters,) bool array aligned with `clusters`. Defaults are the
-    /// library's (`piaf.REJECTION_DEFAULTS`: d = 4, σ = 11, µ = 0.5). The capture's own
+    /// library's, `piaf.REJECTION_DEFAULTS` (the paper's). The capture's own
     /// arrays are not changed. Releases the GIL while it runs.
     #[pyo3(signature = (
         density = RejectionParams::paper().density,
