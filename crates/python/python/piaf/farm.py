@@ -1,0 +1,241 @@
+"""A render farm on Ray: one render split by seed across workers, the partial captures
+merged by `piaf merge` as they finish (docs/farm.md).
+
+    python3 -m piaf.farm render SCENE --spp N --workers K --out M.capture [--address ADDR]
+
+K tasks render seeds 1..K with N/K samples per pixel each (the first N mod K take one
+more, so the total is N). With ``--merge tree`` (the default) the parts are merged in a
+binary tree fixed by seed order: each merge runs as soon as its two inputs are done, and
+the result does not depend on the order the tasks finish in; it is what the same tree of
+``piaf merge`` commands writes. ``--merge flat`` waits for every part and merges them in
+one step, which is ``piaf merge`` of the K parts. A task whose worker dies is retried by
+Ray (``--retries``) without losing the others' work.
+
+Ray is the engine: ``ray.init()`` starts a local cluster of this machine, and the same
+code takes ``--address`` for a real one. Everything piaf does happens in the ``piaf``
+module on the workers, which must have it installed; this file only splits, schedules
+and moves bytes.
+"""
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import piaf
+
+
+def split_spp(spp, workers):
+    """Samples per pixel of each of `workers` parts, adding up to `spp`."""
+    if workers < 2:
+        raise ValueError(f"--workers {workers}: a farm needs at least 2 (use piaf.render)")
+    if spp < workers:
+        raise ValueError(f"--spp {spp} is fewer than --workers {workers}: every part needs a sample")
+    base, extra = divmod(spp, workers)
+    return [base + (i < extra) for i in range(workers)]
+
+
+def portable_scene(scene):
+    """The scene as workers should load it: a path made absolute (the workers' working
+    directory is not the driver's), a bundled name as the scene folder under scenes/
+    when it is there, else unchanged (a bundled name the workers resolve themselves)."""
+    given = Path(scene)
+    if given.exists():
+        return str(given.resolve())
+    bundled = Path("scenes") / scene
+    if bundled.is_dir():
+        return str(bundled.resolve())
+    return scene
+
+
+def _remote_functions():
+    """The tasks and the progress actor, made once Ray is imported (an optional
+    dependency: `pip install ray`)."""
+    import ray
+
+    @ray.remote(num_cpus=0)
+    class Progress:
+        """Samples per pixel done by each part, as the workers report them."""
+
+        def __init__(self):
+            self.parts = {}
+
+        def started(self, seed, pid):
+            # A retried task starts again from zero.
+            self.parts[seed] = (pid, 0)
+
+        def report(self, seed, done):
+            pid = self.parts.get(seed, (None, 0))[0]
+            self.parts[seed] = (pid, done)
+
+        def snapshot(self):
+            return dict(self.parts)
+
+    @ray.remote
+    def render_part(scene, seed, spp, width, height, tracker):
+        tracker.started.remote(seed, os.getpid())
+        with tempfile.TemporaryDirectory(prefix="piaf-farm-") as d:
+            out = Path(d) / f"seed-{seed}.capture"
+            piaf.render(
+                scene,
+                out,
+                spp=spp,
+                seed=seed,
+                width=width,
+                height=height,
+                progress=lambda done, _total: tracker.report.remote(seed, done),
+            )
+            return out.read_bytes()
+
+    @ray.remote
+    def merge_parts(*blobs):
+        with tempfile.TemporaryDirectory(prefix="piaf-farm-") as d:
+            paths = _write_parts(Path(d), blobs)
+            out = Path(d) / "merged.capture"
+            piaf.merge(paths, out)
+            return out.read_bytes()
+
+    return Progress, render_part, merge_parts
+
+
+def _write_parts(folder, blobs):
+    paths = []
+    for i, blob in enumerate(blobs):
+        path = folder / f"part-{i}.capture"
+        path.write_bytes(blob)
+        paths.append(path)
+    return paths
+
+
+def merge_plan(leaves, merge_two):
+    """The two halves whose merge is the whole: each a leaf, or `merge_two` of the
+    plan of its own halves (the tree is fixed by the order of `leaves`)."""
+
+    def node(lo, hi):
+        if hi - lo == 1:
+            return leaves[lo]
+        mid = (lo + hi + 1) // 2
+        return merge_two(node(lo, mid), node(mid, hi))
+
+    mid = (len(leaves) + 1) // 2
+    return [node(0, mid), node(mid, len(leaves))]
+
+
+def render(
+    scene,
+    spp,
+    workers,
+    out,
+    *,
+    width=None,
+    height=None,
+    merge="tree",
+    retries=3,
+    address=None,
+    num_cpus=None,
+    progress=None,
+):
+    """Renders `scene` with `spp` samples per pixel split over `workers` seeds on Ray and
+    writes the merged capture `out` (with `piaf.merge`, on this machine); returns it
+    opened. `progress(done, total, parts)` is called about twenty times a second with the
+    samples per pixel done and asked for across the cluster, and `parts`, seed →
+    (worker pid, spp done). Uses the Ray of this process if there is one, else starts
+    one (`address`: a cluster's; `num_cpus`: a local one's size) and stops it at the end.
+    """
+    import ray
+
+    if merge not in ("tree", "flat"):
+        raise ValueError(f"merge={merge!r}: expected 'tree' or 'flat'")
+    shares = split_spp(spp, workers)
+    scene = portable_scene(scene)
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(address=address, num_cpus=num_cpus, log_to_driver=False)
+    try:
+        Progress, render_part, merge_parts = _remote_functions()
+        tracker = Progress.remote()
+        parts = [
+            render_part.options(max_retries=retries).remote(
+                scene, seed, n, width, height, tracker
+            )
+            for seed, n in enumerate(shares, start=1)
+        ]
+        if merge == "tree":
+            last = merge_plan(
+                parts, lambda a, b: merge_parts.options(max_retries=retries).remote(a, b)
+            )
+        else:
+            last = parts
+        pending = list(last)
+        while pending:
+            _, pending = ray.wait(pending, num_returns=len(pending), timeout=0.05)
+            if progress is not None:
+                snapshot = ray.get(tracker.snapshot.remote())
+                done = sum(d for _pid, d in snapshot.values())
+                progress(done, spp, snapshot)
+        blobs = ray.get(last)
+        with tempfile.TemporaryDirectory(prefix="piaf-farm-") as d:
+            return piaf.merge(_write_parts(Path(d), blobs), out)
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def _bar(done, total, parts, started):
+    width = 30
+    filled = width * done // max(total, 1)
+    rate = done / max(time.monotonic() - started, 1e-9)
+    sys.stderr.write(
+        f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} spp, "
+        f"{len(parts)} parts started, {rate:.1f} spp/s"
+    )
+    sys.stderr.flush()
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python3 -m piaf.farm", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("render", help="render one image split by seed across Ray workers")
+    r.add_argument("scene", help="a bundled scene name, a scene.toml or its folder")
+    r.add_argument("--spp", type=int, required=True, help="samples per pixel in all")
+    r.add_argument("--workers", type=int, required=True, help="tasks (seeds 1..K)")
+    r.add_argument("--out", type=Path, required=True, help="the merged capture")
+    r.add_argument("--width", type=int)
+    r.add_argument("--height", type=int)
+    r.add_argument("--merge", choices=["tree", "flat"], default="tree")
+    r.add_argument("--retries", type=int, default=3, help="Ray's retries of a task whose worker died")
+    r.add_argument("--address", help="a Ray cluster to join (default: a local one)")
+    r.add_argument("--num-cpus", type=int, help="CPUs of the local cluster (default: all)")
+    a = p.parse_args(argv)
+    started = time.monotonic()
+    show = (lambda *x: _bar(*x, started)) if sys.stderr.isatty() else None
+    try:
+        capture = render(
+            a.scene,
+            a.spp,
+            a.workers,
+            a.out,
+            width=a.width,
+            height=a.height,
+            merge=a.merge,
+            retries=a.retries,
+            address=a.address,
+            num_cpus=a.num_cpus,
+            progress=show,
+        )
+    except (piaf.Error, ValueError) as e:
+        print(f"\npiaf.farm: error: {e}", file=sys.stderr)
+        return 1
+    print(
+        f"\npiaf.farm: {a.workers} parts, {capture.samples_per_pixel} spp "
+        f"(seeds {capture.metadata.get('merged seeds')}), "
+        f"{time.monotonic() - started:.1f} s; wrote {a.out}",
+        file=sys.stderr,
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

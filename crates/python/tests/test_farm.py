@@ -1,0 +1,105 @@
+"""The Ray farm on a local Ray of 2 CPUs: its capture is what `piaf merge` makes of the
+same seeds, bit for bit, whatever order the tasks finish in and when a worker is killed
+mid-render."""
+
+import os
+import signal
+
+import pytest
+
+import piaf
+from conftest import REPO
+
+ray = pytest.importorskip("ray")
+farm = pytest.importorskip("piaf.farm")
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray.init(
+        num_cpus=2,
+        include_dashboard=False,
+        log_to_driver=False,
+        object_store_memory=100 * 1024 * 1024,
+    )
+    yield
+    ray.shutdown()
+
+
+def sections(capture):
+    """What must be equal: every section (the headers' timings differ)."""
+    return [(s["tag"], s["crc32"], s["length"]) for s in capture.sections], [
+        getattr(capture, a).tobytes()
+        for a in ["cluster_index", "clusters", "radiance", "texture", "sums", "sample_count"]
+    ]
+
+
+def test_the_split_adds_up():
+    assert farm.split_spp(10, 4) == [3, 3, 2, 2]
+    assert farm.split_spp(8, 2) == [4, 4]
+    with pytest.raises(ValueError):
+        farm.split_spp(3, 4)
+    with pytest.raises(ValueError):
+        farm.split_spp(8, 1)
+    tree = farm.merge_plan([1, 2, 3, 4, 5], lambda a, b: (a, b))
+    assert tree == [((1, 2), 3), (4, 5)]
+
+
+def parts_by_cli(cli, scene, tmp_path, shares, width, height):
+    paths = []
+    for seed, spp in enumerate(shares, start=1):
+        path = tmp_path / f"cli-{seed}.capture"
+        p = cli("render", scene, "--spp", spp, "--seed", seed, "--width", width, "--height", height, "--out", path)
+        assert p.returncode == 0, p.stderr
+        paths.append(path)
+    return paths
+
+
+def cli_merge(cli, paths, out):
+    p = cli("merge", *paths, "--out", out)
+    assert p.returncode == 0, p.stderr
+    return out
+
+
+@pytest.mark.parametrize("merge", ["tree", "flat"])
+def test_the_farm_equals_piaf_merge_of_the_same_seeds(local_ray, cli, scene, tmp_path, merge):
+    size = dict(width=16, height=12)
+    shares = farm.split_spp(10, 4)
+    farmed = farm.render(scene, 10, 4, tmp_path / "farm.capture", merge=merge, **size)
+    assert farmed.samples_per_pixel == 10
+    assert farmed.metadata["merged seeds"] == "1, 2, 3, 4"
+    s = parts_by_cli(cli, scene, tmp_path, shares, 16, 12)
+    if merge == "flat":
+        expected = cli_merge(cli, s, tmp_path / "m.capture")
+    else:  # the farm's fixed tree: ((1, 2), (3, 4))
+        left = cli_merge(cli, s[:2], tmp_path / "m12.capture")
+        right = cli_merge(cli, s[2:], tmp_path / "m34.capture")
+        expected = cli_merge(cli, [left, right], tmp_path / "m.capture")
+    assert sections(farmed) == sections(piaf.open(expected))
+
+
+def test_a_killed_worker_is_retried_and_the_result_is_the_same(local_ray, scene, tmp_path):
+    # Big enough that a part takes several passes, so the kill lands mid-render.
+    size = dict(width=128, height=128)
+    killed = []
+
+    def kill_seed_2_once(done, total, parts):
+        pid, spp_done = parts.get(2, (None, 0))
+        if not killed and pid and 0 < spp_done < 48:
+            os.kill(pid, signal.SIGKILL)
+            killed.append((pid, spp_done))
+
+    farmed = farm.render(scene, 128, 2, tmp_path / "farm.capture", progress=kill_seed_2_once, **size)
+    assert killed, "the render finished before the worker could be killed"
+    a = piaf.render(scene, tmp_path / "a.capture", spp=64, seed=1, **size)
+    b = piaf.render(scene, tmp_path / "b.capture", spp=64, seed=2, **size)
+    expected = piaf.merge([a.path, b.path], tmp_path / "m.capture")
+    assert sections(farmed) == sections(expected)
+
+
+def test_the_command_line(local_ray, scene, tmp_path, monkeypatch):
+    monkeypatch.chdir(REPO)
+    out = tmp_path / "m.capture"
+    assert farm.main(["render", "cornell", "--spp", "4", "--workers", "2", "--width", "8", "--height", "8", "--out", str(out)]) == 0
+    assert piaf.open(out).samples_per_pixel == 4
+    assert farm.main(["render", "cornell", "--spp", "1", "--workers", "2", "--out", str(out)]) == 1
