@@ -112,3 +112,34 @@ def test_outputs_are_checked(capture_path, scene, tmp_path):
         piaf.write_exr(tmp_path / "b.exr", np.zeros((2, 2)))
     with pytest.raises(piaf.InputError):
         piaf.read_exr(tmp_path / "none.exr")
+
+
+def test_random_damage_raises_a_piaf_error_or_nothing(tmp_path, scene):
+    """Bytes flipped anywhere in a tiny capture: every operation either works or raises
+    a piaf.Error; none panics (a pyo3 PanicException is no piaf.Error) or crashes."""
+    source = tmp_path / "tiny.capture"
+    piaf.render(scene, source, spp=4, width=6, height=5)
+    raw = source.read_bytes()
+    rng = np.random.default_rng(17)
+    path = tmp_path / "damaged.capture"
+    opened = 0
+    for _ in range(150):
+        damaged = bytearray(raw)
+        for at in rng.integers(0, len(raw), size=rng.integers(1, 4)):
+            damaged[at] ^= 1 << int(rng.integers(0, 8))
+        path.write_bytes(bytes(damaged))
+        try:
+            cap = piaf.open(path, in_memory=bool(rng.integers(0, 2)))
+        except piaf.InputError:
+            continue
+        opened += 1
+        for array in ["clusters", "cluster_index", "radiance", "texture", "sums", "outliers"]:
+            getattr(cap, array)
+        cap.statistics()
+        cap.inspect()
+        for call in [cap.verify, lambda: cap.filter(sigma=3), lambda: cap.reject(sigma=3)]:
+            try:
+                call()
+            except piaf.Error:
+                pass
+    assert opened > 10  # most flips land in sections, which opening does not read
