@@ -4,6 +4,7 @@
 
 mod badinput;
 mod cli;
+mod export;
 mod filter;
 mod format;
 mod longrun;

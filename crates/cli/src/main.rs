@@ -53,6 +53,19 @@ enum Command {
     Reject(filter::RejectArgs),
     /// Try several noise removal settings from one mapping: images, a contact sheet, a table.
     Sweep(filter::SweepArgs),
+    /// Write a capture's buffers as one EXR with named channels (the path-traced image,
+    /// each layer's R and I, texture, clusters and outliers, emission, albedo, normal,
+    /// depth, samples), as tev, Nuke and Blender read them; or one RGB buffer as PFM.
+    Export {
+        /// The capture file.
+        capture: PathBuf,
+        /// The image to write: .exr (every buffer) or .pfm (one RGB buffer).
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Only these channel groups, comma-separated (e.g. beauty,normal,direct_radiance).
+        #[arg(long, value_delimiter = ',')]
+        layer: Vec<String>,
+    },
     /// Show a capture's header, section table and cluster statistics (the paper's Table 2).
     Inspect {
         /// The capture file.
@@ -110,6 +123,11 @@ fn main() -> ExitCode {
             verify,
             json,
         } => inspect::run(&capture, verify, json, read),
+        Command::Export {
+            capture,
+            out,
+            layer,
+        } => export(&capture, &out, &layer, read),
         Command::Compare { a, b, json } => compare::run(&a, &b, json, read),
         Command::Metrics {
             test,
@@ -154,4 +172,19 @@ fn metrics(test: &std::path::Path, reference: &std::path::Path, json: bool) -> a
         text += &format!("warning    {bad} non-finite or negative values in the test image\n");
     }
     print::print_stdout(&text)
+}
+
+fn export(
+    capture: &std::path::Path,
+    out: &std::path::Path,
+    layers: &[String],
+    read: piaf::ReadMode,
+) -> anyhow::Result<()> {
+    let exported = piaf::export(capture, out, layers, read)?;
+    eprintln!(
+        "piaf: wrote {} ({})",
+        out.display(),
+        exported.groups.join(", ")
+    );
+    Ok(())
 }

@@ -111,6 +111,59 @@ pub fn encode_exr(
     Ok(bytes.into_inner())
 }
 
+/// Named channels of one image as the bytes of a single-part float EXR (zip-compressed,
+/// lossless), row 0 at the top: a channel called `group.R` belongs to layer `group`, the
+/// naming tev, Nuke and Blender's compositor group by. Each channel holds width × height
+/// values.
+pub fn encode_exr_channels(
+    path: &Path,
+    width: u32,
+    height: u32,
+    channels: Vec<(String, Vec<f32>)>,
+) -> Result<Vec<u8>, ImageError> {
+    use exr::prelude::*;
+    let encode_error = |message: String| ImageError::Encode {
+        path: path.to_path_buf(),
+        message,
+    };
+    let n = width as usize * height as usize;
+    if let Some((name, _)) = channels.iter().find(|(_, v)| v.len() != n) {
+        return Err(encode_error(format!(
+            "channel {name} does not hold {n} values"
+        )));
+    }
+    let list: exr::prelude::SmallVec<[AnyChannel<FlatSamples>; 4]> = channels
+        .into_iter()
+        .map(|(name, values)| AnyChannel::new(name.as_str(), FlatSamples::F32(values)))
+        .collect();
+    let mut layer = Layer::new(
+        (width as usize, height as usize),
+        LayerAttributes::default(),
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(list),
+    );
+    layer.attributes.software_name = Some(Text::from("piaf"));
+    let mut bytes = Cursor::new(Vec::new());
+    Image::from_layer(layer)
+        .write()
+        .to_buffered(&mut bytes)
+        .map_err(|e| encode_error(e.to_string()))?;
+    Ok(bytes.into_inner())
+}
+
+/// A linear RGB image as a Portable Float Map (little-endian, rows from the bottom as the
+/// format has them), the format Open Image Denoise's own tools read.
+pub fn encode_pfm(width: u32, height: u32, rgb: &[[f32; 3]]) -> Vec<u8> {
+    let mut out = format!("PF\n{width} {height}\n-1.0\n").into_bytes();
+    for row in rgb.chunks_exact(width.max(1) as usize).rev() {
+        for value in row.iter().flatten() {
+            out.extend_from_slice(&value.to_le_bytes());
+        }
+    }
+    debug_assert_eq!(rgb.len(), width as usize * height as usize);
+    out
+}
+
 /// A preview PNG's bytes: linear radiance × `exposure`, clamped to [0, 1], sRGB-encoded.
 pub fn encode_png_preview(
     path: &Path,
@@ -177,6 +230,30 @@ mod tests {
         let pixels: Vec<[f32; 3]> = (0..6).map(|i| [i as f32, 0.5, -1.0]).collect();
         write_exr(&path, 3, 2, &pixels).unwrap();
         assert_eq!(read_exr(&path).unwrap(), (3, 2, pixels));
+    }
+
+    #[test]
+    fn named_channels_read_back_and_a_pfm_has_its_header_and_rows_from_the_bottom() {
+        use exr::prelude::*;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.exr");
+        let channels = vec![
+            ("R".to_string(), vec![1.0, 2.0]),
+            ("normal.X".to_string(), vec![0.5, -0.5]),
+        ];
+        std::fs::write(&path, encode_exr_channels(&path, 2, 1, channels).unwrap()).unwrap();
+        let image = read_all_flat_layers_from_file(&path).unwrap();
+        let names: Vec<String> = image.layer_data[0]
+            .channel_data
+            .list
+            .iter()
+            .map(|c| c.name.to_string())
+            .collect();
+        assert_eq!(names, ["R", "normal.X"]);
+        let pfm = encode_pfm(1, 2, &[[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]);
+        assert!(pfm.starts_with(b"PF\n1 2\n-1.0\n"));
+        let body = &pfm[pfm.len() - 24..];
+        assert_eq!(&body[..4], &2.0f32.to_le_bytes(), "the bottom row first");
     }
 
     /// A small file whose header claims 65536² is refused from its header, before the

@@ -23,8 +23,8 @@ mod outcome;
 
 pub use flip::{hdr_flip, ldr_flip};
 pub use io::{
-    ImageError, MAX_IMAGE_PIXELS, encode_exr, encode_png_preview, read_exr, write_exr,
-    write_png_preview,
+    ImageError, MAX_IMAGE_PIXELS, encode_exr, encode_exr_channels, encode_pfm, encode_png_preview,
+    read_exr, write_exr, write_png_preview,
 };
 pub use metrics::{Metrics, REL_MSE_EPSILON, SMAPE_EPSILON, psnr, rel_mse, smape, ssim};
 pub use outcome::{bad_values, energy_ratio, luminance_mean, rel_mse_percentile};

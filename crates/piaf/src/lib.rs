@@ -1,6 +1,6 @@
 //! piaf: render Monte Carlo images once, denoise them many times. This crate is the set
 //! of operations a user runs — render (new, resumed, with checkpoints), merge, filter,
-//! reject, sweep, inspect, compare, metrics, reference, eval — each with typed parameters
+//! reject, sweep, export, inspect, compare, metrics, reference, eval — each with typed parameters
 //! (their defaults and ranges defined once, here or in the library below), a typed
 //! [`Error`], and outputs checked before the work and written as one set
 //! ([`outputs`]). The command line and the Python module only wrap it: they parse
@@ -12,6 +12,7 @@
 #![forbid(unsafe_code)]
 
 mod error;
+mod export;
 mod filter;
 mod harness;
 mod inspect;
@@ -21,6 +22,7 @@ pub mod outputs;
 mod render;
 
 pub use error::{Context, Error, ErrorKind, Result};
+pub use export::{Exported, export};
 pub use filter::{
     FilterMethod, FilterRequest, Filtered, Preview, RejectionRun, SweepRequest, SweepSummary,
     filter_capture, filter_file, filter_params, reject_file, rejection_params, sweep_file,

@@ -20,6 +20,8 @@ pub enum FileKind {
     Exr,
     /// A preview: `.png`.
     Png,
+    /// A Portable Float Map: `.pfm`.
+    Pfm,
     /// A table or page (`.md`, `.csv`, `.json`).
     Text,
 }
@@ -75,6 +77,7 @@ impl OutputSet {
             FileKind::Capture => ext.is_some_and(|e| IMAGE_EXTENSIONS.contains(&e)),
             FileKind::Exr => ext != Some("exr"),
             FileKind::Png => ext != Some("png"),
+            FileKind::Pfm => ext != Some("pfm"),
             FileKind::Text => false,
         };
         if wrong {
@@ -84,6 +87,7 @@ impl OutputSet {
                     path.display()
                 ),
                 FileKind::Exr => format!("{flag} {} must name an .exr file", path.display()),
+                FileKind::Pfm => format!("{flag} {} must name a .pfm file", path.display()),
                 _ => format!("{flag} {} must name a .png file", path.display()),
             }));
         }
@@ -178,6 +182,7 @@ fn check_writable(path: &Path, kind: FileKind) -> Result<()> {
         FileKind::Capture => "the capture",
         FileKind::Exr => "the image",
         FileKind::Png => "the preview",
+        FileKind::Pfm => "the image",
         FileKind::Text => "the file",
     };
     let dir = match path.parent() {
