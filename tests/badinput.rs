@@ -152,7 +152,10 @@ fn absurd_sizes_and_sample_counts_are_refused_before_any_allocation() {
         (&["--spp", "2147483648"][..], "the 31-bit cluster count"),
     ] {
         let (code, err, written) = render(d, &obj, &camera, more);
-        assert_eq!(code, Some(1), "{more:?}: {err}");
+        // A value out of its range is a usage error (2); a render too big for this
+        // machine's memory fails on the environment (1).
+        let usage = if expect == "GiB of memory" { 1 } else { 2 };
+        assert_eq!(code, Some(usage), "{more:?}: {err}");
         assert!(err.contains(expect), "{more:?}: {err}");
         assert!(!written);
     }

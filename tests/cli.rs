@@ -209,7 +209,10 @@ fn render_refuses_bad_input_before_work() {
             .args(args)
             .output()
             .unwrap();
-        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        // A scene that cannot be loaded fails on the input (1); a value out of its range
+        // is a usage error (2).
+        let code = if args[1] == "cornell" { 2 } else { 1 };
+        assert_eq!(o.status.code(), Some(code), "{args:?}: {}", stderr(&o));
         assert!(stderr(&o).contains(needle), "{args:?}: {}", stderr(&o));
         assert!(!std::path::Path::new(out).exists());
     }
@@ -273,7 +276,8 @@ fn interrupted_render_writes_the_samples_done() {
     let mut rest = String::new();
     std::io::Read::read_to_string(&mut stderr, &mut rest).unwrap();
     let status = child.wait().unwrap();
-    assert!(status.success(), "{rest}");
+    // Stopped by Ctrl-C after writing the samples done: 130, as shells expect.
+    assert_eq!(status.code(), Some(130), "{rest}");
     assert!(rest.contains("interrupted"), "{rest}");
     let c = Capture::open(&out).unwrap();
     c.verify().unwrap();
@@ -373,7 +377,12 @@ fn filter_parameters_out_of_range_are_refused_before_work() {
         ];
         args.extend_from_slice(extra);
         let o = piaf(&args);
-        assert_eq!(o.status.code(), Some(1), "{extra:?}: {}", stderr(&o));
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{extra:?}: a usage error: {}",
+            stderr(&o)
+        );
         assert!(stderr(&o).contains(needle), "{extra:?}: {}", stderr(&o));
         assert!(!out.exists());
     }

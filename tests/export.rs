@@ -57,7 +57,7 @@ fn export_writes_every_buffer_as_named_channels_and_one_as_pfm() {
         "--layer",
         "nope",
     ]);
-    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(o.status.code(), Some(2));
     assert!(
         stderr(&o).contains("nope") && stderr(&o).contains("beauty"),
         "{}",

@@ -151,7 +151,7 @@ fn interrupted_render_resumes_to_exactly_the_uninterrupted_capture() {
         .unwrap();
     assert!(kill.success());
     std::io::Read::read_to_string(&mut err, &mut line).unwrap();
-    assert!(child.wait().unwrap().success(), "{line}");
+    assert_eq!(child.wait().unwrap().code(), Some(130), "{line}");
     let spp = Capture::open(&stopped).unwrap().header().samples_per_pixel;
     assert!(spp > 0 && spp < 2_000_000, "{spp}");
     let target = (spp + 8).to_string();

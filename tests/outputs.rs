@@ -35,7 +35,7 @@ fn no_output_replaces_an_input_or_another_output() {
         (vec!["merge", c, c, "--out", c], "also an input"),
     ] {
         let o = piaf(&args);
-        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
         assert!(stderr(&o).contains(expect), "{args:?}: {}", stderr(&o));
         assert_eq!(std::fs::read(&capture).unwrap(), before, "{args:?}");
         assert!(!exr.exists(), "{args:?} wrote {e}");
@@ -45,10 +45,12 @@ fn no_output_replaces_an_input_or_another_output() {
     let o = piaf(&["filter", c, "--out", e, "--png", png.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(std::fs::read(&capture).unwrap(), before);
-    // The image spelled through "./" is the same file as --out: refused.
-    let again = dir.path().join(".").join("f.exr");
-    let o = piaf(&["filter", c, "--out", e, "--png", again.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(1));
+    // The capture spelled through "./" is still the input: refused.
+    let again = dir.path().join(".").join("a.capture");
+    let o = piaf(&["reject", c, "--out", again.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("also an input"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&capture).unwrap(), before);
 }
 
 #[test]
@@ -97,7 +99,7 @@ fn the_filters_window_limit_is_the_one_quoted() {
         "--out",
         dir.path().join("f.exr").to_str().unwrap(),
     ]);
-    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("1..=127"), "{}", stderr(&o));
 }
 

@@ -47,6 +47,7 @@ impl MethodArg {
 
 #[derive(Debug, Args)]
 pub struct FilterArgs {
+    /// The capture to filter (written by `piaf render`; never modified).
     pub capture: PathBuf,
     /// The filtered image (EXR).
     #[arg(long, short)]
@@ -107,7 +108,11 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
         exposure: a.exposure,
     });
     if preview.is_none() && !(a.exposure.is_finite() && a.exposure > 0.0) {
-        anyhow::bail!("--exposure {} must be a positive number", a.exposure);
+        return Err(piaf::Error::parameter(format!(
+            "--exposure {} must be a positive number",
+            a.exposure
+        ))
+        .into());
     }
     let filtered = piaf::filter_file(&a.capture, &request, &a.out, preview.as_ref(), read)?;
     if let Some(r) = &filtered.rejection {
@@ -130,22 +135,28 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
         );
     }
     eprintln!(
-        "piaf: {} in {:.3} s; wrote {}",
+        "piaf: {} in {:.3} s; wrote {}{}",
         filtered.description,
         filtered.filter_seconds,
-        a.out.display()
+        a.out.display(),
+        a.png
+            .as_ref()
+            .map_or(String::new(), |p| format!(" and {}", p.display()))
     );
     Ok(())
 }
 
 #[derive(Debug, Args)]
 pub struct RejectArgs {
+    /// The capture to run noise removal on.
     pub capture: PathBuf,
     /// Density threshold d.
     #[arg(long, default_value_t = RejectionParams::paper().density)]
     pub density: u32,
+    /// Luminance similarity µ of two clusters, a fraction.
     #[arg(long, default_value_t = RejectionParams::paper().mu)]
     pub mu: f32,
+    /// Window width σ in pixels (odd) of the neighbours a cluster is compared with.
     #[arg(long, default_value_t = RejectionParams::paper().window_px)]
     pub sigma: u32,
     /// The new capture, with outlier bits set.
@@ -181,6 +192,7 @@ pub fn run_reject(a: &RejectArgs, read: piaf::ReadMode) -> Result<()> {
 
 #[derive(Debug, Args)]
 pub struct SweepArgs {
+    /// The capture to sweep (never modified).
     pub capture: PathBuf,
     /// Density thresholds d to try, comma-separated.
     #[arg(long, value_delimiter = ',', default_values_t = SweepRequest::DEFAULT_DENSITIES)]
@@ -188,6 +200,7 @@ pub struct SweepArgs {
     /// Window widths σ to try, comma-separated.
     #[arg(long, value_delimiter = ',', default_values_t = [FilterRequest::default().sigma])]
     pub sigma: Vec<u32>,
+    /// Luminance similarity µ, a fraction.
     #[arg(long, default_value_t = FilterRequest::default().mu)]
     pub mu: f32,
     /// A reference image (EXR) to measure relMSE against.
@@ -196,6 +209,7 @@ pub struct SweepArgs {
     /// Directory for the images, the contact sheet and the table.
     #[arg(long, short)]
     pub out: PathBuf,
+    /// Exposure of the contact sheet.
     #[arg(long, default_value_t = piaf::Writing::default().exposure)]
     pub exposure: f32,
 }

@@ -3,8 +3,10 @@
 //! its own.
 //!
 //! Exit codes: 0 success; 1 the command failed on its input or environment (a damaged or
-//! missing file, an unsupported version, a refused comparison); 2 a usage error (clap);
-//! 101 an internal bug (a panic).
+//! missing file, an unsupported version, a refused comparison, an output that cannot be
+//! written); 2 a usage error (clap's, or a value out of its range, options that do not go
+//! together, an output named like another kind of file); 130 a render stopped by Ctrl-C
+//! (the samples done are written); 101 an internal bug (a panic).
 
 mod compare;
 mod filter;
@@ -90,7 +92,9 @@ enum Command {
     /// Compare two captures: header differences, per-layer clusters and energy, and the
     /// per-pixel difference of their path-traced images.
     Compare {
+        /// The first capture.
         a: PathBuf,
+        /// The second capture, of the same image size.
         b: PathBuf,
         /// Print JSON instead of text.
         #[arg(long)]
@@ -111,7 +115,10 @@ fn main() -> ExitCode {
         piaf::ReadMode::Mapped
     };
     let result = match cli.command {
-        Command::Render(args) => render::run(&args, read),
+        Command::Render(args) => match render::run(&args, read) {
+            Ok(true) => return ExitCode::from(130),
+            other => other.map(drop),
+        },
         Command::Merge { captures, out } => merge(&captures, &out, read),
         Command::Eval(args) => harness::run_eval(&args),
         Command::Reference(args) => harness::run_reference(&args),
@@ -139,7 +146,11 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("piaf: error: {e:#}");
-            ExitCode::from(1)
+            match e.downcast_ref::<piaf::Error>().map(piaf::Error::kind) {
+                Some(piaf::ErrorKind::Parameter) => ExitCode::from(2),
+                Some(piaf::ErrorKind::Interrupted) => ExitCode::from(130),
+                _ => ExitCode::from(1),
+            }
         }
     }
 }

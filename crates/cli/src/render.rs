@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 use clap::{Args, ValueEnum};
 use piaf::{ClusterParams, Estimator, GradientDifference, LightSampling, RenderRequest, Writing};
 
@@ -32,7 +32,9 @@ pub enum LightSamplingArg {
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum GradientArg {
+    /// |Δ_a − Δ_b|.
     Absolute,
+    /// Δ_a − Δ_b, as the paper writes it.
     Signed,
 }
 
@@ -69,6 +71,8 @@ pub struct RenderArgs {
     /// smaller to archive, but it can no longer be resumed or merged. Checkpoints keep it.
     #[arg(long)]
     pub no_sums: bool,
+    /// The seed of the random numbers: renders of one scene with different seeds can be
+    /// merged (`piaf merge`).
     #[arg(long, default_value_t = RenderRequest::new("", "").seed)]
     pub seed: u64,
     /// Override the scene's image width.
@@ -98,6 +102,7 @@ pub struct RenderArgs {
     /// Trace without clustering and write no capture (for benchmarks only).
     #[arg(long)]
     pub no_clusters: bool,
+    /// How paths find light.
     #[arg(long, value_enum, default_value_t = EstimatorArg::NeeMis)]
     pub estimator: EstimatorArg,
     /// How next event estimation picks lights.
@@ -150,7 +155,8 @@ impl RenderArgs {
     }
 }
 
-pub fn run(args: &RenderArgs, read: piaf::ReadMode) -> Result<()> {
+/// Renders; `Ok(true)` when Ctrl-C stopped it (the samples done were written).
+pub fn run(args: &RenderArgs, read: piaf::ReadMode) -> Result<bool> {
     let job = match (&args.resume, &args.scene, &args.out) {
         (Some(path), _, _) => piaf::prepare_resume(&piaf::ResumeRequest {
             capture: path.clone(),
@@ -162,7 +168,11 @@ pub fn run(args: &RenderArgs, read: piaf::ReadMode) -> Result<()> {
             read,
         })?,
         (None, Some(scene), Some(out)) => piaf::prepare_render(&args.request(scene, out))?,
-        _ => bail!("give a SCENE and --out, or --resume CAPTURE"),
+        _ => {
+            return Err(
+                piaf::Error::parameter("give a SCENE and --out, or --resume CAPTURE").into(),
+            );
+        }
     };
     for w in &job.scene.warnings {
         eprintln!("piaf: warning: {w}");
@@ -251,5 +261,5 @@ pub fn run(args: &RenderArgs, read: piaf::ReadMode) -> Result<()> {
             paths.png.display()
         );
     }
-    Ok(())
+    Ok(rendered.cancelled)
 }

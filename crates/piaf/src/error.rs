@@ -18,6 +18,8 @@ pub enum ErrorKind {
     Output,
     /// Something this build does not have (e.g. the `oidn` feature).
     Unavailable,
+    /// More than this machine has (the memory a render needs).
+    Resources,
     /// The user stopped the work before anything could be written.
     Interrupted,
 }

@@ -176,24 +176,24 @@ pub fn filter_capture(capture: &mut Capture, request: &FilterRequest) -> Result<
         }
         method => {
             let (filter, name) = match method {
-                FilterMethod::Poisson => (piaf_filter::Method::Poisson, "Poisson"),
-                FilterMethod::CrossBilateral => {
-                    (piaf_filter::Method::CrossBilateral, "CrossBilateral")
-                }
-                _ => (piaf_filter::Method::None, "None"),
+                FilterMethod::Poisson => (piaf_filter::Method::Poisson, "Poisson filter"),
+                FilterMethod::CrossBilateral => (
+                    piaf_filter::Method::CrossBilateral,
+                    "cross-bilateral filter",
+                ),
+                _ => (piaf_filter::Method::None, "no filter"),
             };
             let mixing = match (method, params.mixing) {
                 (FilterMethod::Poisson, Mixing::Prior(tau)) => format!(", mixture prior τ = {tau}"),
                 (FilterMethod::Poisson, m) => format!(", {m:?} mixing").to_lowercase(),
                 _ => String::new(),
             };
-            (
-                piaf_filter::filter(capture, filter, &params)?,
-                format!(
-                    "{name} filter (σ = {}, µ = {}{mixing})",
-                    request.sigma, request.mu
-                ),
-            )
+            let description = if method == FilterMethod::None {
+                "no filter (the path-traced image)".to_string()
+            } else {
+                format!("{name} (σ = {}, µ = {}{mixing})", request.sigma, request.mu)
+            };
+            (piaf_filter::filter(capture, filter, &params)?, description)
         }
     };
     let energy = if keep_energy {

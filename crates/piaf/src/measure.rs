@@ -26,6 +26,14 @@ pub struct Measurement {
 
 /// Measures the EXR `test` against the EXR `reference`, of the same size.
 pub fn measure(test: &Path, reference: &Path) -> Result<Measurement> {
+    for path in [test, reference] {
+        if crate::open::image_kind(path) == Some("a PNG") {
+            return Err(Error::input(format!(
+                "{} is a PNG image; metrics reads linear EXR images (a PNG is clamped and tone-mapped)",
+                path.display()
+            )));
+        }
+    }
     let (tw, th, t) = read_exr(test).with_context(|| format!("reading {}", test.display()))?;
     let (rw, rh, r) =
         read_exr(reference).with_context(|| format!("reading {}", reference.display()))?;

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use piaf_format::{Capture, OpenMode};
 
-use crate::error::{Context, Result};
+use crate::error::{Context, Error, Result};
 
 /// How to read a capture.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -27,7 +27,28 @@ impl ReadMode {
             (ReadMode::Mapped, true) => OpenMode::CopyOnWrite,
             (ReadMode::Mapped, false) => OpenMode::ReadOnly,
         };
-        Ok(Capture::open_with(path, mode)?)
+        Capture::open_with(path, mode).map_err(|e| match image_kind(path) {
+            Some(kind) => Error::input(format!(
+                "{} is {kind} image, not a capture (a capture is what `piaf render` writes)",
+                path.display()
+            )),
+            None => e.into(),
+        })
+    }
+}
+
+/// "an EXR" or "a PNG" when the file starts as one, for errors that say what was given.
+pub(crate) fn image_kind(path: &Path) -> Option<&'static str> {
+    use std::io::Read;
+    let mut magic = [0u8; 8];
+    let mut file = std::fs::File::open(path).ok()?;
+    file.read_exact(&mut magic).ok()?;
+    if magic[..4] == [0x76, 0x2f, 0x31, 0x01] {
+        Some("an EXR")
+    } else if magic == [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'] {
+        Some("a PNG")
+    } else {
+        None
     }
 }
 

@@ -152,6 +152,11 @@ fn check_exposure(exposure: f32) -> Result<()> {
     Ok(())
 }
 
+/// A render the machine cannot hold is not a usage error: the same settings fit elsewhere.
+fn too_big(e: piaf_tracer::SettingsError) -> Error {
+    Error::from_source(ErrorKind::Resources, e)
+}
+
 fn render_paths(out: &Path) -> RenderPaths {
     RenderPaths {
         capture: out.to_path_buf(),
@@ -210,7 +215,7 @@ pub fn prepare_render(request: &RenderRequest) -> Result<RenderJob> {
     settings.path.light_sampling = request.light_sampling;
     settings.clusters = request.clusters;
     settings.check()?;
-    check_fits_in_memory(&settings)?;
+    check_fits_in_memory(&settings).map_err(too_big)?;
     let paths = render_paths(&request.out);
     let mut inputs: Vec<&Path> = vec![Path::new(&request.scene)];
     inputs.extend(request.camera.as_deref());
@@ -236,7 +241,8 @@ pub fn prepare_resume(request: &ResumeRequest) -> Result<RenderJob> {
     let cannot = || format!("{} cannot be resumed", capture_path.display());
     let capture = request.read.open(capture_path, false)?;
     capture.verify().with_context(cannot)?;
-    check_fits_in_memory(&piaf_tracer::resume_settings(&capture).with_context(cannot)?)?;
+    check_fits_in_memory(&piaf_tracer::resume_settings(&capture).with_context(cannot)?)
+        .map_err(too_big)?;
     let (mut settings, state) = RenderState::from_capture(&capture).with_context(cannot)?;
     let h = capture.header();
     let scene_arg = request
