@@ -663,3 +663,39 @@ fn sweep_and_filter_give_the_same_image_for_one_setting() {
         std::fs::read(&filtered).unwrap() == std::fs::read(swept.join("d16-s3.exr")).unwrap();
     assert!(same, "piaf sweep and piaf filter differ for d = 16, σ = 3");
 }
+
+/// The bundled scenes are embedded: `piaf scenes` lists them, and one renders — and its
+/// capture resumes — from a folder without `scenes/`.
+#[test]
+fn bundled_scenes_render_and_resume_from_any_folder() {
+    let dir = temp_dir();
+    let run = |args: &[&str]| {
+        std::process::Command::new(crate::support::piaf_bin())
+            .current_dir(dir.path())
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let o = run(&["scenes"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for name in ["cornell", "spheres", "bars", "water"] {
+        assert!(stdout(&o).contains(name), "{}", stdout(&o));
+    }
+    let o = run(&[
+        "render",
+        "cornell",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--spp",
+        "4",
+        "--out",
+        "c.capture",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&["render", "--resume", "c.capture", "--spp", "8"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c = Capture::open(&dir.path().join("c.capture")).unwrap();
+    assert_eq!(c.header().samples_per_pixel, 8);
+}

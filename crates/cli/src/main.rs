@@ -34,6 +34,8 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// List the bundled scenes (they are embedded: they render from any folder).
+    Scenes,
     /// Render a scene: write its capture, the path-traced image (EXR) and a PNG preview.
     Render(render::RenderArgs),
     /// Chart error against time for every method on the bundled scenes (docs/results.md).
@@ -115,6 +117,7 @@ fn main() -> ExitCode {
         piaf::ReadMode::Mapped
     };
     let result = match cli.command {
+        Command::Scenes => scenes(),
         Command::Render(args) => match render::run(&args, read) {
             Ok(true) => return ExitCode::from(130),
             other => other.map(drop),
@@ -198,4 +201,12 @@ fn export(
         exported.groups.join(", ")
     );
     Ok(())
+}
+
+fn scenes() -> anyhow::Result<()> {
+    let text: String = piaf::bundled_scenes()
+        .iter()
+        .map(|s| format!("{:<10} {}\n", s.name, s.description))
+        .collect();
+    print::print_stdout(&text)
 }

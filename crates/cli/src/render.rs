@@ -40,8 +40,9 @@ pub enum GradientArg {
 
 #[derive(Debug, Args)]
 pub struct RenderArgs {
-    /// A bundled scene name (`cornell`, `spheres`, `bars`, `water`), a scene.toml or its
-    /// directory, or an OBJ file (then --camera is required). With --resume, defaults to
+    /// A bundled scene name (`cornell`, `spheres`, `bars`, `water`: `piaf scenes`; they
+    /// are embedded and render from any folder), a scene.toml or its directory, or an OBJ
+    /// file (then --camera is required). With --resume, defaults to
     /// the bundled scene the capture names.
     #[arg(required_unless_present = "resume")]
     pub scene: Option<String>,

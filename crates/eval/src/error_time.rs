@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use piaf_format::{Capture, CaptureStatistics};
 use piaf_metrics::{ImageRef, display, hdr_flip, read_exr, rel_mse};
-use piaf_tracer::{RenderControl, RenderSettings, Scene, load_scene, render};
+use piaf_tracer::{RenderControl, RenderSettings, Scene, load_scene_with, render};
 
 use crate::chart::{Series, error_against_time_svg};
 use crate::log::{EvalError, Log, create_dir, eval_command, write_file};
@@ -144,7 +144,7 @@ pub fn error_against_time(options: &EvalOptions, log: &dyn Log) -> Result<PathBu
     let start = Instant::now();
     let mut results = Vec::new();
     for name in &options.scenes {
-        let scene = load_scene(name, None)?;
+        let scene = load_scene_with(name, None, &piaf_scenegen::scene_files)?;
         results.push(evaluate_scene(&scene, &plan, &results_dir, log)?);
     }
     let minutes = start.elapsed().as_secs_f64() / 60.0;

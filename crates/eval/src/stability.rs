@@ -11,7 +11,7 @@ use piaf_format::Capture;
 use piaf_metrics::{
     REL_MSE_EPSILON, bad_values, energy_ratio, read_exr, rel_mse, rel_mse_percentile,
 };
-use piaf_tracer::{RenderControl, RenderSettings, Scene, load_scene, render};
+use piaf_tracer::{RenderControl, RenderSettings, Scene, load_scene_with, render};
 
 use crate::log::{EvalError, Log, create_dir, eval_command, write_file};
 use crate::methods::{Method, run_methods};
@@ -108,7 +108,7 @@ pub struct Outcome {
 
 fn scene_of(case: &Case, cache: &Path) -> Result<Scene> {
     Ok(match case.scene {
-        Source::Bundled(name) => load_scene(name, None)?,
+        Source::Bundled(name) => load_scene_with(name, None, &piaf_scenegen::scene_files)?,
         Source::Generated(name) => {
             let dir = cache.join(case.name);
             let files = piaf_scenegen::stability_scene_files(name)

@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::scenes::load_scene;
 pub use piaf_eval::{EvalOptions, Log, Outcome, Quiet, ReferenceRecord};
-use piaf_tracer::load_scene;
 
 use crate::error::{Context, Error, Result};
 

@@ -20,6 +20,7 @@ mod measure;
 mod open;
 pub mod outputs;
 mod render;
+mod scenes;
 
 pub use error::{Context, Error, ErrorKind, Result};
 pub use export::{Exported, export};
@@ -40,6 +41,7 @@ pub use render::{
     RenderJob, RenderObserver, RenderPaths, RenderRequest, RenderSummary, ResumeRequest, Writing,
     prepare_render, prepare_resume,
 };
+pub use scenes::{BundledScene, bundled_scenes, load_scene};
 
 /// The types of the libraries below that appear in the parameters above.
 pub use piaf_filter::{Mixing, OIDN_AVAILABLE};

@@ -9,12 +9,13 @@ use std::time::Duration;
 use piaf_format::CaptureData;
 use piaf_tracer::{
     Checkpoint, ClusterParams, Estimator, LightSampling, RenderControl, RenderSettings,
-    RenderState, Scene, check_fits_in_memory, load_scene, render_from,
+    RenderState, Scene, check_fits_in_memory, render_from,
 };
 
 use crate::error::{Context, Error, ErrorKind, Result};
 use crate::open::ReadMode;
 use crate::outputs::{FileKind, OutputSet};
+use crate::scenes::load_scene;
 
 /// A new render. [`RenderRequest::new`] gives the defaults; `None` fields take the
 /// scene's value.

@@ -9,12 +9,29 @@ use crate::scene::{Scene, SceneError};
 /// Where the bundled scenes live, relative to the working directory.
 pub const BUNDLED_SCENES: &str = "scenes";
 
+/// The files of a bundled scene by name (file name relative to the scene's folder, bytes),
+/// or `None` for a name that is not bundled: what a program that embeds the scenes (the
+/// `piaf` library, from `piaf-scenegen`) hands [`load_scene_with`].
+pub type BundledFiles<'a> = &'a dyn Fn(&str) -> Option<Vec<(String, Vec<u8>)>>;
+
 /// Loads `spec`: an OBJ file (then `camera`, a camera.json, is required), a directory with
 /// a `scene.toml`, a scene file, or the name of a bundled scene under [`BUNDLED_SCENES`].
 /// The scene's warnings are in [`Scene::warnings`].
 pub fn load_scene(spec: &str, camera: Option<&Path>) -> Result<Scene, SceneError> {
+    load_scene_with(spec, camera, &|_| None)
+}
+
+/// [`load_scene`], and where no file or folder is named `spec`, a bundled scene of that
+/// name from `bundled`: its files are written into a temporary folder, loaded (every file
+/// is read while loading) and the folder removed, so the scene loads from any working
+/// directory with the same content hash as the committed copy.
+pub fn load_scene_with(
+    spec: &str,
+    camera: Option<&Path>,
+    bundled: BundledFiles<'_>,
+) -> Result<Scene, SceneError> {
     let path = PathBuf::from(spec);
-    let bundled = Path::new(BUNDLED_SCENES).join(spec).join("scene.toml");
+    let bundled_dir = Path::new(BUNDLED_SCENES).join(spec).join("scene.toml");
     if path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("obj"))
@@ -30,13 +47,30 @@ pub fn load_scene(spec: &str, camera: Option<&Path>) -> Result<Scene, SceneError
         Scene::from_scene_file(&path.join("scene.toml"))
     } else if path.is_file() {
         Scene::from_scene_file(&path)
-    } else if bundled.is_file() {
-        Scene::from_scene_file(&bundled)
+    } else if bundled_dir.is_file() {
+        Scene::from_scene_file(&bundled_dir)
+    } else if let Some(files) = bundled(spec) {
+        let error = |e: std::io::Error| SceneError {
+            path: PathBuf::from(spec),
+            problem: format!("writing the bundled scene into a temporary folder: {e}"),
+        };
+        let dir = tempfile::Builder::new()
+            .prefix("piaf-scene-")
+            .tempdir()
+            .map_err(error)?;
+        for (name, bytes) in &files {
+            let file = dir.path().join(name);
+            if let Some(parent) = file.parent() {
+                std::fs::create_dir_all(parent).map_err(error)?;
+            }
+            std::fs::write(file, bytes).map_err(error)?;
+        }
+        Scene::from_scene_file(&dir.path().join("scene.toml"))
     } else {
         Err(SceneError {
             path,
             problem: format!(
-                "no scene {spec:?}: not a file, a directory with scene.toml, or a bundled scene under {BUNDLED_SCENES}/ (run from the repository root)"
+                "no scene {spec:?}: not a file, a directory with scene.toml, or a bundled scene (`piaf scenes` lists them)"
             ),
         })
     }
