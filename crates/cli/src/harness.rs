@@ -23,7 +23,8 @@ pub struct EvalArgs {
     /// Scenes to evaluate, comma-separated (default: every bundled scene).
     #[arg(long, value_delimiter = ',')]
     pub scenes: Option<Vec<String>>,
-    /// Directory for results.md; charts and crops go to its results/ folder.
+    /// Directory for results.md (or stability.md); charts and crops go to its results/
+    /// folder. `--out docs` regenerates the committed pages.
     #[arg(long, default_value_os_t = EvalOptions::default().out)]
     pub out: PathBuf,
 }
@@ -41,6 +42,8 @@ fn duration(seconds: f64) -> String {
 pub fn run_eval(args: &EvalArgs) -> Result<()> {
     let log = ErrLog::default();
     let start = Instant::now();
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| piaf::Error::output(format!("creating {}: {e}", args.out.display())))?;
     if args.stability {
         let (page, _) = piaf::stability(args.quick, &args.out, &log)?;
         eprintln!(
