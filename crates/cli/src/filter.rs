@@ -45,6 +45,17 @@ impl MethodArg {
     }
 }
 
+/// The flags `filter` and `reject` share: one definition, one default, one range.
+#[derive(Debug, Args)]
+pub struct WindowArgs {
+    /// Window width σ in pixels (odd, 1..=127) of the filter and of noise removal.
+    #[arg(long, default_value_t = FilterRequest::default().sigma)]
+    pub sigma: u32,
+    /// Luminance similarity µ of two clusters, a fraction.
+    #[arg(long, default_value_t = FilterRequest::default().mu)]
+    pub mu: f32,
+}
+
 #[derive(Debug, Args)]
 pub struct FilterArgs {
     /// The capture to filter (written by `piaf render`; never modified).
@@ -54,12 +65,8 @@ pub struct FilterArgs {
     pub out: PathBuf,
     #[arg(long, value_enum, default_value_t = MethodArg::Poisson)]
     pub method: MethodArg,
-    /// Window width σ in pixels (odd).
-    #[arg(long, default_value_t = FilterRequest::default().sigma)]
-    pub sigma: u32,
-    /// Luminance similarity µ, a fraction.
-    #[arg(long, default_value_t = FilterRequest::default().mu)]
-    pub mu: f32,
+    #[command(flatten)]
+    pub window: WindowArgs,
     /// Density threshold d of the noise removal [default: 4]. With --method oidn, noise
     /// removal runs only when this is given: OIDN alone measured better overall
     /// (docs/filter.md, "Noise removal in front of OIDN").
@@ -92,8 +99,8 @@ pub struct FilterArgs {
 pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
     let request = FilterRequest {
         method: a.method.method(),
-        sigma: a.sigma,
-        mu: a.mu,
+        sigma: a.window.sigma,
+        mu: a.window.mu,
         density: a.density,
         mixing: match (a.mixture_prior, a.mixing) {
             (Some(tau), _) => Mixing::Prior(tau),
@@ -153,12 +160,8 @@ pub struct RejectArgs {
     /// Density threshold d.
     #[arg(long, default_value_t = RejectionParams::paper().density)]
     pub density: u32,
-    /// Luminance similarity µ of two clusters, a fraction.
-    #[arg(long, default_value_t = RejectionParams::paper().mu)]
-    pub mu: f32,
-    /// Window width σ in pixels (odd) of the neighbours a cluster is compared with.
-    #[arg(long, default_value_t = RejectionParams::paper().window_px)]
-    pub sigma: u32,
+    #[command(flatten)]
+    pub window: WindowArgs,
     /// The new capture, with outlier bits set.
     #[arg(
         long,
@@ -174,7 +177,7 @@ pub struct RejectArgs {
 }
 
 pub fn run_reject(a: &RejectArgs, read: piaf::ReadMode) -> Result<()> {
-    let params = piaf::rejection_params(a.density, a.mu, a.sigma)?;
+    let params = piaf::rejection_params(a.density, a.window.mu, a.window.sigma)?;
     let out = if a.in_place { None } else { a.out.as_deref() };
     let run = piaf::reject_file(&a.capture, &params, out, read)?;
     let report = run.report;
@@ -200,7 +203,7 @@ pub struct SweepArgs {
     /// Window widths σ to try, comma-separated.
     #[arg(long, value_delimiter = ',', default_values_t = [FilterRequest::default().sigma])]
     pub sigma: Vec<u32>,
-    /// Luminance similarity µ, a fraction.
+    /// Luminance similarity µ of two clusters, a fraction.
     #[arg(long, default_value_t = FilterRequest::default().mu)]
     pub mu: f32,
     /// A reference image (EXR) to measure relMSE against.
