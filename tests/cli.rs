@@ -548,6 +548,34 @@ fn metrics_measures_an_image_against_a_reference() {
         assert!(v > 0.0 && v.is_finite(), "{key} = {v}");
     }
     assert!(other["metrics"]["ssim"].as_f64().unwrap() < 1.0);
+    // The error map: the image and a colour bar under it; black where the images agree.
+    let (map, same_map) = (dir.path().join("map.png"), dir.path().join("same.png"));
+    for (reference, out) in [(&eb, &map), (&ea, &same_map)] {
+        let o = piaf(&[
+            "metrics",
+            ea.to_str().unwrap(),
+            reference.to_str().unwrap(),
+            "--error-map",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let decode = |p: &std::path::Path| {
+        let img = image::open(p).unwrap().to_rgb8();
+        (img.width(), img.height(), img.into_raw())
+    };
+    let (w, h, differs) = decode(&map);
+    assert_eq!(w, 16);
+    assert!(h > 16, "a colour bar under the 16 rows");
+    let (_, _, agrees) = decode(&same_map);
+    let image_bytes = 16 * 16 * 3;
+    assert!(
+        agrees[..image_bytes]
+            .iter()
+            .zip(&differs[..image_bytes])
+            .all(|(a, d)| a <= d)
+    );
+    assert!(agrees[..image_bytes] != differs[..image_bytes]);
     // Sizes must match; the error names both files.
     let small = dir.path().join("small.capture");
     let o = std::process::Command::new(crate::support::piaf_bin())

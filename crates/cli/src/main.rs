@@ -90,6 +90,10 @@ enum Command {
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
+        /// Also write the per-pixel HDR-FLIP map here, false-coloured (PNG), with a colour
+        /// bar under it from 0 (left) to 1 (right).
+        #[arg(long, value_name = "PNG")]
+        error_map: Option<PathBuf>,
     },
     /// Compare two captures: header differences, per-layer clusters and energy, and the
     /// per-pixel difference of their path-traced images.
@@ -143,7 +147,8 @@ fn main() -> ExitCode {
             test,
             reference,
             json,
-        } => metrics(&test, &reference, json),
+            error_map,
+        } => metrics(&test, &reference, json, error_map.as_deref()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -171,8 +176,17 @@ fn merge(captures: &[PathBuf], out: &std::path::Path, read: piaf::ReadMode) -> a
     Ok(())
 }
 
-fn metrics(test: &std::path::Path, reference: &std::path::Path, json: bool) -> anyhow::Result<()> {
+fn metrics(
+    test: &std::path::Path,
+    reference: &std::path::Path,
+    json: bool,
+    error_map: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
     let m = piaf::measure(test, reference)?;
+    if let Some(out) = error_map {
+        piaf::write_error_map(test, reference, out)?;
+        eprintln!("piaf: wrote the FLIP error map {}", out.display());
+    }
     if json {
         return print::print_stdout(&format!("{}\n", serde_json::to_string_pretty(&m)?));
     }

@@ -129,9 +129,57 @@ pub fn hdr_flip(test: &ImageRef, reference: &ImageRef) -> FlipResult {
     }
 }
 
+/// Height in pixels of the colour bar under an error map, and the gap above it.
+const BAR: u32 = 12;
+const GAP: u32 = 4;
+
+/// An error map (values in [0, 1], FLIP's range) false-coloured with FLIP's own magma
+/// colour map as an 8-bit RGB image, with a colour bar under it: the map's width, from
+/// 0 (black) on the left to 1 (light yellow) on the right, after a white gap. Returns
+/// (width, height, RGB bytes).
+pub fn error_map_image(map: &[f32], width: u32, height: u32) -> (u32, u32, Vec<u8>) {
+    let bar: Vec<f32> = (0..width * BAR)
+        .map(|i| (i % width) as f32 / (width.max(2) - 1) as f32)
+        .collect();
+    let colour = |values: &[f32], h: u32| {
+        nv_flip::FlipImageFloat::with_data(width, h, values)
+            .apply_color_lut(&nv_flip::magma_lut())
+            .to_vec()
+    };
+    let clamped: Vec<f32> = map
+        .iter()
+        .map(|v| {
+            if v.is_finite() {
+                v.clamp(0.0, 1.0)
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let mut rgb = colour(&clamped, height);
+    rgb.extend(std::iter::repeat_n(255u8, (width * GAP * 3) as usize));
+    rgb.extend(colour(&bar, BAR));
+    (width, height + GAP + BAR, rgb)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_error_map_runs_dark_to_light_with_its_bar_below() {
+        let (w, h, rgb) = error_map_image(&[0.0, 1.0], 2, 1);
+        assert_eq!((w, h), (2, 1 + GAP + BAR));
+        assert_eq!(rgb.len(), (w * h * 3) as usize);
+        let brightness =
+            |i: usize| rgb[3 * i] as u32 + rgb[3 * i + 1] as u32 + rgb[3 * i + 2] as u32;
+        assert!(brightness(0) < brightness(1), "0 is darker than 1");
+        let last_row = (h as usize - 1) * 2;
+        assert!(
+            brightness(last_row) < brightness(last_row + 1),
+            "the bar rises to the right"
+        );
+    }
 
     #[test]
     fn aces_inverse_inverts_aces() {

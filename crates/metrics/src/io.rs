@@ -164,6 +164,25 @@ pub fn encode_pfm(width: u32, height: u32, rgb: &[[f32; 3]]) -> Vec<u8> {
     out
 }
 
+/// An 8-bit RGB image (row 0 at the top) as PNG bytes.
+pub fn encode_png_rgb8(
+    path: &Path,
+    width: u32,
+    height: u32,
+    rgb: Vec<u8>,
+) -> Result<Vec<u8>, ImageError> {
+    let encode_error = |message: String| ImageError::Encode {
+        path: path.to_path_buf(),
+        message,
+    };
+    let img = image::RgbImage::from_raw(width, height, rgb)
+        .ok_or_else(|| encode_error("the buffer does not have the image's size".into()))?;
+    let mut png = Cursor::new(Vec::new());
+    img.write_to(&mut png, image::ImageFormat::Png)
+        .map_err(|e| encode_error(e.to_string()))?;
+    Ok(png.into_inner())
+}
+
 /// A preview PNG's bytes: linear radiance × `exposure`, clamped to [0, 1], sRGB-encoded.
 pub fn encode_png_preview(
     path: &Path,

@@ -35,7 +35,7 @@ pub use inspect::{
     Comparison, FormatVersion, HeaderDifference, Inspection, LayerDifference, RadianceDifference,
     SectionSummary, compare, inspect,
 };
-pub use measure::{Measurement, Merged, measure, merge};
+pub use measure::{Measurement, Merged, measure, merge, write_error_map};
 pub use open::{ReadMode, open_verified};
 pub use render::{
     RenderJob, RenderObserver, RenderPaths, RenderRequest, RenderSummary, ResumeRequest, Writing,

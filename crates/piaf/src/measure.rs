@@ -105,3 +105,26 @@ pub fn merge(paths: &[&Path], out: &Path, read: ReadMode) -> Result<Merged> {
             .map_or("?".into(), String::clone),
     })
 }
+
+/// Writes the per-pixel HDR-FLIP map of the EXR `test` against the EXR `reference` as a
+/// false-coloured PNG with a colour bar (0 on the left, 1 on the right), as FLIP's own
+/// tool shows it.
+pub fn write_error_map(test: &Path, reference: &Path, out: &Path) -> Result<()> {
+    let mut outputs = OutputSet::new(&[test, reference]);
+    outputs.plan("--error-map", out, FileKind::Png)?;
+    let (tw, th, t) = read_exr(test).with_context(|| format!("reading {}", test.display()))?;
+    let (rw, rh, r) =
+        read_exr(reference).with_context(|| format!("reading {}", reference.display()))?;
+    if (tw, th) != (rw, rh) {
+        return Err(Error::input(format!(
+            "{} is {tw} × {th} and {} is {rw} × {rh}: the images must be the same size",
+            test.display(),
+            reference.display()
+        )));
+    }
+    let (w, h) = (tw as usize, th as usize);
+    let flip = piaf_metrics::hdr_flip(&ImageRef::new(w, h, &t), &ImageRef::new(w, h, &r));
+    let (mw, mh, rgb) = piaf_metrics::error_map_image(&flip.map, tw, th);
+    outputs.stage_bytes(out, &piaf_metrics::encode_png_rgb8(out, mw, mh, rgb)?)?;
+    outputs.commit()
+}
