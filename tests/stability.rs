@@ -100,9 +100,15 @@ fn eval_quick_writes_charts_crops_and_tables() {
     for file in [
         "cornell-relmse.svg",
         "cornell-flip.svg",
-        "cornell-crops.png",
+        "cornell-crops.svg",
     ] {
         let bytes = std::fs::read(dir.path().join("results").join(file)).unwrap();
         assert!(bytes.len() > 1000, "{file}: {} bytes", bytes.len());
     }
+    // The crops say which method each one is; the charts label their points with spp.
+    let crops = std::fs::read_to_string(dir.path().join("results/cornell-crops.svg")).unwrap();
+    for label in ["reference", "path tracing", "cross-bilateral", "piaf"] {
+        assert!(crops.contains(&format!(">{label}<")), "{label}");
+    }
+    assert!(crops.contains("data:image/png;base64,"));
 }

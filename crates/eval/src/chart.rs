@@ -20,6 +20,34 @@ const COLOURS: [RGBColor; 6] = [
     RGBColor(255, 127, 14),
 ];
 
+/// Ticks of a log axis: 1, 2 and 5 times the powers of ten in [lo, hi], or every digit
+/// times them where that gives fewer than four (a flat FLIP curve spans less than a
+/// decade, and plotters' own log ticks then label none of it).
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let within = |mantissas: &[f64]| -> Vec<f64> {
+        let (k0, k1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+        (k0..=k1)
+            .flat_map(|k| mantissas.iter().map(move |m| m * 10f64.powi(k)))
+            .filter(|v| (lo..=hi).contains(v))
+            .collect()
+    };
+    let coarse = within(&[1.0, 2.0, 5.0]);
+    if coarse.len() >= 4 {
+        coarse
+    } else {
+        within(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
+    }
+}
+
+/// A tick label with two significant digits: 0.00042, 0.0031, 0.25, 3.1, 120.
+fn tick(v: f64) -> String {
+    if !(v.is_finite() && v > 0.0) {
+        return format!("{v}");
+    }
+    let digits = (1 - v.log10().floor() as i32).max(0) as usize;
+    format!("{v:.digits$}")
+}
+
 /// The chart as SVG text. Points with a non-positive or non-finite value are left out
 /// (a log axis cannot show them).
 pub fn error_against_time_svg(title: &str, y_label: &str, series: &[Series]) -> String {
@@ -47,14 +75,17 @@ pub fn error_against_time_svg(title: &str, y_label: &str, series: &[Series]) -> 
             .margin(12)
             .x_label_area_size(44)
             .y_label_area_size(64)
-            .build_cartesian_2d((x.0..x.1).log_scale(), (y.0..y.1).log_scale())
+            .build_cartesian_2d(
+                (x.0..x.1).log_scale().with_key_points(log_ticks(x.0, x.1)),
+                (y.0..y.1).log_scale().with_key_points(log_ticks(y.0, y.1)),
+            )
             .expect("a valid chart");
         chart
             .configure_mesh()
             .x_desc("total time (s): trace + noise removal + filter")
             .y_desc(y_label)
-            .x_label_formatter(&|v| format!("{v:.2}"))
-            .y_label_formatter(&|v| format!("{v:.3}"))
+            .x_label_formatter(&|v| tick(*v))
+            .y_label_formatter(&|v| tick(*v))
             .draw()
             .expect("drawing the mesh");
         for (i, s) in series.iter().enumerate() {
@@ -70,6 +101,17 @@ pub fn error_against_time_svg(title: &str, y_label: &str, series: &[Series]) -> 
             chart
                 .draw_series(points.iter().map(|&p| Circle::new(p, 3, colour.filled())))
                 .expect("drawing points");
+            // Each point's sample count beside it, in the series' colour.
+            let labelled = s.points.iter().zip(&s.spp).filter(|(p, _)| shown(p));
+            chart
+                .draw_series(labelled.map(|(&p, spp)| {
+                    Text::new(
+                        format!("{spp}"),
+                        p,
+                        ("sans-serif", 10).into_font().color(&colour),
+                    )
+                }))
+                .expect("drawing the spp labels");
         }
         chart
             .configure_series_labels()
@@ -106,5 +148,27 @@ mod tests {
         for text in ["cornell", "relMSE", "path tracing", "Poisson", "total time"] {
             assert!(svg.contains(text), "{text}");
         }
+        // Every shown point carries its spp (the 0 error of Poisson at 2 spp is not shown).
+        let text = |t: &str| svg.matches(&format!("\n{t}\n</text>")).count();
+        assert_eq!(text("4"), 2);
+        assert_eq!(text("2"), 1);
+    }
+
+    /// A flat curve (a narrow log range) still gets several distinct tick labels.
+    #[test]
+    fn a_narrow_range_has_several_readable_ticks() {
+        let series = vec![Series {
+            label: "FLIP".into(),
+            points: vec![(0.1, 0.06), (0.2, 0.055), (0.4, 0.05)],
+            spp: vec![1, 2, 4],
+        }];
+        let svg = error_against_time_svg("water", "FLIP", &series);
+        let ticks: Vec<&str> = ["0.030", "0.040", "0.050", "0.060", "0.070", "0.080"]
+            .into_iter()
+            .filter(|t| svg.contains(&format!("\n{t}\n</text>")))
+            .collect();
+        assert!(ticks.len() >= 3, "{ticks:?}");
+        assert_eq!(tick(0.00042), "0.00042");
+        assert_eq!(tick(3.26), "3.3");
     }
 }

@@ -274,10 +274,17 @@ fn evaluate_scene(
             svg.as_bytes(),
         )?;
     }
-    let strip = format!("{}-crops.png", scene.name);
+    let strip = format!("{}-crops.svg", scene.name);
     let mut tiles = vec![&reference, &pt, &cb, &piaf];
     tiles.extend(oidn.as_ref());
-    write_strip(&dir.join(&strip), w, h, &tiles)?;
+    let mut labels = vec![
+        "reference",
+        Method::PathTracing.label(),
+        Method::CrossBilateral.label(),
+        "piaf",
+    ];
+    labels.extend(oidn.as_ref().map(|_| Method::Oidn.label()));
+    write_strip(&dir.join(&strip), w, h, &tiles, &labels)?;
     Ok(SceneResult {
         name: scene.name.clone(),
         width: rw,
@@ -319,12 +326,13 @@ fn crop_window(w: usize, h: usize, images: &[&Vec<[f32; 3]>]) -> (usize, usize, 
 }
 
 /// reference | path tracing | cross-bilateral | piaf (| OIDN), the same crop of each,
-/// enlarged.
+/// enlarged, each with its label under it: an SVG holding the crops as one embedded PNG.
 fn write_strip(
     path: &Path,
     w: usize,
     h: usize,
     images: &[&Vec<[f32; 3]>],
+    labels: &[&str],
 ) -> Result<(), EvalError> {
     let (x0, y0, side) = crop_window(w, h, images);
     let scale = (160 / side).max(1);
@@ -347,7 +355,23 @@ fn write_strip(
         image::ImageFormat::Png,
     )
     .map_err(|e| EvalError::Plan(format!("encoding the crop strip: {e}")))?;
-    write_file(path, &bytes)
+    use base64::Engine as _;
+    let png = base64::engine::general_purpose::STANDARD.encode(&bytes);
+    let label_h = 22;
+    let mut svg = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width}\" height=\"{}\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<image width=\"{width}\" height=\"{tile}\" href=\"data:image/png;base64,{png}\"/>\n",
+        tile + label_h
+    );
+    for (k, label) in labels.iter().enumerate() {
+        let _ = writeln!(
+            svg,
+            "<text x=\"{}\" y=\"{}\" font-family=\"sans-serif\" font-size=\"13\" text-anchor=\"middle\">{label}</text>",
+            k * (tile + gap) + tile / 2,
+            tile + 16
+        );
+    }
+    svg += "</svg>\n";
+    write_file(path, svg.as_bytes())
 }
 
 fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: f64) -> String {
@@ -393,7 +417,7 @@ fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: 
         }
         let _ = writeln!(
             md,
-            "\nCrops at {} spp, where piaf and the cross-bilateral filter differ most: reference, path tracing, cross-bilateral, piaf{}.\n\n![crops](results/{})\n",
+            "\nCrops at {} spp, where piaf and the cross-bilateral filter differ most, each labelled: reference, path tracing, cross-bilateral, piaf{}.\n\n![crops](results/{})\n",
             plan.table_spp,
             if piaf_filter::OIDN_AVAILABLE {
                 ", OIDN"
