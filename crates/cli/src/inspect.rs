@@ -19,6 +19,20 @@ pub fn run(path: &Path, verify: bool, as_json: bool, read: piaf::ReadMode) -> Re
     }
 }
 
+/// The tracer records its choices by their Rust names; show them as the command line
+/// spells them (`--estimator nee-mis`, `--light-sampling one`, `--gradient absolute`).
+fn as_flag_value(value: &str) -> &str {
+    match value {
+        "NeeMis" => "nee-mis",
+        "BsdfOnly" => "bsdf",
+        "OneByPower" => "one",
+        "EveryLight" => "every",
+        "Absolute" => "absolute",
+        "Signed" => "signed",
+        other => other,
+    }
+}
+
 const MB: f64 = 1024.0 * 1024.0;
 
 fn percent(part: u64, whole: u64) -> f64 {
@@ -76,7 +90,7 @@ fn to_text(i: &Inspection) -> String {
         let _ = writeln!(o, "timing       {}: {:.3} s", t.stage, t.seconds);
     }
     for (k, v) in &h.metadata {
-        let _ = writeln!(o, "metadata     {k} = {v}");
+        let _ = writeln!(o, "metadata     {k} = {}", as_flag_value(v));
     }
     let _ = writeln!(o, "\nlayers");
     for (i, l) in h.layers.iter().enumerate() {
@@ -89,7 +103,11 @@ fn to_text(i: &Inspection) -> String {
         "tag", "type", "size", "count", "offset", "bytes"
     );
     for e in &i.sections {
-        let unknown = if !e.known { "  (unknown, skipped)" } else { "" };
+        let unknown = match (e.known, e.tag.as_str()) {
+            (true, _) => "",
+            (false, "SUMS") => "  (the tracer's exact sums: --resume and merge need them)",
+            (false, _) => "  (unknown, skipped)",
+        };
         let _ = writeln!(
             o,
             "  {:<9} {:>4} {:>5} {:>12} {:>12} {:>14}  {:08x}{unknown}",

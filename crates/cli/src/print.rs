@@ -20,12 +20,37 @@ pub fn tracing_bar(samples: u64) -> ProgressBar {
     let bar = ProgressBar::new(samples);
     bar.set_style(
         ProgressStyle::with_template(
-            "{spinner} tracing [{bar:30}] {msg} {per_sec} samples, ETA {eta}",
+            "{spinner} tracing [{bar:30}] {msg} {rate} samples/s, ETA {eta}",
         )
         .expect("a valid progress template")
+        .with_key(
+            "rate",
+            |state: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+                let _ = w.write_str(&human_rate(state.per_sec()));
+            },
+        )
         .progress_chars("=> "),
     );
     bar
+}
+
+/// A rate as people read it: 950, 256 k, 2.5 M.
+fn human_rate(per_second: f64) -> String {
+    match per_second {
+        r if r >= 1e6 => format!("{:.1} M", r / 1e6),
+        r if r >= 1e3 => format!("{:.0} k", r / 1e3),
+        r => format!("{r:.0}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn rates_read_as_people_say_them() {
+        assert_eq!(super::human_rate(256_400.0), "256 k");
+        assert_eq!(super::human_rate(2_540_000.0), "2.5 M");
+        assert_eq!(super::human_rate(950.0), "950");
+    }
 }
 
 /// The harness's log on standard error, with a bar for long renders.
