@@ -315,6 +315,26 @@ impl Capture {
                 Problem::Inconsistent("a new header must keep the image size and layers".into()),
             ));
         }
+        // The capture was opened without `verify`, perhaps: what is written must pass it.
+        crate::capture::check_cluster_index(
+            self.cluster_index(),
+            self.clusters().len(),
+            header.max_clusters,
+        )
+        .and_then(|()| {
+            crate::verify::check_invariants(&crate::verify::Views {
+                header,
+                cluster_index: self.cluster_index(),
+                clusters: self.clusters(),
+                sample_count: self.sample_count(),
+                depth: self.depth(),
+                normal: self.normal(),
+                texture: self.texture(),
+                emission: self.emission(),
+                radiance: self.radiance(),
+            })
+        })
+        .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e)))?;
         write::stage(path, header, &self.section_refs())
     }
 

@@ -5,6 +5,7 @@
 use serde::Serialize;
 
 use crate::capture::Capture;
+use crate::error::CaptureError;
 use crate::layout::SectionKind;
 
 /// Figures of one layer.
@@ -43,6 +44,18 @@ pub struct CaptureStatistics {
 }
 
 impl CaptureStatistics {
+    /// The figures of `capture`, after checking its cluster index (O(pixels), reading
+    /// only `CLINDEX`): opening checks only the index's two ends, and a damaged step
+    /// would make the figures wrong. A damaged index is a typed error.
+    pub fn try_of(capture: &Capture) -> Result<Self, CaptureError> {
+        capture.check_cluster_index()?;
+        Ok(Self::of(capture))
+    }
+
+    /// The figures of `capture` without checking its cluster index first. Never panics:
+    /// on a damaged index (a pixel layer with more than `max_clusters` clusters) those
+    /// pixel layers are counted in the histogram's last bin, and the figures are only as
+    /// right as the index. Prefer [`CaptureStatistics::try_of`].
     pub fn of(capture: &Capture) -> Self {
         let header = capture.header();
         let n_pixels = header.n_pixels();
@@ -61,7 +74,11 @@ impl CaptureStatistics {
             };
             for (pixel, &n_pixel) in spp.iter().enumerate() {
                 let clusters = capture.clusters_of(layer, pixel);
-                histogram[clusters.len()] += 1;
+                // Opening does not check the steps of the index (verify does), so a
+                // damaged step can give a pixel layer more clusters than the histogram has
+                // bins: it goes in the last one instead of indexing past the end.
+                let bin = clusters.len().min(histogram.len() - 1);
+                histogram[bin] += 1;
                 let mut sum = [0.0f64; 3];
                 for c in clusters {
                     let n = c.n_samples() as u64;
@@ -121,5 +138,51 @@ impl CaptureStatistics {
             clusters_per_pixel_layer: histogram,
             layers,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::error::Problem;
+
+    /// The offset of `CLINDEX[i]` in the bytes of a capture.
+    fn index_entry(bytes: &[u8], i: usize) -> usize {
+        let c = Capture::from_bytes(bytes).unwrap();
+        let e = c
+            .sections()
+            .iter()
+            .find(|e| e.kind() == Some(SectionKind::ClusterIndex))
+            .unwrap();
+        e.offset as usize + 4 * i
+    }
+
+    /// Issue 14: one 4-byte edit of CLINDEX[1], no CRC fixed, opens (opening reads only
+    /// the index's ends) and made the statistics index their histogram past its end.
+    #[test]
+    fn a_damaged_cluster_index_step_is_an_error_not_a_panic() {
+        // At most 2 clusters per pixel layer; CLINDEX[1] set to the last offset gives the
+        // first pixel layer every cluster of the capture.
+        let data = crate::random_capture(4, 4, 3, 2, 8, 1);
+        let n_clusters = data.clusters.len() as u32;
+        assert!(n_clusters > 3);
+        let mut bytes = data.to_bytes().unwrap();
+        let at = index_entry(&bytes, 1);
+        bytes[at..at + 4].copy_from_slice(&n_clusters.to_le_bytes());
+        let capture = Capture::from_bytes(&bytes).expect("opening checks only the index ends");
+        let stats = CaptureStatistics::of(&capture);
+        assert_eq!(stats.clusters_per_pixel_layer.len(), 3);
+        let err = CaptureStatistics::try_of(&capture).unwrap_err();
+        assert!(matches!(err.problem, Problem::ClusterIndex(_)), "{err}");
+        assert!(err.to_string().contains("pixel layer 0"), "{err}");
+    }
+
+    #[test]
+    fn try_of_a_sound_capture_is_of() {
+        let capture = Capture::from_data(&crate::tiny_capture()).unwrap();
+        assert_eq!(
+            CaptureStatistics::try_of(&capture).unwrap(),
+            CaptureStatistics::of(&capture)
+        );
     }
 }

@@ -161,17 +161,21 @@ impl CaptureData {
         Ok(out)
     }
 
-    /// Checks the data, then writes it to `path` atomically.
+    /// Verifies the data ([`CaptureData::verify`]: what `--verify` would check of the
+    /// file), then writes it to `path` atomically. A capture that breaks an invariant is
+    /// refused before anything is written, so no earlier file of that name is replaced
+    /// by one that its own verify rejects.
     pub fn write_atomic(&self, path: &Path) -> Result<(), CaptureError> {
-        self.check_consistent()
+        self.verify()
             .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e)))?;
         write_atomically(path, &self.header, &sections_of(self))
     }
 
-    /// Checks the data, then stages it for `path` (see [`StagedFile`]): nothing at
-    /// `path` changes until the staged file is committed.
+    /// Verifies the data like [`CaptureData::write_atomic`], then stages it for `path`
+    /// (see [`StagedFile`]): nothing at `path` changes until the staged file is
+    /// committed, and nothing is staged that `--verify` would reject.
     pub fn stage(&self, path: &Path) -> Result<StagedFile, CaptureError> {
-        self.check_consistent()
+        self.verify()
             .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e)))?;
         stage(path, &self.header, &sections_of(self))
     }
