@@ -451,3 +451,98 @@ fn a_write_that_fails_reports_it_and_keeps_the_previous_capture() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("gone"), "{}", stderr(&o));
 }
+
+/// Two 8 × 8, 4 spp renders of the Cornell box with seeds 1 and 2, as owned data.
+fn two_renders() -> (piaf_format::CaptureData, piaf_format::CaptureData) {
+    let dir = temp_dir();
+    let (a, b) = (dir.path().join("a.capture"), dir.path().join("b.capture"));
+    render("cornell", 8, 4, 1, &a);
+    render("cornell", 8, 4, 2, &b);
+    (
+        Capture::open(&a).unwrap().to_data(),
+        Capture::open(&b).unwrap().to_data(),
+    )
+}
+
+/// Opens `data` as written, with fresh CRCs (damage no checksum shows).
+fn reopen(data: &piaf_format::CaptureData) -> Capture {
+    Capture::from_bytes(&data.to_bytes().unwrap()).unwrap()
+}
+
+/// Issue 14: captures whose SPP and clusters hold 2^31 − 2 samples per pixel under a
+/// header of 4 spp passed `--verify`; merge, which checks the headers' total, then
+/// panicked on the clusters' count overflow. Now verify rejects them and merge returns a
+/// typed error.
+#[test]
+fn merge_of_captures_whose_spp_disagrees_with_the_header_is_an_error() {
+    use piaf_format::ClusterStatistics;
+    let (mut a, mut b) = two_renders();
+    let spp = ClusterStatistics::MAX_SAMPLES - 1;
+    for data in [&mut a, &mut b] {
+        for i in 0..data.cluster_index.len() - 1 {
+            let range = data.cluster_index[i] as usize..data.cluster_index[i + 1] as usize;
+            let clusters = &mut data.clusters[range];
+            let others: u32 = clusters[1..].iter().map(|c| c.n_samples()).sum();
+            let c = clusters[0];
+            clusters[0] = ClusterStatistics::from_parts(
+                c.radiance,
+                c.irradiance,
+                c.min,
+                c.max,
+                spp - others,
+                false,
+            )
+            .unwrap();
+        }
+        data.sample_count.iter_mut().for_each(|n| *n = spp);
+    }
+    let (a, b) = (reopen(&a), reopen(&b));
+    let err = a.verify().unwrap_err();
+    assert!(err.to_string().contains("the header says 4"), "{err}");
+    let err = piaf_tracer::merge_captures(&[&a, &b]).unwrap_err();
+    assert!(err.to_string().contains("SPP"), "{err}");
+}
+
+/// Issue 14: CRC-valid `SUMS` that disagree with the capture (no samples, sums whose
+/// means no f32 holds) were merged and resumed into captures that failed `--verify` or
+/// held an infinite radiance. Each is now refused, naming the pixel and the problem.
+#[test]
+fn merge_and_resume_refuse_inconsistent_sums() {
+    use piaf_tracer::{RenderState, merge_captures};
+    let (a, b) = two_renders();
+    let n_layers = a.header.n_layers();
+    let k = piaf_tracer::sums_per_pixel(n_layers);
+    let damaged = |value_idx: usize, value: f64| {
+        let mut d = a.clone();
+        let sums = d
+            .extra_sections
+            .iter_mut()
+            .find(|e| e.tag == piaf_format::SUMS_TAG)
+            .unwrap();
+        // Pixel 3's value.
+        let at = (3 * k + value_idx) * 8;
+        sums.bytes[at..at + 8].copy_from_slice(&value.to_le_bytes());
+        reopen(&d)
+    };
+    let b = reopen(&b);
+    for (value_idx, value, expect) in [
+        (11, 0.0, "0 samples taken, 4 in SPP"),
+        (0, 1e308, "has no finite f32 mean"),
+        (7, 1e308, "has no finite f32 mean"),
+        (10, 5.0, "samples that hit is 5"),
+        (13 + 3, 9.0, "texture samples is 9"),
+        (6, -1.0, "negative"),
+    ] {
+        let c = damaged(value_idx, value);
+        let err = merge_captures(&[&c, &b]).unwrap_err().to_string();
+        assert!(
+            err.contains("pixel (3, 0)") && err.contains(expect),
+            "{err}"
+        );
+        let err = RenderState::from_capture(&c).unwrap_err().to_string();
+        assert!(
+            err.contains("pixel (3, 0)") && err.contains(expect),
+            "{err}"
+        );
+    }
+}

@@ -7,7 +7,7 @@
 //! then adjacent pairs merge by the score of Eqn. 6 down to `max_clusters`, as after a
 //! batch of samples.
 
-use piaf_format::{Capture, CaptureData, ClusterStatistics, SUMS_TAG, StageTiming};
+use piaf_format::{Capture, CaptureData, ClusterStatistics, CountOverflow, SUMS_TAG, StageTiming};
 
 use crate::clusters::merge_to;
 use crate::render::{PixelSums, build_capture};
@@ -32,6 +32,12 @@ pub enum MergeError {
     SameSeed(u64),
     #[error("the merged capture would have {0} samples per pixel, more than 2^31 − 1")]
     TooManySamples(u64),
+    #[error(
+        "pixel ({x}, {y}) layer {layer}: the joined clusters would hold more than 2^31 − 1 samples (the captures' sample counts disagree with their headers)"
+    )]
+    CountOverflow { x: u32, y: u32, layer: usize },
+    #[error("the merged capture would fail --verify: {0}")]
+    Inconsistent(String),
 }
 
 /// The seeds a capture holds: its own, or those it was merged from.
@@ -67,7 +73,10 @@ fn identity(capture: &Capture) -> Result<Vec<(&'static str, String)>, ResumeErro
     ])
 }
 
-/// Merges `captures` (verified ones) into one capture of all their samples.
+/// Merges `captures` into one capture of all their samples. They should have been
+/// verified; what merging relies on (the cluster index, every pixel's samples in `SPP`
+/// and `SUMS` equal to the header's) is checked again here, and the result is verified
+/// before it is returned, so damage is a typed error, never a panic or a bad capture.
 pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> {
     if captures.len() < 2 {
         return Err(MergeError::TooFew);
@@ -112,11 +121,15 @@ pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> 
             index: i + 1,
             source: ResumeError::NoSums,
         })?;
-        let more =
-            decode_sums(bytes, n_pixels, n_layers).map_err(|source| MergeError::Capture {
-                index: i + 1,
-                source,
-            })?;
+        let as_error = |source| MergeError::Capture {
+            index: i + 1,
+            source,
+        };
+        // The sums' samples are checked against SPP and the header: the total above
+        // counts headers, the clusters below count SPP.
+        let more = decode_sums(bytes, c.header(), c.sample_count()).map_err(as_error)?;
+        c.check_cluster_index()
+            .map_err(|e| as_error(ResumeError::Damaged(e.problem.to_string())))?;
         for (s, m) in sums.iter_mut().zip(&more) {
             add_sums(s, m, n_layers);
         }
@@ -136,8 +149,25 @@ pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> 
                 for c in view.of(p) {
                     let mut c = *c;
                     c.set_outlier(false);
-                    absorb(items, &mut len, c, params.mu);
+                    absorb(items, &mut len, c, params.mu).map_err(|_| {
+                        MergeError::CountOverflow {
+                            x: (p % h.width as usize) as u32,
+                            y: (p / h.width as usize) as u32,
+                            layer,
+                        }
+                    })?;
                 }
+            }
+            // Eqn. 6 merges pairs until `max_clusters` are left, which overflows a count
+            // if the pixel layer holds more samples than 31 bits (cluster counts that
+            // disagree with SPP, in a capture that was not verified).
+            let n: u64 = items[..len].iter().map(|c| c.n_samples() as u64).sum();
+            if n > ClusterStatistics::MAX_SAMPLES as u64 {
+                return Err(MergeError::CountOverflow {
+                    x: (p % h.width as usize) as u32,
+                    y: (p / h.width as usize) as u32,
+                    layer,
+                });
             }
             merge_to(items, &mut len, max_clusters, params.phi, params.gradient);
             lens[slot] = len as u16;
@@ -161,7 +191,11 @@ pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> 
         .insert("merged seeds".into(), seed_list.join(", "));
     let rays: u64 = sums.iter().map(|s| s.n_rays).sum();
     header.metadata.insert("rays".into(), rays.to_string());
-    Ok(build_capture(header, &sums, &lens, &arena, cap))
+    let merged = build_capture(header, &sums, &lens, &arena, cap);
+    // f32 cluster sums can overflow when clusters join; such a capture is refused here
+    // rather than by the writer, with the reason.
+    merged.verify().map_err(MergeError::Inconsistent)?;
+    Ok(merged)
 }
 
 fn add_sums(s: &mut PixelSums, m: &PixelSums, n_layers: usize) {
@@ -185,8 +219,15 @@ fn add_sums(s: &mut PixelSums, m: &PixelSums, n_layers: usize) {
 /// Adds cluster `c` to the sorted, disjoint clusters `items[..*len]` as a sample joins
 /// them (`clusters::add_sample`): every cluster whose interval meets c's, or lies within
 /// µ·L of it (L the luminance at the gap's upper end), becomes one with c; if there is
-/// none, c is inserted in order. `items` must have room for one more.
-fn absorb(items: &mut [ClusterStatistics], len: &mut usize, c: ClusterStatistics, mu: f32) {
+/// none, c is inserted in order. `items` must have room for one more. The joined count
+/// overflowing 31 bits is an error (captures whose counts disagree with their headers),
+/// and leaves `items` unchanged.
+fn absorb(
+    items: &mut [ClusterStatistics],
+    len: &mut usize,
+    c: ClusterStatistics,
+    mu: f32,
+) -> Result<(), CountOverflow> {
     let n = *len;
     let near = |x: &ClusterStatistics| {
         let gap = (x.min - c.max).max(c.min - x.max);
@@ -199,18 +240,17 @@ fn absorb(items: &mut [ClusterStatistics], len: &mut usize, c: ClusterStatistics
         items.copy_within(at..n, at + 1);
         items[at] = c;
         *len = n + 1;
-        return;
+        return Ok(());
     };
     let last = first + items[first..n].iter().take_while(|x| near(x)).count() - 1;
     let mut joined = c;
     for x in &items[first..=last] {
-        joined
-            .merge(x)
-            .expect("the merged sample count was checked against 2^31 − 1");
+        joined.merge(x)?;
     }
     items[first] = joined;
     items.copy_within(last + 1..n, first + 1);
     *len = n - (last - first);
+    Ok(())
 }
 
 #[cfg(test)]
@@ -231,16 +271,16 @@ mod tests {
     fn absorb_joins_overlapping_and_near_clusters_and_inserts_far_ones_in_order() {
         let mut items = vec![ClusterStatistics::default(); 8];
         let mut len = 0;
-        absorb(&mut items, &mut len, cluster(1.0, 2.0, 3), 0.5);
-        absorb(&mut items, &mut len, cluster(10.0, 12.0, 2), 0.5);
-        absorb(&mut items, &mut len, cluster(0.0, 0.0, 4), 0.5);
+        absorb(&mut items, &mut len, cluster(1.0, 2.0, 3), 0.5).unwrap();
+        absorb(&mut items, &mut len, cluster(10.0, 12.0, 2), 0.5).unwrap();
+        absorb(&mut items, &mut len, cluster(0.0, 0.0, 4), 0.5).unwrap();
         assert_eq!(len, 3);
         assert_eq!(
             items[..len].iter().map(|c| c.min).collect::<Vec<_>>(),
             [0.0, 1.0, 10.0]
         );
         // Bridges the first two: [1.5, 8] meets [1, 2] and lies within 0.5 · 10 of [10, 12].
-        absorb(&mut items, &mut len, cluster(1.5, 8.0, 5), 0.5);
+        absorb(&mut items, &mut len, cluster(1.5, 8.0, 5), 0.5).unwrap();
         assert_eq!(len, 2);
         assert_eq!(
             (items[1].min, items[1].max, items[1].n_samples()),

@@ -25,6 +25,10 @@ pub enum ResumeError {
     Settings(String),
     #[error("it merges the renders of seeds {0}; only a single render can be continued")]
     Merged(String),
+    /// Sections that disagree with each other or the header (a capture that was not
+    /// verified, or one whose damage no CRC shows).
+    #[error("it is damaged: {0}")]
+    Damaged(String),
 }
 
 /// f64 values per pixel in `SUMS` for `n_layers` layers.
@@ -59,50 +63,98 @@ pub(crate) fn sums_section(sums: &[PixelSums], n_layers: usize) -> ExtraSection 
     }
 }
 
-/// Reads `SUMS` back; every count must be a whole number that fits its field.
+/// Reads `SUMS` back and checks it against the capture it came from: every count a
+/// whole number that fits its field; every pixel's samples equal to its `SPP` and to the
+/// header's samples per pixel; hits and texture counts at most the samples; and every
+/// sum finite, zero where its count is zero, and small enough that its mean (what the
+/// capture's f32 images hold) is a finite f32. A CRC-valid section that breaks one of
+/// these would otherwise be resumed or merged into a capture that fails `--verify`.
 pub(crate) fn decode_sums(
     bytes: &[u8],
-    n_pixels: usize,
-    n_layers: usize,
+    header: &CaptureHeader,
+    spp: &[u32],
 ) -> Result<Vec<PixelSums>, ResumeError> {
+    let (n_pixels, n_layers) = (header.n_pixels(), header.n_layers());
     let k = sums_per_pixel(n_layers);
-    if n_layers > MAX_TRACE_LAYERS || bytes.len() != n_pixels * k * 8 {
+    if n_layers > MAX_TRACE_LAYERS || bytes.len() != n_pixels * k * 8 || spp.len() != n_pixels {
         return Err(ResumeError::BadSums(format!(
             "{} bytes, expected {} ({n_pixels} pixels × {k} f64)",
             bytes.len(),
             n_pixels * k * 8
         )));
     }
+    let width = header.width as usize;
+    let at = |p: usize| format!("pixel ({}, {})", p % width, p / width);
     let values: Vec<f64> = bytes
         .chunks_exact(8)
         .map(|b| f64::from_le_bytes(b.try_into().expect("chunks of 8")))
         .collect();
-    let count = |v: f64, max: f64| -> Result<f64, ResumeError> {
-        if v.fract() == 0.0 && (0.0..=max).contains(&v) {
-            Ok(v)
-        } else {
-            Err(ResumeError::BadSums(format!("a count of {v}")))
-        }
-    };
     let mut sums = Vec::with_capacity(n_pixels);
-    for v in values.chunks_exact(k) {
-        if v.iter().any(|x| !x.is_finite()) {
-            return Err(ResumeError::BadSums("a value is not finite".into()));
+    for (p, v) in values.chunks_exact(k).enumerate() {
+        let bad = |what: String| ResumeError::BadSums(format!("{}: {what}", at(p)));
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Err(bad(format!("value {i} is {}, not finite", v[i])));
+        }
+        let count = |name: &str, v: f64, max: f64| -> Result<f64, ResumeError> {
+            if v.fract() == 0.0 && (0.0..=max).contains(&v) {
+                Ok(v)
+            } else {
+                Err(bad(format!(
+                    "{name} is {v}, not a whole number in 0..={max}"
+                )))
+            }
+        };
+        let n_samples = count(
+            "samples taken",
+            v[11],
+            ClusterStatistics::MAX_SAMPLES as f64,
+        )? as u32;
+        if n_samples != spp[p] || n_samples != header.samples_per_pixel {
+            return Err(bad(format!(
+                "{n_samples} samples taken, {} in SPP, the header says {}",
+                spp[p], header.samples_per_pixel
+            )));
+        }
+        let n_hits = count("samples that hit", v[10], n_samples as f64)? as u32;
+        // The mean of `sum` over `n` samples is stored as f32: it must be one.
+        let mean_fits = |name: &str, sum: &[f64], n: u32| -> Result<(), ResumeError> {
+            let fits = |s: &f64| {
+                if n == 0 {
+                    *s == 0.0
+                } else {
+                    (s / n as f64).abs() <= f32::MAX as f64
+                }
+            };
+            match sum.iter().find(|s| !fits(s)) {
+                None => Ok(()),
+                Some(s) => Err(bad(format!(
+                    "Σ {name} {s} over {n} samples has no finite f32 mean"
+                ))),
+            }
+        };
+        mean_fits("radiance", &v[0..3], n_samples)?;
+        mean_fits("emission", &v[3..6], n_samples)?;
+        mean_fits("depth", &v[6..7], n_hits)?;
+        mean_fits("normal", &v[7..10], n_hits)?;
+        if v[6] < 0.0 {
+            return Err(bad(format!("Σ depth {} is negative", v[6])));
         }
         let mut s = PixelSums {
             radiance: [v[0], v[1], v[2]],
             emission: [v[3], v[4], v[5]],
             depth: v[6],
             normal: [v[7], v[8], v[9]],
-            n_hits: count(v[10], u32::MAX as f64)? as u32,
-            n_samples: count(v[11], ClusterStatistics::MAX_SAMPLES as f64)? as u32,
-            n_rays: count(v[12], 2f64.powi(53))? as u64,
+            n_hits,
+            n_samples,
+            n_rays: count("rays", v[12], 2f64.powi(53))? as u64,
             ..PixelSums::default()
         };
         for layer in 0..n_layers {
             let t = &v[13 + 4 * layer..];
+            let n = count("texture samples", t[3], n_samples as f64)? as u32;
+            mean_fits("texture", &t[0..3], n)?;
             s.texture[layer] = [t[0], t[1], t[2]];
-            s.n_texture[layer] = count(t[3], u32::MAX as f64)? as u32;
+            s.n_texture[layer] = n;
         }
         sums.push(s);
     }
@@ -181,17 +233,12 @@ impl RenderState {
         let settings = resume_settings(capture)?;
         let bytes = capture.extra_section(SUMS_TAG).ok_or(ResumeError::NoSums)?;
         let (n_pixels, n_layers) = (h.n_pixels(), h.n_layers());
-        let sums = decode_sums(bytes, n_pixels, n_layers)?;
+        // Also checks every pixel's samples in SUMS and SPP against the header's.
+        let sums = decode_sums(bytes, h, capture.sample_count())?;
         let done = h.samples_per_pixel;
-        if let Some(p) =
-            (0..n_pixels).find(|&p| sums[p].n_samples != done || capture.sample_count()[p] != done)
-        {
-            return Err(ResumeError::BadSums(format!(
-                "pixel {p} has {} samples in SUMS and {} in SPP, the header says {done}",
-                sums[p].n_samples,
-                capture.sample_count()[p]
-            )));
-        }
+        capture
+            .check_cluster_index()
+            .map_err(|e| ResumeError::Damaged(e.problem.to_string()))?;
         let params = settings
             .clusters
             .expect("captures are traced with clusters");
