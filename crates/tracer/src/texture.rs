@@ -21,9 +21,26 @@ pub fn srgb_to_linear(c: f32) -> f32 {
     }
 }
 
+/// The most texels a texture may have: 2^24 (4096 × 4096), 192 MB as linear RGB f32.
+/// A PNG of one colour compresses about a thousandfold (a 20000² one is 389 KB), so the
+/// size is read from its header and checked before anything is decoded.
+pub const MAX_TEXTURE_TEXELS: u64 = 1 << 24;
+
 impl Texture {
-    /// Decodes a PNG file's bytes.
+    /// Decodes a PNG file's bytes; refuses one of more than [`MAX_TEXTURE_TEXELS`] from
+    /// its header alone.
     pub fn from_png(bytes: &[u8]) -> Result<Texture, String> {
+        let (width, height) =
+            image::ImageReader::with_format(std::io::Cursor::new(bytes), image::ImageFormat::Png)
+                .into_dimensions()
+                .map_err(|e| format!("not a readable PNG: {e}"))?;
+        if width as u64 * height as u64 > MAX_TEXTURE_TEXELS {
+            return Err(format!(
+                "a {width} × {height} texture ({} bytes of PNG) has more than the {MAX_TEXTURE_TEXELS} texels (4096 × 4096) piaf accepts: it would take {} MB in memory; downsample it",
+                bytes.len(),
+                width as u64 * height as u64 * std::mem::size_of::<Vec3>() as u64 / 1_000_000
+            ));
+        }
         let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png)
             .map_err(|e| format!("not a readable PNG: {e}"))?
             .to_rgb8();
@@ -41,6 +58,11 @@ impl Texture {
             height,
             texels,
         })
+    }
+
+    /// Bytes of memory the texels take.
+    pub fn memory_bytes(&self) -> u64 {
+        (self.texels.len() * std::mem::size_of::<Vec3>()) as u64
     }
 
     /// A texture from linear texels, row 0 at the top (for tests).
@@ -97,6 +119,56 @@ mod tests {
         // Wraps: u = 1.0 is halfway between the right texel and the left one again.
         assert!((t.sample(Vec2::new(1.0, 0.5)).x - 0.5).abs() < 1e-6);
         assert_eq!(t.sample(Vec2::new(1.25, 7.5)), Vec3::ZERO);
+    }
+
+    /// A PNG of `width` × `height` with nothing after its header chunk: enough for the
+    /// size check, which must come before any decoding.
+    fn png_header(width: u32, height: u32) -> Vec<u8> {
+        fn crc32(bytes: &[u8]) -> u32 {
+            let mut crc = !0u32;
+            for &b in bytes {
+                crc ^= b as u32;
+                for _ in 0..8 {
+                    crc = if crc & 1 == 1 {
+                        (crc >> 1) ^ 0xedb8_8320
+                    } else {
+                        crc >> 1
+                    };
+                }
+            }
+            !crc
+        }
+        let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+        let mut put = |tag: &[u8], data: &[u8]| {
+            let chunk = [tag, data].concat();
+            png.extend_from_slice(&(data.len() as u32).to_be_bytes());
+            png.extend_from_slice(&chunk);
+            png.extend_from_slice(&crc32(&chunk).to_be_bytes());
+        };
+        // 8-bit greyscale; an empty IDAT, where the reader stops looking for the size.
+        put(
+            b"IHDR",
+            &[
+                &width.to_be_bytes()[..],
+                &height.to_be_bytes(),
+                &[8, 0, 0, 0, 0],
+            ]
+            .concat(),
+        );
+        put(b"IDAT", &[]);
+        put(b"IEND", &[]);
+        png
+    }
+
+    /// Issue 14: a filled 20000² greyscale PNG (389 KB) took 5.9 GB and 46 s to load.
+    #[test]
+    fn a_texture_too_large_is_refused_from_its_header() {
+        let err = Texture::from_png(&png_header(20000, 20000)).unwrap_err();
+        assert!(err.contains("20000 × 20000"), "{err}");
+        assert!(err.contains("downsample"), "{err}");
+        // At the limit the header passes; this one then fails for its missing data.
+        let err = Texture::from_png(&png_header(4096, 4096)).unwrap_err();
+        assert!(!err.contains("downsample"), "{err}");
     }
 
     #[test]
