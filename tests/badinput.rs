@@ -160,3 +160,68 @@ fn absurd_sizes_and_sample_counts_are_refused_before_any_allocation() {
         assert!(!written);
     }
 }
+
+/// Issue 14: `Pr nan` was accepted (a NaN survives clamping) and finite but huge `Ke` or
+/// `Kd` overflowed the f32 cluster sums: the render exited 0 with a capture its own
+/// verify rejected. Every MTL number piaf uses is now checked against its range, and the
+/// error names the MTL file and line.
+#[test]
+fn mtl_numbers_out_of_range_are_refused_with_file_and_line() {
+    let dir = temp_dir();
+    let d = dir.path();
+    let obj = write_scene(d, "floor", "", "");
+    let camera = write_camera(d, "[0, 1, -3]", "[0, 0, 0]", "[0, 1, 0]", (8, 8));
+    for (white, expect) in [
+        (
+            "Pm 1\nPr nan",
+            "line 3: material \"white\": Pr NaN must be in 0..=1",
+        ),
+        (
+            "Pm 1\nPr 2",
+            "line 3: material \"white\": Pr 2 must be in 0..=1",
+        ),
+        (
+            "Pm inf",
+            "line 2: material \"white\": Pm inf must be in 0..=1",
+        ),
+        ("Kd 1e30 0.5 0.5", "line 2: material \"white\": Kd"),
+        ("Ks 0.5 -1 0.5", "line 2: material \"white\": Ks"),
+        ("illum 7\nNi 1e30", "line 3: material \"white\": Ni"),
+    ] {
+        let mtl = format!("newmtl white\n{white}\nnewmtl light\nKe 10 10 10\n");
+        std::fs::write(d.join("m.mtl"), mtl).unwrap();
+        let (code, err, written) = render(d, &obj, &camera, &[]);
+        assert_eq!(code, Some(1), "{white}: {err}");
+        assert!(
+            err.contains("m.mtl: ") && err.contains(expect),
+            "{white}: {err}"
+        );
+        assert!(!written, "{white}: nothing is written");
+    }
+    // Radiance no f32 cluster sum can hold, on the light's line.
+    let mtl = "newmtl white\nKd 0.5 0.5 0.5\nnewmtl light\n\nKe 1e30 1e30 1e30\n";
+    std::fs::write(d.join("m.mtl"), mtl).unwrap();
+    let (code, err, written) = render(d, &obj, &camera, &[]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("m.mtl: line 5: material \"light\": Ke") && err.contains("overflows"),
+        "{err}"
+    );
+    assert!(!written);
+}
+
+/// Issue 14: an eye at 3e38 was refused with "target must differ from eye".
+#[test]
+fn a_camera_with_huge_coordinates_is_refused_as_too_large() {
+    let dir = temp_dir();
+    let d = dir.path();
+    let obj = write_scene(d, "floor", "", "");
+    let camera = write_camera(d, "[3e38, 1, -3]", "[0, 0, 0]", "[0, 1, 0]", (8, 8));
+    let (code, err, written) = render(d, &obj, &camera, &[]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("camera.json") && err.contains("coordinates too large"),
+        "{err}"
+    );
+    assert!(!written);
+}

@@ -40,6 +40,17 @@ impl Camera {
         if !(eye.is_finite() && target.is_finite() && up.is_finite()) {
             return Err("eye, target and up must be finite".into());
         }
+        // Beyond this the view direction's squared length overflows f32 and normalising
+        // gives zero, which read as "target must differ from eye".
+        let max = crate::scene::MAX_COORDINATE;
+        if [eye, target, up]
+            .iter()
+            .any(|v| v.abs().max_element() > max)
+        {
+            return Err(format!(
+                "coordinates too large: eye {eye}, target {target} and up {up} must lie within ±{max:e}"
+            ));
+        }
         let forward = (target - eye).normalize_or_zero();
         if forward == Vec3::ZERO {
             return Err("target must differ from eye".into());
@@ -125,5 +136,17 @@ mod tests {
         let mut s = spec();
         s.target = s.eye;
         assert!(Camera::new(&s).is_err());
+    }
+
+    /// Issue 14: an eye at 3e38 was refused with "target must differ from eye".
+    #[test]
+    fn huge_coordinates_are_refused_as_too_large() {
+        let mut s = spec();
+        s.eye = [3e38, 0.0, 0.0];
+        let err = Camera::new(&s).unwrap_err();
+        assert!(err.contains("coordinates too large"), "{err}");
+        let mut s = spec();
+        s.up = [0.0, 1e30, 0.0];
+        assert!(Camera::new(&s).unwrap_err().contains("too large"));
     }
 }

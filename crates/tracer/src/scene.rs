@@ -243,10 +243,14 @@ impl Scene {
                         .collect::<Vec<_>>()
                 })
                 .collect();
+            // Kept to name the line of a refused MTL value (tobj gives no line numbers).
+            let mut mtl_texts: Vec<(PathBuf, String)> = Vec::new();
             for mtl in &mtl_files {
                 let mtl_bytes = read(mtl)?;
                 hasher.add(&file_name(mtl), &mtl_bytes);
-                warn_unused_statements(mtl, &String::from_utf8_lossy(&mtl_bytes), &mut warnings);
+                let text = String::from_utf8_lossy(&mtl_bytes).into_owned();
+                warn_unused_statements(mtl, &text, &mut warnings);
+                mtl_texts.push((mtl.clone(), text));
             }
             let options = tobj::LoadOptions {
                 triangulate: true,
@@ -289,7 +293,13 @@ impl Scene {
                     }
                 };
                 let mtl_path = mtl_files.first().unwrap_or(obj);
-                materials.push(map_material(m, texture, mtl_path, &mut warnings)?);
+                materials.push(map_material(
+                    m,
+                    texture,
+                    mtl_path,
+                    &mtl_texts,
+                    &mut warnings,
+                )?);
             }
             let mut default_material = None;
             for model in &models {
@@ -336,6 +346,16 @@ impl Scene {
                             obj,
                             format!(
                                 "object {:?}: vertex {} is not finite: {v}",
+                                model.name,
+                                i + 1
+                            ),
+                        ));
+                    }
+                    if v.abs().max_element() > MAX_COORDINATE {
+                        return Err(scene_error(
+                            obj,
+                            format!(
+                                "object {:?}: vertex {} is {v}: coordinates must lie within ±{MAX_COORDINATE:e} (larger ones overflow areas and distances)",
                                 model.name,
                                 i + 1
                             ),
@@ -503,6 +523,20 @@ impl Scene {
         self.triangles.len()
     }
 
+    /// Bytes the loaded scene holds (texels, triangles, BVH, light tables): what a render
+    /// needs besides [`crate::RenderSettings::memory_estimate`], which knows no scene.
+    pub fn memory_bytes(&self) -> u64 {
+        let textures: u64 = self.textures.iter().map(Texture::memory_bytes).sum();
+        let triangles = self.triangles.len() as u64
+            * (std::mem::size_of::<TriangleData>() + std::mem::size_of::<RtTriangle>()) as u64;
+        let bvh = (std::mem::size_of_val(self.bvh.nodes.as_slice())
+            + std::mem::size_of_val(self.bvh.primitive_indices.as_slice()))
+            as u64;
+        let lights = (self.lights.pdf_area.len() + self.lights.pdf_area_in_group.len()) as u64 * 4
+            + self.lights.by_power.triangles.len() as u64 * 8;
+        textures + triangles + bvh + lights
+    }
+
     /// Closest hit along `origin + t·dir`, t in (0, tmax).
     pub fn intersect(&self, origin: Vec3, dir: Vec3, tmax: f32) -> Option<Hit> {
         let ray = Ray::new(Vec3A::from(origin), traversal_direction(dir), 0.0, tmax);
@@ -598,39 +632,110 @@ fn warn_unused_statements(mtl: &Path, text: &str, warnings: &mut Vec<String>) {
     }
 }
 
+/// The largest emitted radiance (`Ke`, per channel) a scene may hold. Each cluster sums
+/// up to 2^31 − 1 samples in f32 (at most 3.4e38), and a sample's radiance is Ke times
+/// path throughput and light-sampling factors: 1e9 leaves those factors 10^20 of room.
+/// Far above any real scene's (the bundled ones use at most 4800).
+pub const MAX_EMISSION: f32 = 1e9;
+
+/// The largest scene coordinate (vertices, camera eye and target) accepted: squares and
+/// sums of differences of coordinates up to 1e18 stay finite in f32 (up to 3.4e38).
+pub const MAX_COORDINATE: f32 = 1e18;
+
+/// The largest index of refraction (`Ni`) accepted.
+pub const MAX_ETA: f32 = 100.0;
+
+/// The line (1-based) of `keyword`'s statement for `material`, and the MTL file that
+/// defines it: the last such statement in the material's block (the one tobj keeps), or
+/// the `newmtl` line if the statement is not found.
+fn mtl_line<'a>(
+    mtls: &'a [(PathBuf, String)],
+    material: &str,
+    keyword: &str,
+) -> Option<(&'a Path, usize)> {
+    for (path, text) in mtls {
+        let mut found = None;
+        let mut inside = false;
+        for (n, line) in text.lines().enumerate() {
+            let mut words = line.split_whitespace();
+            match words.next() {
+                Some("newmtl") => {
+                    let name = line.trim_start()["newmtl".len()..].trim();
+                    inside = name == material;
+                    if inside && found.is_none() {
+                        found = Some(n + 1);
+                    }
+                }
+                Some(word) if inside && word == keyword => found = Some(n + 1),
+                _ => {}
+            }
+        }
+        if let Some(n) = found {
+            return Some((path, n));
+        }
+    }
+    None
+}
+
 fn map_material(
     m: &tobj::Material,
     texture: Option<usize>,
     mtl: &Path,
+    mtl_texts: &[(PathBuf, String)],
     warnings: &mut Vec<String>,
 ) -> Result<Material, SceneError> {
+    // A refused value: the MTL file and line of its statement, and the material.
+    let refuse = |keyword: &str, problem: String| match mtl_line(mtl_texts, &m.name, keyword) {
+        Some((path, line)) => scene_error(
+            path,
+            format!("line {line}: material {:?}: {problem}", m.name),
+        ),
+        None => scene_error(mtl, format!("material {:?}: {problem}", m.name)),
+    };
     let v3 = |c: Option<[f32; 3]>| c.map_or(Vec3::ZERO, Vec3::from_array);
     let param = |key: &str| -> Result<Option<f32>, SceneError> {
         match m.unknown_param.get(key) {
             None => Ok(None),
-            Some(text) => text.trim().parse::<f32>().map(Some).map_err(|_| {
-                scene_error(
-                    mtl,
-                    format!("material {:?}: `{key} {text}` is not a number", m.name),
-                )
-            }),
+            Some(text) => text
+                .trim()
+                .parse::<f32>()
+                .map(Some)
+                .map_err(|_| refuse(key, format!("`{key} {text}` is not a number"))),
+        }
+    };
+    // Every number piaf uses, against its range; NaN fails every range test (`!(..)`),
+    // which clamping would have kept.
+    let in_range = |key: &str, v: f32, lo: f32, hi: f32, what: &str| {
+        if v.is_finite() && (lo..=hi).contains(&v) {
+            Ok(v)
+        } else {
+            Err(refuse(key, format!("{key} {v} must be {what}")))
         }
     };
     let emission = v3(m.emissive);
     let (kd, ks) = (v3(m.diffuse), v3(m.specular));
-    for (what, c) in [("Kd", kd), ("Ks", ks), ("Ke", emission)] {
-        if !c.is_finite() || c.min_element() < 0.0 {
-            return Err(scene_error(
-                mtl,
-                format!(
-                    "material {:?}: {what} {c} must be finite and non-negative",
-                    m.name
-                ),
-            ));
+    for (key, c, hi, what) in [
+        ("Kd", kd, 1.0, "reflectances in 0..=1"),
+        ("Ks", ks, 1.0, "reflectances in 0..=1"),
+        (
+            "Ke",
+            emission,
+            MAX_EMISSION,
+            "finite and in 0..=1e9 (larger radiance overflows the f32 cluster sums)",
+        ),
+    ] {
+        if !(c.is_finite() && c.min_element() >= 0.0 && c.max_element() <= hi) {
+            return Err(refuse(key, format!("{key} {c} must be {what}")));
         }
     }
-    let metallic = param("Pm")?.unwrap_or(0.0);
-    let roughness = param("Pr")?;
+    let metallic = match param("Pm")? {
+        Some(v) => in_range("Pm", v, 0.0, 1.0, "in 0..=1")?,
+        None => 0.0,
+    };
+    let roughness = match param("Pr")? {
+        Some(v) => Some(in_range("Pr", v, 0.0, 1.0, "in 0..=1")?),
+        None => None,
+    };
     let kind = if emission.max_element() > 0.0 {
         MaterialKind::Diffuse { kd, texture }
     } else if m.illumination_model == Some(7) {
@@ -642,10 +747,10 @@ fn map_material(
             ));
             1.5
         });
-        if !(eta.is_finite() && eta > 0.0) {
-            return Err(scene_error(
-                mtl,
-                format!("material {:?}: Ni {eta} must be positive", m.name),
+        if !(eta.is_finite() && eta > 0.0 && eta <= MAX_ETA) {
+            return Err(refuse(
+                "Ni",
+                format!("Ni {eta} must be positive and at most {MAX_ETA}"),
             ));
         }
         MaterialKind::Dielectric { eta }
