@@ -225,3 +225,23 @@ fn a_camera_with_huge_coordinates_is_refused_as_too_large() {
     );
     assert!(!written);
 }
+
+/// A scene may name any path: a device such as `/dev/zero` was read without end (found
+/// while writing the scene fuzzer). Inputs must be regular files.
+#[cfg(unix)]
+#[test]
+fn scene_inputs_that_are_not_regular_files_are_refused() {
+    let dir = temp_dir();
+    let d = dir.path();
+    let camera = write_camera(d, "[0, 1, -3]", "[0, 0, 0]", "[0, 1, 0]", (8, 8));
+    let obj = write_scene(d, "floor", "", "");
+    let text = std::fs::read_to_string(&obj).unwrap();
+    std::fs::write(&obj, text.replace("mtllib m.mtl", "mtllib /dev/zero")).unwrap();
+    let (code, err, written) = render(d, &obj, &camera, &[]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("/dev/zero") && err.contains("not a regular file"),
+        "{err}"
+    );
+    assert!(!written);
+}

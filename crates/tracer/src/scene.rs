@@ -172,7 +172,17 @@ impl Hasher {
     }
 }
 
+/// Reads a scene input, which must be a regular file (or a link to one): a scene may
+/// name any path, and `/dev/zero` or a FIFO would be read without end.
 fn read(path: &Path) -> Result<Vec<u8>, SceneError> {
+    let meta =
+        std::fs::metadata(path).map_err(|e| scene_error(path, format!("cannot read: {e}")))?;
+    if !meta.is_file() {
+        return Err(scene_error(
+            path,
+            "cannot read: not a regular file (a folder, device or pipe)",
+        ));
+    }
     std::fs::read(path).map_err(|e| scene_error(path, format!("cannot read: {e}")))
 }
 
@@ -257,7 +267,15 @@ impl Scene {
                 single_index: true,
                 ..Default::default()
             };
-            let (models, obj_materials) = tobj::load_obj(obj, &options)
+            // From the bytes already read, and the MTL files through `read` as well: tobj
+            // opening the paths itself would read whatever its parse of `mtllib` names,
+            // devices included.
+            let (models, obj_materials) =
+                tobj::load_obj_buf(&mut &obj_bytes[..], &options, |name| {
+                    let bytes =
+                        read(&obj_dir.join(name)).map_err(|_| tobj::LoadError::ReadError)?;
+                    tobj::load_mtl_buf(&mut &bytes[..])
+                })
                 .map_err(|e| scene_error(obj, format!("invalid OBJ: {e}")))?;
             let obj_materials = match obj_materials {
                 Ok(m) => m,
