@@ -135,15 +135,19 @@ pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> 
         }
     }
 
-    // Room for every capture's clusters of a pixel layer before merging down.
+    // One pixel layer at a time in a scratch buffer with room for every capture's
+    // clusters; the arena keeps only the `max_clusters` left after merging down. (An
+    // arena of the scratch size for every pixel layer grew with the number of captures:
+    // a hundred captures of 255 clusters asked for 25 500 slots per pixel layer.)
     let cap = max_clusters * captures.len();
+    let mut items = vec![ClusterStatistics::default(); cap];
     let mut lens = vec![0u16; n_pixels * n_layers];
-    let mut arena = vec![ClusterStatistics::default(); n_pixels * n_layers * cap];
+    let mut arena = vec![ClusterStatistics::default(); n_pixels * n_layers * max_clusters];
     for layer in 0..n_layers {
         let views: Vec<_> = captures.iter().map(|c| c.layer_clusters(layer)).collect();
         for p in 0..n_pixels {
             let slot = p * n_layers + layer;
-            let items = &mut arena[slot * cap..(slot + 1) * cap];
+            let items = &mut items[..];
             let mut len = 0;
             for view in &views {
                 for c in view.of(p) {
@@ -170,6 +174,7 @@ pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> 
                 });
             }
             merge_to(items, &mut len, max_clusters, params.phi, params.gradient);
+            arena[slot * max_clusters..slot * max_clusters + len].copy_from_slice(&items[..len]);
             lens[slot] = len as u16;
         }
     }
@@ -191,7 +196,7 @@ pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> 
         .insert("merged seeds".into(), seed_list.join(", "));
     let rays: u64 = sums.iter().map(|s| s.n_rays).sum();
     header.metadata.insert("rays".into(), rays.to_string());
-    let merged = build_capture(header, &sums, &lens, &arena, cap);
+    let merged = build_capture(header, &sums, &lens, &arena, max_clusters);
     // f32 cluster sums can overflow when clusters join; such a capture is refused here
     // rather than by the writer, with the reason.
     merged.verify().map_err(MergeError::Inconsistent)?;
