@@ -260,6 +260,9 @@ impl Scene {
                 hasher.add(&file_name(mtl), &mtl_bytes);
                 let text = String::from_utf8_lossy(&mtl_bytes).into_owned();
                 warn_unused_statements(mtl, &text, &mut warnings);
+                if let Err((line, problem)) = mtl_for_tobj(&text) {
+                    return Err(scene_error(mtl, format!("line {line}: {problem}")));
+                }
                 mtl_texts.push((mtl.clone(), text));
             }
             let options = tobj::LoadOptions {
@@ -274,7 +277,9 @@ impl Scene {
                 tobj::load_obj_buf(&mut &obj_bytes[..], &options, |name| {
                     let bytes =
                         read(&obj_dir.join(name)).map_err(|_| tobj::LoadError::ReadError)?;
-                    tobj::load_mtl_buf(&mut &bytes[..])
+                    let text = mtl_for_tobj(&String::from_utf8_lossy(&bytes))
+                        .map_err(|_| tobj::LoadError::MaterialParseError)?;
+                    tobj::load_mtl_buf(&mut text.as_bytes())
                 })
                 .map_err(|e| scene_error(obj, format!("invalid OBJ: {e}")))?;
             let obj_materials = match obj_materials {
@@ -628,6 +633,39 @@ fn traversal_direction(dir: Vec3) -> Vec3A {
     Vec3A::new(nudge(dir.x), nudge(dir.y), nudge(dir.z))
 }
 
+/// The MTL text as tobj 4.0.5 can parse it without panicking: its colour statements
+/// (`Ka`, `Kd`, `Ks`, `Ke`) unwrap three numbers, so one with fewer panicked (found by
+/// the scene fuzzer). The MTL format lets a colour be one number, a grey (g and b equal
+/// to r): that form is written out as three; two numbers, or none, is an error with the
+/// (1-based) line. Line numbers are kept.
+fn mtl_for_tobj(text: &str) -> Result<String, (usize, String)> {
+    let mut out = String::with_capacity(text.len() + 16);
+    for (n, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some(key @ ("Ka" | "Kd" | "Ks" | "Ke")) => {
+                let numbers: Vec<&str> = words.take(3).collect();
+                match numbers[..] {
+                    [_, _, _] => out.push_str(line),
+                    [grey] => out.push_str(&format!("{key} {grey} {grey} {grey}")),
+                    _ => {
+                        return Err((
+                            n + 1,
+                            format!(
+                                "`{}` must give three numbers (r g b) or one (a grey)",
+                                line.trim()
+                            ),
+                        ));
+                    }
+                }
+            }
+            _ => out.push_str(line),
+        }
+        out.push('\n');
+    }
+    Ok(out)
+}
+
 const USED_STATEMENTS: [&str; 9] = [
     "newmtl", "Kd", "Ks", "Ke", "Ni", "Pm", "Pr", "illum", "map_Kd",
 ];
@@ -844,5 +882,23 @@ fn build_lights(triangles: &[TriangleData], materials: &[Material]) -> Lights {
         pdf_area,
         groups,
         pdf_area_in_group,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// tobj panicked on a colour of fewer than three numbers (the scene fuzzer's
+    /// `scene-mtl-colour-of-two-numbers`).
+    #[test]
+    fn mtl_colours_of_one_number_are_greys_and_of_two_an_error() {
+        let text = "newmtl a\nKd 0.5\n  Ks 1 2 3 # c\nKe 0.1 0.2\n";
+        assert_eq!(mtl_for_tobj(text).unwrap_err().0, 4);
+        let text = "newmtl a\nKd 0.5\nKs 1 2 3\n";
+        assert_eq!(
+            mtl_for_tobj(text).unwrap(),
+            "newmtl a\nKd 0.5 0.5 0.5\nKs 1 2 3\n"
+        );
     }
 }
