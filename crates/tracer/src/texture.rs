@@ -86,14 +86,23 @@ impl Texture {
         if !uv.is_finite() {
             return Vec3::ZERO;
         }
+        // An OBJ may hold `vt 1e30 0`: scaled, it overflows to infinity or saturates the
+        // texel index, whose neighbour then overflows. From 2^24 on an f32 is a whole
+        // number, so wrapping it to [0, 1) first is what repeat wrapping gives anyway.
+        let uv = if uv.abs().max_element() >= 16_777_216.0 {
+            uv - uv.floor()
+        } else {
+            uv
+        };
         // Texel k covers [k, k+1)/size with its centre at (k + 0.5)/size.
         let x = uv.x * self.width as f32 - 0.5;
         let y = uv.y * self.height as f32 - 0.5;
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = (x - x0, y - y0);
         let (x0, y0) = (x0 as i64, y0 as i64);
-        let a = self.texel(x0, y0).lerp(self.texel(x0 + 1, y0), fx);
-        let b = self.texel(x0, y0 + 1).lerp(self.texel(x0 + 1, y0 + 1), fx);
+        let (x1, y1) = (x0 + 1, y0 + 1);
+        let a = self.texel(x0, y0).lerp(self.texel(x1, y0), fx);
+        let b = self.texel(x0, y1).lerp(self.texel(x1, y1), fx);
         a.lerp(b, fy)
     }
 }
@@ -169,6 +178,20 @@ mod tests {
         // At the limit the header passes; this one then fails for its missing data.
         let err = Texture::from_png(&png_header(4096, 4096)).unwrap_err();
         assert!(!err.contains("downsample"), "{err}");
+    }
+
+    /// A texture coordinate of 1e30 overflowed the neighbour's texel index.
+    #[test]
+    fn huge_texture_coordinates_give_a_texel_not_an_overflow() {
+        let t = Texture::from_linear(2, 1, vec![Vec3::ZERO, Vec3::ONE]);
+        for uv in [
+            Vec2::new(1e30, 0.5),
+            Vec2::new(-1e30, 1e30),
+            Vec2::splat(f32::MAX),
+        ] {
+            let c = t.sample(uv);
+            assert!(c.is_finite() && c.max_element() <= 1.0, "{uv}: {c}");
+        }
     }
 
     #[test]
