@@ -245,3 +245,61 @@ fn scene_inputs_that_are_not_regular_files_are_refused() {
     );
     assert!(!written);
 }
+
+/// The scene fuzzer's cut of its input (`fuzz/fuzz_targets/scene.rs`; the same few
+/// lines): NUL bytes separate the OBJ, the MTL, `camera.json`, `scene.toml` and the PNG.
+fn load_fuzz_scene(dir: &Path, data: &[u8]) {
+    const FILES: [&str; 5] = ["a.obj", "m.mtl", "camera.json", "scene.toml", "t.png"];
+    let mut parts = data.splitn(FILES.len(), |&b| b == 0);
+    for name in FILES {
+        std::fs::write(dir.join(name), parts.next().unwrap_or(&[])).unwrap();
+    }
+    let _ = piaf_tracer::Scene::from_obj(&dir.join("a.obj"), &dir.join("camera.json"));
+    let _ = piaf_tracer::Scene::from_scene_file(&dir.join("scene.toml"));
+}
+
+/// The inputs of `target` (`scene`, `exr`) in the fuzzer's corpus, and the crashes it
+/// found (`fuzz/regressions/<target>-*`).
+fn fuzz_inputs(target: &str) -> Vec<Vec<u8>> {
+    let root = crate::support::repo_root().join("fuzz");
+    let mut paths: Vec<_> = std::fs::read_dir(root.join("corpus").join(target))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    paths.extend(
+        std::fs::read_dir(root.join("regressions"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| {
+                p.file_name()
+                    .is_some_and(|n| n.to_string_lossy().starts_with(&format!("{target}-")))
+            }),
+    );
+    paths.iter().map(|p| std::fs::read(p).unwrap()).collect()
+}
+
+/// The scene fuzzer's corpus and regressions load to a scene or an error, never a panic.
+#[test]
+fn scene_fuzzer_regressions_and_seeds_never_panic() {
+    let dir = temp_dir();
+    let inputs = fuzz_inputs("scene");
+    for data in &inputs {
+        load_fuzz_scene(dir.path(), data);
+    }
+    assert!(inputs.len() >= 5, "{} inputs", inputs.len());
+}
+
+/// The EXR fuzzer's corpus and regressions read to an image or an error, never a panic.
+#[test]
+fn exr_fuzzer_regressions_and_seeds_never_panic() {
+    let dir = temp_dir();
+    let path = dir.path().join("input.exr");
+    let inputs = fuzz_inputs("exr");
+    let mut read = 0;
+    for data in &inputs {
+        std::fs::write(&path, data).unwrap();
+        read += piaf_metrics::read_exr(&path).is_ok() as usize;
+    }
+    assert!(inputs.len() >= 5, "{} inputs", inputs.len());
+    assert!(read >= 5, "the seeds are valid EXRs: {read} read");
+}

@@ -490,11 +490,15 @@ fn fuzzer_regressions_and_seeds_never_panic() {
             let Ok(mut c) = Capture::from_bytes(&bytes) else {
                 continue;
             };
+            let _ = piaf_format::CaptureStatistics::of(&c);
+            let _ = piaf_format::CaptureStatistics::try_of(&c);
             let _ = c.verify();
             let _ = reject(&mut c, &RejectionParams::paper());
             for method in [Method::Poisson, Method::CrossBilateral, Method::None] {
                 let _ = filter(&c, method, &FilterParams::with_window(3));
             }
+            let mut image = piaf_filter::image_without_outliers(&c);
+            let _ = piaf_filter::keep_energy(&c, &mut image, &Default::default());
         }
     }
     assert!(replayed >= 5, "{replayed} inputs");
