@@ -107,6 +107,12 @@ impl Capture {
 
     pub fn open_with(path: &Path, mode: OpenMode) -> Result<Capture, CaptureError> {
         let io = |e| CaptureError::new(path, Problem::Io(e));
+        // A device or FIFO is no capture: reading `/dev/zero` into memory would never end,
+        // and opening a FIFO blocks until some writer appears.
+        let meta = std::fs::metadata(path).map_err(io)?;
+        if !meta.is_file() {
+            return Err(CaptureError::new(path, Problem::NotARegularFile));
+        }
         let backing = match mode {
             OpenMode::InMemory => Backing::from_bytes(&std::fs::read(path).map_err(io)?),
             OpenMode::ReadOnly | OpenMode::CopyOnWrite => {
@@ -651,6 +657,21 @@ pub(crate) fn check_cluster_index(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[cfg(unix)]
+    #[test]
+    fn devices_and_folders_are_not_captures() {
+        for mode in [
+            OpenMode::InMemory,
+            OpenMode::ReadOnly,
+            OpenMode::CopyOnWrite,
+        ] {
+            for path in ["/dev/zero", "/"] {
+                let err = Capture::open_with(Path::new(path), mode).unwrap_err();
+                assert!(matches!(err.problem, Problem::NotARegularFile), "{err}");
+            }
+        }
+    }
 
     #[test]
     fn index_checks() {

@@ -36,6 +36,8 @@ impl CaptureError {
 pub enum Problem {
     #[error("{0}")]
     Io(#[from] std::io::Error),
+    #[error("not a regular file (a folder, device or pipe)")]
+    NotARegularFile,
     #[error("file is {len} bytes, shorter than the 64-byte prelude")]
     TooShort { len: u64 },
     #[error("not a piaf capture: the magic bytes are {found:02x?}")]

@@ -49,6 +49,17 @@ pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<[f32; 3]>), ImageError> {
         path: path.to_path_buf(),
         source,
     };
+    // Opening a FIFO would block until some writer appears, and a device is no image.
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_file() => {}
+        Ok(_) => {
+            return Err(read_error(exr::error::Error::Io(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "not a regular file (a folder, device or pipe)",
+            ))));
+        }
+        Err(e) => return Err(read_error(exr::error::Error::Io(e))),
+    }
     // The header alone first: its declared size decides what reading would allocate.
     let meta = exr::meta::MetaData::read_from_file(path, false).map_err(read_error)?;
     for header in meta.headers.iter() {
@@ -241,6 +252,23 @@ pub fn write_png_preview(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A FIFO named as the reference blocked `metrics` until something wrote to it.
+    #[cfg(unix)]
+    #[test]
+    fn a_fifo_is_refused_without_blocking() {
+        let dir = std::env::temp_dir().join(format!("piaf-exr-fifo-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let fifo = dir.join("reference.exr");
+        let _ = std::fs::remove_file(&fifo);
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+        if !made.is_ok_and(|s| s.success()) {
+            return; // no mkfifo here: nothing to test
+        }
+        let err = read_exr(&fifo).unwrap_err();
+        assert!(err.to_string().contains("not a regular file"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn an_exr_reads_back_as_written() {
