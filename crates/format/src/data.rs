@@ -42,10 +42,16 @@ pub struct CaptureData {
 }
 
 impl CaptureData {
-    /// The clusters of pixel `pixel_idx` in `layer`, darkest first.
+    /// The clusters of pixel `pixel_idx` in `layer`, darkest first. Clamped like
+    /// [`crate::Capture::cluster_range`]: data copied from an unverified capture
+    /// ([`crate::Capture::to_data`]) may hold a damaged index, which gives a wrong slice
+    /// here, never a panic. [`CaptureData::check_consistent`] reports it.
     pub fn clusters_of(&self, layer: usize, pixel_idx: usize) -> &[ClusterStatistics] {
         let i = layer * self.header.n_pixels() + pixel_idx;
-        &self.clusters[self.cluster_index[i] as usize..self.cluster_index[i + 1] as usize]
+        let n = self.clusters.len();
+        let start = (self.cluster_index[i] as usize).min(n);
+        let end = (self.cluster_index[i + 1] as usize).clamp(start, n);
+        &self.clusters[start..end]
     }
 
     /// Checks that every buffer has the length the header implies and that the cluster
@@ -147,5 +153,36 @@ impl CaptureBuilder {
         };
         data.check_consistent()?;
         Ok(data)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::Capture;
+
+    /// A decreasing index step, copied out of an unverified capture, made
+    /// `CaptureData::clusters_of` slice backwards (a panic).
+    #[test]
+    fn clusters_of_a_damaged_index_is_a_wrong_slice_not_a_panic() {
+        let mut data = crate::tiny_capture();
+        data.cluster_index[1] = 6;
+        let bytes = {
+            // `to_bytes` refuses an inconsistent index: damage the encoded bytes instead.
+            let good = crate::tiny_capture().to_bytes().unwrap();
+            let c = Capture::from_bytes(&good).unwrap();
+            let e = c
+                .sections()
+                .iter()
+                .find(|e| e.kind() == Some(crate::SectionKind::ClusterIndex))
+                .unwrap();
+            let mut b = good.clone();
+            let at = e.offset as usize + 4;
+            b[at..at + 4].copy_from_slice(&6u32.to_le_bytes());
+            b
+        };
+        let copy = Capture::from_bytes(&bytes).unwrap().to_data();
+        assert_eq!(copy.cluster_index, data.cluster_index);
+        assert_eq!(copy.clusters_of(0, 1).len(), 0); // 6..3, clamped to 6..6
+        assert!(copy.check_consistent().is_err());
     }
 }
