@@ -26,7 +26,10 @@ pub mod texture;
 pub use camera::{Camera, CameraSpec};
 pub use clusters::{ClusterParams, GradientDifference};
 pub use integrator::{Estimator, LightSampling, MAX_TRACE_LAYERS, PathSample, PathSettings};
-pub use locate::{BUNDLED_SCENES, BundledFiles, check_fits_in_memory, load_scene, load_scene_with};
+pub use locate::{
+    BUNDLED_SCENES, BundledFiles, check_fits_in_memory, check_scene_fits_in_memory, load_scene,
+    load_scene_with,
+};
 pub use merge::{MergeError, merge_captures};
 pub use render::{
     Checkpoint, RenderControl, RenderOutput, RenderSettings, RenderState, SettingsError, render,

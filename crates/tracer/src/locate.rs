@@ -79,7 +79,20 @@ pub fn load_scene_with(
 /// Refuses, before any allocation, a render that would not fit in the memory this
 /// machine has available (Linux's MemAvailable; elsewhere the check is skipped).
 pub fn check_fits_in_memory(settings: &RenderSettings) -> Result<(), SettingsError> {
-    let need = settings.memory_estimate();
+    check_bytes_fit(settings, settings.memory_estimate())
+}
+
+/// [`check_fits_in_memory`] with what the loaded `scene` holds counted too (its
+/// textures above all: a 4096² texture is 192 MB, more than a 256² render's buffers), so
+/// that a render does not start whose buffers would not fit beside its scene.
+pub fn check_scene_fits_in_memory(
+    settings: &RenderSettings,
+    scene: &Scene,
+) -> Result<(), SettingsError> {
+    check_bytes_fit(settings, settings.memory_estimate() + scene.memory_bytes())
+}
+
+fn check_bytes_fit(settings: &RenderSettings, need: u64) -> Result<(), SettingsError> {
     if let Some(available) = available_memory()
         && need > available
     {

@@ -889,6 +889,35 @@ fn build_lights(triangles: &[TriangleData], materials: &[Material]) -> Lights {
 mod tests {
     use super::*;
 
+    /// Issue 14: the memory estimate ignored textures; `memory_bytes` counts their texels.
+    #[test]
+    fn the_scene_memory_counts_textures() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let obj = "mtllib m.mtl\nv -1 0 -1\nv 1 0 -1\nv 1 0 1\nv -0.2 2 -0.2\nv 0.2 2 -0.2\nv 0.2 2 0.2\nvt 0 0\nvt 1 0\nvt 1 1\nusemtl floor\nf 1/1 2/2 3/3\nusemtl light\nf 4 6 5\n";
+        std::fs::write(d.join("a.obj"), obj).unwrap();
+        std::fs::write(d.join("camera.json"), r#"{"eye": [0, 1, -3], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y_deg": 45, "width": 4, "height": 4}"#).unwrap();
+        let load = |mtl: &str| {
+            std::fs::write(d.join("m.mtl"), mtl).unwrap();
+            Scene::from_obj(&d.join("a.obj"), &d.join("camera.json")).unwrap()
+        };
+        let light = "newmtl light\nKe 10 10 10\n";
+        let plain = load(&format!("newmtl floor\nKd 0.5 0.5 0.5\n{light}"));
+        let mut png = std::io::Cursor::new(Vec::new());
+        image::GrayImage::new(512, 256)
+            .write_to(&mut png, image::ImageFormat::Png)
+            .unwrap();
+        std::fs::write(d.join("t.png"), png.into_inner()).unwrap();
+        let textured = load(&format!("newmtl floor\nKd 1 1 1\nmap_Kd t.png\n{light}"));
+        let texels = 512 * 256 * std::mem::size_of::<Vec3>() as u64;
+        assert!(
+            plain.memory_bytes() < texels / 100,
+            "{}",
+            plain.memory_bytes()
+        );
+        assert!(textured.memory_bytes() >= texels);
+    }
+
     /// tobj panicked on a colour of fewer than three numbers (the scene fuzzer's
     /// `scene-mtl-colour-of-two-numbers`).
     #[test]
