@@ -234,7 +234,7 @@ fn evaluate_scene(
                 piaf_error: e_piaf,
                 equal_time_spp: equal_spp,
                 equal_time_error: e_equal,
-                stats: CaptureStatistics::of(&capture),
+                stats: CaptureStatistics::try_of(&capture)?,
                 capture_bytes,
             });
             kept = Some((

@@ -52,7 +52,7 @@ pub fn inspect(path: &Path, verify: bool, read: ReadMode) -> Result<Inspection> 
     if verify {
         capture.verify().context("verifying the capture")?;
     }
-    let statistics = CaptureStatistics::of(&capture);
+    let statistics = CaptureStatistics::try_of(&capture).context("reading the cluster index")?;
     let p = capture.prelude();
     Ok(Inspection {
         format: FormatVersion {
@@ -148,7 +148,8 @@ pub fn compare(a_path: &Path, b_path: &Path, read: ReadMode) -> Result<Compariso
     let mut header = Vec::new();
     diff_values("", &to_value(ha), &to_value(hb), &mut header);
 
-    let (sa, sb) = (CaptureStatistics::of(&a), CaptureStatistics::of(&b));
+    let sa = CaptureStatistics::try_of(&a).context("reading the first capture's cluster index")?;
+    let sb = CaptureStatistics::try_of(&b).context("reading the second capture's cluster index")?;
     let lum = |c: [f64; 3]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
     let layers = sa
         .layers

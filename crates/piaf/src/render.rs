@@ -9,7 +9,7 @@ use std::time::Duration;
 use piaf_format::CaptureData;
 use piaf_tracer::{
     Checkpoint, ClusterParams, Estimator, LightSampling, RenderControl, RenderSettings,
-    RenderState, Scene, check_fits_in_memory, render_from,
+    RenderState, Scene, check_fits_in_memory, check_scene_fits_in_memory, render_from,
 };
 
 use crate::error::{Context, Error, ErrorKind, Result};
@@ -216,7 +216,7 @@ pub fn prepare_render(request: &RenderRequest) -> Result<RenderJob> {
     settings.path.light_sampling = request.light_sampling;
     settings.clusters = request.clusters;
     settings.check()?;
-    check_fits_in_memory(&settings).map_err(too_big)?;
+    check_scene_fits_in_memory(&settings, &scene).map_err(too_big)?;
     let paths = render_paths(&request.out);
     let mut inputs: Vec<&Path> = vec![Path::new(&request.scene)];
     inputs.extend(request.camera.as_deref());
@@ -287,6 +287,7 @@ pub fn prepare_resume(request: &ResumeRequest) -> Result<RenderJob> {
     }
     settings.spp = target;
     settings.check()?;
+    check_scene_fits_in_memory(&settings, &scene).map_err(too_big)?;
     let paths = render_paths(&out);
     let outputs = plan_outputs(&paths, &[capture_path], Some(capture_path), true)?;
     Ok(RenderJob {
