@@ -114,13 +114,8 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
         path: path.clone(),
         exposure: a.exposure,
     });
-    if preview.is_none() && !(a.exposure.is_finite() && a.exposure > 0.0) {
-        return Err(piaf::Error::parameter(format!(
-            "--exposure {} must be a positive number",
-            a.exposure
-        ))
-        .into());
-    }
+    // Checked even without --png, as a value out of range anywhere is.
+    piaf::check_exposure(a.exposure)?;
     let filtered = piaf::filter_file(&a.capture, &request, &a.out, preview.as_ref(), read)?;
     if let Some(r) = &filtered.rejection {
         eprintln!(

@@ -42,8 +42,6 @@ fn duration(seconds: f64) -> String {
 pub fn run_eval(args: &EvalArgs) -> Result<()> {
     let log = ErrLog::default();
     let start = Instant::now();
-    std::fs::create_dir_all(&args.out)
-        .map_err(|e| piaf::Error::output(format!("creating {}: {e}", args.out.display())))?;
     if args.stability {
         let (page, _) = piaf::stability(args.quick, &args.out, &log)?;
         eprintln!(

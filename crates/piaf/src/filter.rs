@@ -16,6 +16,7 @@ use piaf_rejection::{RejectionParams, RejectionReport};
 use crate::error::{Context, Error, ErrorKind, Result};
 use crate::open::{ReadMode, open_verified};
 use crate::outputs::{FileKind, OutputSet};
+use crate::render::check_exposure;
 
 /// Which method makes the image.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -224,15 +225,6 @@ pub fn filter_capture(capture: &mut Capture, request: &FilterRequest) -> Result<
 pub struct Preview {
     pub path: PathBuf,
     pub exposure: f32,
-}
-
-fn check_exposure(exposure: f32) -> Result<()> {
-    if !(exposure.is_finite() && exposure > 0.0) {
-        return Err(Error::parameter(format!(
-            "--exposure {exposure} must be a positive number"
-        )));
-    }
-    Ok(())
 }
 
 /// `piaf filter`: filters the capture at `path` into the EXR `out` (and a preview).

@@ -67,13 +67,21 @@ pub fn reference(request: &ReferenceRequest, log: &dyn Log) -> Result<(PathBuf, 
 
 /// Error against time of every method: writes `results.md` and its charts.
 pub fn eval(options: &EvalOptions, log: &dyn Log) -> Result<PathBuf> {
+    create_out(&options.out)?;
     Ok(piaf_eval::error_against_time(options, log)?)
 }
 
 /// The stability suite (`quick`: 48², 256-spp references; else 128², 4096): writes
 /// `stability.md` and `stability.json` into `out`.
 pub fn stability(quick: bool, out: &Path, log: &dyn Log) -> Result<(PathBuf, Vec<Outcome>)> {
+    create_out(out)?;
     let (size, reference_spp) = if quick { (48, 256) } else { (128, 4096) };
     let outcomes = piaf_eval::stability(size, reference_spp, out, log)?;
     Ok((out.join("stability.md"), outcomes))
+}
+
+/// The folder the pages go to (`out/eval` by default), made if missing.
+fn create_out(out: &Path) -> Result<()> {
+    std::fs::create_dir_all(out)
+        .map_err(|e| Error::output(format!("creating {}: {e}", out.display())))
 }

@@ -39,7 +39,7 @@ pub use measure::{Measurement, Merged, measure, merge, write_error_map};
 pub use open::{ReadMode, open_verified};
 pub use render::{
     RenderJob, RenderObserver, RenderPaths, RenderRequest, RenderSummary, ResumeRequest, Writing,
-    prepare_render, prepare_resume,
+    check_exposure, prepare_render, prepare_resume,
 };
 pub use scenes::{BundledScene, bundled_scenes, load_scene};
 

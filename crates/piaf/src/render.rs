@@ -144,7 +144,8 @@ pub struct RenderObserver<'a> {
     pub checkpoint: Option<&'a dyn Fn(std::result::Result<u32, Error>)>,
 }
 
-fn check_exposure(exposure: f32) -> Result<()> {
+/// A preview's exposure must be a positive number.
+pub fn check_exposure(exposure: f32) -> Result<()> {
     if !(exposure.is_finite() && exposure > 0.0) {
         return Err(Error::parameter(format!(
             "--exposure {exposure} must be a positive number"
