@@ -198,3 +198,35 @@ fn in_memory_reading_gives_the_same_image() {
     let o = piaf(&["inspect", "--verify", "--in-memory", c]);
     assert!(o.status.success(), "{}", stderr(&o));
 }
+
+/// The command a user reaches for on a damaged file does not crash on it: one 4-byte edit
+/// of CLINDEX[1] (no checksum fixed) makes `inspect` and `compare` say so, exit 1.
+#[test]
+fn inspect_and_compare_report_a_damaged_cluster_index() {
+    let dir = temp_dir();
+    let data = random_capture(4, 4, 3, 2, 8, 1);
+    let n_clusters = data.clusters.len() as u32;
+    let mut bytes = data.to_bytes().unwrap();
+    // CLINDEX is the first section: its offset is entry 0's field at 24.
+    let at = crate::support::table_field(&bytes, 0, 24);
+    let clindex = u64::from_le_bytes(bytes[at..at + 8].try_into().unwrap()) as usize;
+    bytes[clindex + 4..clindex + 8].copy_from_slice(&n_clusters.to_le_bytes());
+    let damaged = dir.path().join("damaged.capture");
+    std::fs::write(&damaged, &bytes).unwrap();
+    let sound = dir.path().join("sound.capture");
+    data.write_atomic(&sound).unwrap();
+    let d = damaged.to_str().unwrap();
+    for args in [
+        vec!["inspect", d],
+        vec!["inspect", "--json", d],
+        vec!["compare", sound.to_str().unwrap(), d],
+    ] {
+        let o = piaf(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("cluster index"),
+            "{args:?}: {}",
+            stderr(&o)
+        );
+    }
+}
