@@ -19,10 +19,12 @@ use crate::cluster::ClusterStatistics;
 use crate::data::{CaptureData, ExtraSection};
 use crate::error::{CaptureError, Problem};
 use crate::header::{self, CaptureHeader, MAX_HEADER_BYTES};
+use crate::invariants::{Views, check_cluster_index, check_index_ends, check_invariants};
 use crate::layout::{
     MAGIC, MAX_SECTIONS, PRELUDE_LEN, Prelude, SECTION_ALIGN, SECTION_ENTRY_LEN, SectionEntry,
     SectionKind, VERSION_MAJOR, VERSION_MINOR,
 };
+use crate::staged::StagedFile;
 use crate::write::{self, SectionRef};
 
 #[cfg(target_endian = "big")]
@@ -304,11 +306,7 @@ impl Capture {
 
     /// [`Capture::write_atomic`] up to the rename: nothing at `path` changes until the
     /// staged file is committed.
-    pub fn stage(
-        &self,
-        path: &Path,
-        header: &CaptureHeader,
-    ) -> Result<crate::StagedFile, CaptureError> {
+    pub fn stage(&self, path: &Path, header: &CaptureHeader) -> Result<StagedFile, CaptureError> {
         header
             .check()
             .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e.to_string())))?;
@@ -322,13 +320,13 @@ impl Capture {
             ));
         }
         // The capture was opened without `verify`, perhaps: what is written must pass it.
-        crate::capture::check_cluster_index(
+        check_cluster_index(
             self.cluster_index(),
             self.clusters().len(),
             header.max_clusters,
         )
         .and_then(|()| {
-            crate::verify::check_invariants(&crate::verify::Views {
+            check_invariants(&Views {
                 header,
                 cluster_index: self.cluster_index(),
                 clusters: self.clusters(),
@@ -626,37 +624,10 @@ fn check_zero(bytes: &[u8], start: usize, end: usize, before: &str) -> Result<()
     }
 }
 
-fn check_index_ends(index: &[u32], n_clusters: usize) -> Result<(), String> {
-    match (index.first(), index.last()) {
-        (Some(0), Some(&last)) if last as usize == n_clusters => Ok(()),
-        (first, last) => Err(format!(
-            "runs from {first:?} to {last:?}, must run from 0 to the {n_clusters} clusters"
-        )),
-    }
-}
-
-/// A valid CSR index starts at 0, never decreases, gives each pixel layer at most
-/// `max_clusters` clusters and ends at the number of clusters.
-pub(crate) fn check_cluster_index(
-    index: &[u32],
-    n_clusters: usize,
-    max_clusters: u32,
-) -> Result<(), String> {
-    check_index_ends(index, n_clusters)?;
-    for (i, w) in index.windows(2).enumerate() {
-        if w[1] < w[0] || w[1] - w[0] > max_clusters {
-            return Err(format!(
-                "pixel layer {i} has offsets {}..{}: decreasing, or more than {max_clusters} clusters",
-                w[0], w[1]
-            ));
-        }
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::example::tiny_capture;
 
     #[cfg(unix)]
     #[test]
@@ -673,14 +644,30 @@ mod tests {
         }
     }
 
+    /// A decreasing index step, copied out of an unverified capture, made
+    /// `CaptureData::clusters_of` slice backwards (a panic).
     #[test]
-    fn index_checks() {
-        assert!(check_cluster_index(&[0, 2, 2, 5], 5, 8).is_ok());
-        assert!(check_cluster_index(&[1, 2], 2, 8).is_err());
-        assert!(check_cluster_index(&[0, 2], 3, 8).is_err());
-        assert!(check_cluster_index(&[0, 3, 2, 5], 5, 8).is_err());
-        assert!(check_cluster_index(&[0, 9], 9, 8).is_err());
-        assert!(check_cluster_index(&[], 0, 8).is_err());
+    fn clusters_of_a_damaged_index_is_a_wrong_slice_not_a_panic() {
+        let mut data = tiny_capture();
+        data.cluster_index[1] = 6;
+        let bytes = {
+            // `to_bytes` refuses an inconsistent index: damage the encoded bytes instead.
+            let good = tiny_capture().to_bytes().unwrap();
+            let c = Capture::from_bytes(&good).unwrap();
+            let e = c
+                .sections()
+                .iter()
+                .find(|e| e.kind() == Some(SectionKind::ClusterIndex))
+                .unwrap();
+            let mut b = good.clone();
+            let at = e.offset as usize + 4;
+            b[at..at + 4].copy_from_slice(&6u32.to_le_bytes());
+            b
+        };
+        let copy = Capture::from_bytes(&bytes).unwrap().to_data();
+        assert_eq!(copy.cluster_index, data.cluster_index);
+        assert_eq!(copy.clusters_of(0, 1).len(), 0); // 6..3, clamped to 6..6
+        assert!(copy.check_consistent().is_err());
     }
 }
 

@@ -1,6 +1,8 @@
 //! `CaptureData`, an owned capture in memory, and `CaptureBuilder`, which assembles one
 //! pixel layer at a time. Writers (the tracer, synthetic test captures) fill these and
-//! hand them to [`crate::write`]; readers use [`crate::Capture`] instead.
+//! hand them to [`crate::write`]; readers use [`crate::capture::Capture`] instead.
+//! [`CaptureData::verify`] checks them against the invariants of [`crate::invariants`]
+//! before they are written.
 //!
 //! Buffers that are per pixel layer (the cluster index, the texture buffers) are stored
 //! layer-major: element `layer × width × height + pixel_idx`, with
@@ -8,6 +10,7 @@
 
 use crate::cluster::ClusterStatistics;
 use crate::header::CaptureHeader;
+use crate::invariants::{Views, check_invariants};
 
 /// A section this build does not interpret, kept byte for byte (a newer minor's).
 #[derive(Debug, Clone, PartialEq)]
@@ -43,8 +46,8 @@ pub struct CaptureData {
 
 impl CaptureData {
     /// The clusters of pixel `pixel_idx` in `layer`, darkest first. Clamped like
-    /// [`crate::Capture::cluster_range`]: data copied from an unverified capture
-    /// ([`crate::Capture::to_data`]) may hold a damaged index, which gives a wrong slice
+    /// [`crate::capture::Capture::cluster_range`]: data copied from an unverified capture
+    /// ([`crate::capture::Capture::to_data`]) may hold a damaged index, which gives a wrong slice
     /// here, never a panic. [`CaptureData::check_consistent`] reports it.
     pub fn clusters_of(&self, layer: usize, pixel_idx: usize) -> &[ClusterStatistics] {
         let i = layer * self.header.n_pixels() + pixel_idx;
@@ -74,11 +77,30 @@ impl CaptureData {
                 return Err(format!("{name} has {found} elements, expected {expected}"));
             }
         }
-        crate::capture::check_cluster_index(
+        crate::invariants::check_cluster_index(
             &self.cluster_index,
             self.clusters.len(),
             self.header.max_clusters,
         )
+    }
+
+    /// What [`Capture::verify`](crate::capture::Capture::verify) checks, on data about to
+    /// be written (but no checksums: the writer computes them): the buffer lengths, the
+    /// cluster index and invariants 2–5 of the spec. Writers call it before the rename, so that piaf never leaves a
+    /// capture under its final name that its own `--verify` would reject.
+    pub fn verify(&self) -> Result<(), String> {
+        self.check_consistent()?;
+        check_invariants(&Views {
+            header: &self.header,
+            cluster_index: &self.cluster_index,
+            clusters: &self.clusters,
+            sample_count: &self.sample_count,
+            depth: &self.depth,
+            normal: &self.normal,
+            texture: &self.texture,
+            emission: &self.emission,
+            radiance: &self.radiance,
+        })
     }
 }
 
@@ -153,36 +175,5 @@ impl CaptureBuilder {
         };
         data.check_consistent()?;
         Ok(data)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use crate::Capture;
-
-    /// A decreasing index step, copied out of an unverified capture, made
-    /// `CaptureData::clusters_of` slice backwards (a panic).
-    #[test]
-    fn clusters_of_a_damaged_index_is_a_wrong_slice_not_a_panic() {
-        let mut data = crate::tiny_capture();
-        data.cluster_index[1] = 6;
-        let bytes = {
-            // `to_bytes` refuses an inconsistent index: damage the encoded bytes instead.
-            let good = crate::tiny_capture().to_bytes().unwrap();
-            let c = Capture::from_bytes(&good).unwrap();
-            let e = c
-                .sections()
-                .iter()
-                .find(|e| e.kind() == Some(crate::SectionKind::ClusterIndex))
-                .unwrap();
-            let mut b = good.clone();
-            let at = e.offset as usize + 4;
-            b[at..at + 4].copy_from_slice(&6u32.to_le_bytes());
-            b
-        };
-        let copy = Capture::from_bytes(&bytes).unwrap().to_data();
-        assert_eq!(copy.cluster_index, data.cluster_index);
-        assert_eq!(copy.clusters_of(0, 1).len(), 0); // 6..3, clamped to 6..6
-        assert!(copy.check_consistent().is_err());
     }
 }

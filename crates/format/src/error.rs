@@ -44,7 +44,7 @@ pub enum Problem {
     BadMagic { found: [u8; 8] },
     #[error(
         "capture format version {major}.{minor} is not supported by this build (reads {}.x)",
-        crate::VERSION_MAJOR
+        crate::layout::VERSION_MAJOR
     )]
     UnsupportedVersion { major: u16, minor: u16 },
     #[error(

@@ -84,7 +84,7 @@ pub fn random_capture(
     header.layers.truncate(n_layers.min(3));
     while header.layers.len() < n_layers {
         let v = header.layers.len() as u32 + 1;
-        header.layers.push(crate::LayerDescription {
+        header.layers.push(crate::header::LayerDescription {
             name: format!("v={v}"),
             first_vertex: v,
             last_vertex: Some(v),

@@ -147,7 +147,7 @@ impl CaptureHeader {
         if self.max_clusters == 0 || self.max_clusters > MAX_CLUSTERS_LIMIT {
             return bad("max_clusters", self.max_clusters.to_string());
         }
-        if self.samples_per_pixel > crate::ClusterStatistics::MAX_SAMPLES {
+        if self.samples_per_pixel > crate::cluster::ClusterStatistics::MAX_SAMPLES {
             return bad("samples_per_pixel", self.samples_per_pixel.to_string());
         }
         if self.batch_size == 0 {

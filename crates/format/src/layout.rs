@@ -313,7 +313,7 @@ mod tests {
     fn element_sizes_match_rust_types() {
         assert_eq!(
             ElementType::ClusterStatistics.size() as usize,
-            std::mem::size_of::<crate::ClusterStatistics>()
+            std::mem::size_of::<crate::cluster::ClusterStatistics>()
         );
         assert_eq!(
             ElementType::F32x3.size() as usize,

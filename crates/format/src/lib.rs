@@ -12,6 +12,7 @@ mod data;
 mod error;
 mod example;
 mod header;
+mod invariants;
 mod layout;
 mod staged;
 mod stats;

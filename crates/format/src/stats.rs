@@ -163,7 +163,7 @@ mod tests {
     fn a_damaged_cluster_index_step_is_an_error_not_a_panic() {
         // At most 2 clusters per pixel layer; CLINDEX[1] set to the last offset gives the
         // first pixel layer every cluster of the capture.
-        let data = crate::random_capture(4, 4, 3, 2, 8, 1);
+        let data = crate::example::random_capture(4, 4, 3, 2, 8, 1);
         let n_clusters = data.clusters.len() as u32;
         assert!(n_clusters > 3);
         let mut bytes = data.to_bytes().unwrap();
@@ -179,7 +179,7 @@ mod tests {
 
     #[test]
     fn try_of_a_sound_capture_is_of() {
-        let capture = Capture::from_data(&crate::tiny_capture()).unwrap();
+        let capture = Capture::from_data(&crate::example::tiny_capture()).unwrap();
         assert_eq!(
             CaptureStatistics::try_of(&capture).unwrap(),
             CaptureStatistics::of(&capture)
