@@ -405,8 +405,21 @@ type Parsed = (
 );
 
 /// Validates the structure of a capture (everything but section CRCs and cluster
-/// invariants) without reading the large sections.
+/// invariants) without reading the large sections. Each step checks what the next one
+/// relies on, in the order of the file: the prelude locates the header and the section
+/// table, the table locates the sections.
 fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
+    let prelude = read_prelude(bytes)?;
+    let (header, header_range) = read_header(bytes, &prelude)?;
+    let (sections, table_range) = read_section_table(bytes, &prelude, &header_range)?;
+    check_section_spans(bytes, &sections, table_range.end as u64)?;
+    let ranges = known_section_ranges(&sections, &header)?;
+    check_cluster_index_ends(bytes, &ranges)?;
+    Ok((prelude, header, sections, ranges))
+}
+
+/// The prelude: magic, version, its checksum and the file length it declares.
+fn read_prelude(bytes: &[u8]) -> Result<Prelude, Problem> {
     let file_len = bytes.len() as u64;
     let prelude_bytes: &[u8; PRELUDE_LEN] = bytes
         .get(..PRELUDE_LEN)
@@ -436,7 +449,12 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
         });
     }
 
-    // Header.
+    Ok(prelude)
+}
+
+/// The header: where the prelude puts it, its checksum, its decode and range checks.
+fn read_header(bytes: &[u8], prelude: &Prelude) -> Result<(CaptureHeader, Range<usize>), Problem> {
+    let file_len = bytes.len() as u64;
     let header_end = prelude.header_offset.checked_add(prelude.header_len);
     let header_range = match header_end {
         Some(end)
@@ -473,8 +491,17 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
         });
     }
     header.check()?;
+    Ok((header, header_range))
+}
 
-    // Section table.
+/// The section table: where the prelude puts it (after the header), its checksum, zero
+/// padding before it, and its entries.
+fn read_section_table(
+    bytes: &[u8],
+    prelude: &Prelude,
+    header_range: &Range<usize>,
+) -> Result<(Vec<SectionEntry>, Range<usize>), Problem> {
+    let file_len = bytes.len() as u64;
     let table_len = prelude.section_count as u64 * SECTION_ENTRY_LEN as u64;
     let table_end = prelude.table_offset.checked_add(table_len);
     let table_range = match table_end {
@@ -507,10 +534,20 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
         .chunks_exact(SECTION_ENTRY_LEN)
         .map(SectionEntry::decode)
         .collect();
+    Ok((sections, table_range))
+}
 
-    // Every section: aligned, whole elements, inside the file, not overlapping anything.
+/// Every section: aligned, whole elements, inside the file, not overlapping anything
+/// (the table, which ends at `table_end`, or another section), zero padding between,
+/// and the last one ending the file.
+fn check_section_spans(
+    bytes: &[u8],
+    sections: &[SectionEntry],
+    table_end: u64,
+) -> Result<(), Problem> {
+    let file_len = bytes.len() as u64;
     let mut spans: Vec<(u64, u64, String)> = Vec::with_capacity(sections.len());
-    for e in &sections {
+    for e in sections {
         let tag = e.tag_name();
         if !e.offset.is_multiple_of(SECTION_ALIGN) {
             return Err(Problem::SectionMisaligned {
@@ -544,7 +581,7 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
         spans.push((e.offset, end, tag));
     }
     spans.sort_by_key(|s| (s.0, s.1));
-    let mut prev_end = table_range.end as u64;
+    let mut prev_end = table_end;
     let mut prev_tag = "section table".to_string();
     for (start, end, tag) in &spans {
         if *start < prev_end {
@@ -563,10 +600,17 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
             actual: file_len,
         });
     }
+    Ok(())
+}
 
-    // Known sections: right type and count, each exactly once.
+/// Known sections: right type and count, each exactly once; their byte ranges in
+/// [`SectionKind::ALL`] order.
+fn known_section_ranges(
+    sections: &[SectionEntry],
+    header: &CaptureHeader,
+) -> Result<[Range<usize>; SectionKind::ALL.len()], Problem> {
     let mut known: [Option<Range<usize>>; SectionKind::ALL.len()] = Default::default();
-    for e in &sections {
+    for e in sections {
         let Some(kind) = e.kind() else { continue };
         let tag = e.tag_name();
         let ty = kind.element_type();
@@ -579,7 +623,7 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
                 found_size: e.element_size,
             });
         }
-        if let Some(expected) = kind.expected_count(&header)
+        if let Some(expected) = kind.expected_count(header)
             && expected != e.element_count
         {
             return Err(Problem::SectionCount {
@@ -601,16 +645,21 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
     {
         *range = slot.ok_or(Problem::MissingSection { tag: kind.name() })?;
     }
+    Ok(ranges)
+}
 
-    // The cluster index: its ends are checked here, in O(1); the steps between them
-    // by `verify`. `cluster_range` clamps, so a damaged step gives a wrong slice, never
-    // an out-of-bounds one.
+/// The cluster index: its ends are checked here, in O(1); the steps between them by
+/// `verify`. `cluster_range` clamps, so a damaged step gives a wrong slice, never an
+/// out-of-bounds one.
+fn check_cluster_index_ends(
+    bytes: &[u8],
+    ranges: &[Range<usize>; SectionKind::ALL.len()],
+) -> Result<(), Problem> {
     let index: &[u32] = bytemuck::try_cast_slice(&bytes[ranges[0].clone()])
         .expect("aligned, whole u32 elements (checked above)");
     let n_clusters = ranges[1].len() / std::mem::size_of::<ClusterStatistics>();
     check_index_ends(index, n_clusters).map_err(Problem::ClusterIndex)?;
-
-    Ok((prelude, header, sections, ranges))
+    Ok(())
 }
 
 fn check_zero(bytes: &[u8], start: usize, end: usize, before: &str) -> Result<(), Problem> {
