@@ -7,10 +7,6 @@
 
 #![forbid(unsafe_code)]
 
-/// Changes whenever the image a given scene, settings and seed produce changes (a fix in
-/// the integrator, a new sampler): cached references are keyed by it.
-pub const TRACER_REVISION: u32 = 1;
-
 pub mod bsdf;
 pub mod camera;
 pub mod clusters;
@@ -21,6 +17,8 @@ mod render;
 mod resume;
 pub mod sampler;
 pub mod scene;
+mod settings;
+mod sums;
 pub mod texture;
 
 pub use camera::{Camera, CameraSpec};
@@ -32,8 +30,9 @@ pub use locate::{
 };
 pub use merge::{MergeError, merge_captures};
 pub use render::{
-    Checkpoint, RenderControl, RenderOutput, RenderSettings, RenderState, SettingsError, render,
-    render_from,
+    Checkpoint, RenderControl, RenderOutput, RenderState, TRACER_REVISION, render, render_from,
 };
-pub use resume::{ResumeError, resume_settings, settings_from_header, sums_per_pixel};
+pub use resume::{ResumeError, resume_settings, settings_from_header};
 pub use scene::{Scene, SceneError, SceneFile};
+pub use settings::{RenderSettings, SettingsError};
+pub use sums::sums_per_pixel;

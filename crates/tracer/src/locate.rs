@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::render::{RenderSettings, SettingsError};
 use crate::scene::{Scene, SceneError};
+use crate::settings::{RenderSettings, SettingsError};
 
 /// Where the bundled scenes live, relative to the working directory.
 pub const BUNDLED_SCENES: &str = "scenes";

@@ -10,8 +10,9 @@
 use piaf_format::{Capture, CaptureData, ClusterStatistics, CountOverflow, SUMS_TAG, StageTiming};
 
 use crate::clusters::merge_to;
-use crate::render::{PixelSums, build_capture};
-use crate::resume::{ResumeError, decode_sums, settings_from_header};
+use crate::render::build_capture;
+use crate::resume::{ResumeError, settings_from_header};
+use crate::sums::{PixelSums, decode_sums};
 
 /// Why captures cannot be merged.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -127,7 +128,8 @@ pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> 
         };
         // The sums' samples are checked against SPP and the header: the total above
         // counts headers, the clusters below count SPP.
-        let more = decode_sums(bytes, c.header(), c.sample_count()).map_err(as_error)?;
+        let more = decode_sums(bytes, c.header(), c.sample_count())
+            .map_err(|e| as_error(ResumeError::BadSums(e)))?;
         c.check_cluster_index()
             .map_err(|e| as_error(ResumeError::Damaged(e.problem.to_string())))?;
         for (s, m) in sums.iter_mut().zip(&more) {

@@ -17,24 +17,17 @@ use piaf_format::{
 };
 use rayon::prelude::*;
 
-use crate::camera::Camera;
-use crate::clusters::{ClusterParams, add_sample, merge_to};
-use crate::integrator::{MAX_TRACE_LAYERS, PathSettings, trace_path};
+use crate::camera::{Camera, CameraSpec};
+use crate::clusters::{add_sample, merge_to};
+use crate::integrator::trace_path;
 use crate::sampler::SampleStream;
 use crate::scene::Scene;
+use crate::settings::{RenderSettings, SettingsError};
+use crate::sums::{PixelSums, sums_section};
 
-/// Everything a render needs besides the scene.
-#[derive(Debug, Clone)]
-pub struct RenderSettings {
-    pub width: u32,
-    pub height: u32,
-    /// Samples per pixel, 1..=2^31 − 1.
-    pub spp: u32,
-    pub seed: u64,
-    pub path: PathSettings,
-    /// `None` traces without clustering (for benchmarks) and writes no capture.
-    pub clusters: Option<ClusterParams>,
-}
+/// Changes whenever the image a given scene, settings and seed produce changes (a fix in
+/// the integrator, a new sampler): cached references are keyed by it.
+pub const TRACER_REVISION: u32 = 1;
 
 /// Optional hooks: a cancel flag checked between passes, progress after each pass, and
 /// checkpoints.
@@ -68,116 +61,6 @@ pub struct RenderOutput {
     pub n_rays: u64,
     pub trace_seconds: f64,
     pub cancelled: bool,
-}
-
-/// Settings a render refuses before it starts.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("invalid render setting: {0}")]
-pub struct SettingsError(pub String);
-
-impl RenderSettings {
-    /// The scene's camera size and max depth, its default spp (else 16), seed 0, the
-    /// paper's clustering, 3 layers, Russian roulette after 3 bounces, NEE + MIS with one
-    /// light per vertex chosen by power.
-    pub fn defaults_for(scene: &Scene) -> RenderSettings {
-        RenderSettings {
-            width: scene.camera.width,
-            height: scene.camera.height,
-            spp: scene.default_spp.unwrap_or(16),
-            seed: 0,
-            path: PathSettings {
-                max_depth: scene.camera.max_depth.unwrap_or(16),
-                rr_depth: 3,
-                n_layers: 3,
-                estimator: crate::integrator::Estimator::NeeMis,
-                light_sampling: crate::integrator::LightSampling::OneByPower,
-            },
-            clusters: Some(ClusterParams::paper()),
-        }
-    }
-
-    /// An upper bound of the memory a render takes, in bytes: every pixel's sums and
-    /// cluster slots while tracing, then the capture built from them (at most
-    /// `max_clusters` per pixel layer, the G-buffers and `SUMS`) and the image.
-    pub fn memory_estimate(&self) -> u64 {
-        let pixels = self.width as u64 * self.height as u64;
-        let layers = self.path.n_layers as u64;
-        let cluster = std::mem::size_of::<ClusterStatistics>() as u64;
-        let (cap, kept) = self
-            .clusters
-            .map_or((1, 0), |c| (c.capacity() as u64, c.max_clusters as u64));
-        let tracing = std::mem::size_of::<PixelSums>() as u64 + layers * (2 + cap * cluster);
-        let capture = layers * (kept * cluster + 4 + 12)
-            + 4
-            + 12
-            + 12
-            + 12
-            + 4
-            + 8 * crate::resume::sums_per_pixel(self.path.n_layers) as u64;
-        let image = 12;
-        pixels * (tracing + capture + image)
-    }
-
-    pub fn check(&self) -> Result<(), SettingsError> {
-        let bad = |m: String| Err(SettingsError(m));
-        if self.spp == 0 || self.spp > ClusterStatistics::MAX_SAMPLES {
-            return bad(format!(
-                "spp = {} must lie in 1..=2147483647 (the 31-bit cluster count)",
-                self.spp
-            ));
-        }
-        if self.width == 0
-            || self.height == 0
-            || self.width > piaf_format::MAX_DIMENSION
-            || self.height > piaf_format::MAX_DIMENSION
-        {
-            return bad(format!(
-                "{} × {} pixels: each side must lie in 1..=65536",
-                self.width, self.height
-            ));
-        }
-        if self.path.max_depth == 0 {
-            return bad("max depth must be at least 1".into());
-        }
-        if self.path.n_layers == 0 || self.path.n_layers > MAX_TRACE_LAYERS {
-            return bad(format!(
-                "layers = {} must lie in 1..={MAX_TRACE_LAYERS}",
-                self.path.n_layers
-            ));
-        }
-        if let Some(c) = &self.clusters {
-            if c.max_clusters == 0 || c.max_clusters > piaf_format::MAX_CLUSTERS_LIMIT as usize {
-                return bad(format!(
-                    "max clusters = {} must lie in 1..=255",
-                    c.max_clusters
-                ));
-            }
-            if c.batch == 0 || c.batch > 256 {
-                return bad(format!("batch = {} must lie in 1..=256", c.batch));
-            }
-            if !(c.mu.is_finite() && c.mu > 0.0) {
-                return bad(format!("mu = {} must be a positive number", c.mu));
-            }
-            if !(c.phi.is_finite() && c.phi >= 0.0) {
-                return bad(format!("phi = {} must be a non-negative number", c.phi));
-            }
-        }
-        Ok(())
-    }
-}
-
-/// Per-pixel sums over the samples taken (stored exactly in the capture's `SUMS`).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub(crate) struct PixelSums {
-    pub radiance: [f64; 3],
-    pub emission: [f64; 3],
-    pub depth: f64,
-    pub normal: [f64; 3],
-    pub n_hits: u32,
-    pub texture: [[f64; 3]; MAX_TRACE_LAYERS],
-    pub n_texture: [u32; MAX_TRACE_LAYERS],
-    pub n_samples: u32,
-    pub n_rays: u64,
 }
 
 /// A render after a whole number of passes: every pixel's sums and clusters. A new render
@@ -387,7 +270,7 @@ pub fn render_from(
 }
 
 /// The scene's camera at the settings' image size.
-fn camera_spec(scene: &Scene, settings: &RenderSettings) -> crate::CameraSpec {
+fn camera_spec(scene: &Scene, settings: &RenderSettings) -> CameraSpec {
     let mut spec = scene.camera.clone();
     spec.width = settings.width;
     spec.height = settings.height;
@@ -528,7 +411,7 @@ pub(crate) fn build_capture(
             .map(|s| mean3(s.radiance, s.n_samples))
             .collect(),
         sample_count: sums.iter().map(|s| s.n_samples).collect(),
-        extra_sections: vec![crate::resume::sums_section(sums, n_layers)],
+        extra_sections: vec![sums_section(sums, n_layers)],
     };
     debug_assert!(
         data.check_consistent().is_ok(),
