@@ -42,7 +42,7 @@ impl Camera {
         }
         // Beyond this the view direction's squared length overflows f32 and normalising
         // gives zero, which read as "target must differ from eye".
-        let max = crate::scene::MAX_COORDINATE;
+        let max = crate::limits::MAX_COORDINATE;
         if [eye, target, up]
             .iter()
             .any(|v| v.abs().max_element() > max)

@@ -11,6 +11,7 @@ pub mod bsdf;
 pub mod camera;
 pub mod clusters;
 pub mod integrator;
+mod limits;
 mod locate;
 mod merge;
 mod render;
