@@ -13,7 +13,7 @@
 
 use nv_flip::{DEFAULT_PIXELS_PER_DEGREE, FlipImageRgb8};
 
-use crate::{ImageRef, srgb_encode};
+use crate::display::{ImageRef, srgb_encode};
 
 /// The ACES fit (Narkowicz 2016) with the 0.6 pre-exposure of FLIP folded into a
 /// rational polynomial: (k0 x² + k1 x + k2) / (k3 x² + k4 x + k5).

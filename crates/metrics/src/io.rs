@@ -6,7 +6,7 @@
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
-use crate::srgb_encode;
+use crate::display::srgb_encode;
 
 /// The most pixels an EXR may declare before piaf reads it: 8192², 0.8 GB as linear RGB.
 /// The size in the header is checked first, so a small file that claims a huge image is

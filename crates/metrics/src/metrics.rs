@@ -1,6 +1,7 @@
 //! relMSE, SMAPE, PSNR and SSIM (see the crate docs for the conventions).
 
-use crate::{ImageRef, display, hdr_flip};
+use crate::display::{ImageRef, display};
+use crate::flip::hdr_flip;
 
 /// The ε of relMSE used throughout piaf's reports.
 pub const REL_MSE_EPSILON: f64 = 0.01;

@@ -1,7 +1,7 @@
 //! What the stability suite reports of an output besides its mean error: the tail of the
 //! per-pixel error, how much energy it kept, and how many values are unusable.
 
-use crate::rel_mse;
+use crate::metrics::rel_mse;
 
 /// The `q`-quantile (0..=1) of the per-pixel relMSE (ε = `epsilon`), by the nearest rank
 /// below: `q = 0.999` is the error that only 0.1 % of the pixels exceed. 0 for an empty

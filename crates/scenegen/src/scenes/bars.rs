@@ -1,6 +1,6 @@
 //! The bars scene (the paper's Fig. 5): coloured hard-to-soft shadows of a lattice.
 
-use super::{Camera, Scene, UP, diffuse, emitter};
+use super::scene::{Camera, Scene, UP, diffuse, emitter};
 use crate::math::v3;
 use crate::mesh::{Mesh, aabb_box, quad, rect_facing};
 

@@ -1,6 +1,6 @@
 //! The Cornell box, and its measured colours and camera, which the water scene reuses.
 
-use super::{Camera, DOWN, Scene, UP, centroid, diffuse, emitter};
+use super::scene::{Camera, DOWN, Scene, UP, centroid, diffuse, emitter};
 use crate::math::{V3, v3};
 use crate::mesh::{Mesh, quad};
 

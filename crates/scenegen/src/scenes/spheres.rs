@@ -1,6 +1,6 @@
 //! The spheres scene (the paper's Fig. 6): rough and mirror spheres on bricks.
 
-use super::{Camera, Scene, UP, emitter};
+use super::scene::{Camera, Scene, UP, emitter};
 use crate::math::{V3, v3};
 use crate::mesh::{Mesh, quad_with_uvs, rect_facing, sphere};
 use crate::obj::Material;

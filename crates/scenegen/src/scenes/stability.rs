@@ -9,7 +9,7 @@
 //! (a, c, d)) rather than re-oriented by [`quad`](crate::mesh::quad), and the materials
 //! load to the same values.
 
-use super::{Camera, Scene, emitter};
+use super::scene::{Camera, Scene, emitter};
 use crate::math::{V3, v3};
 use crate::mesh::Mesh;
 use crate::obj::Material;

@@ -3,7 +3,7 @@
 
 use super::bust::bust;
 use super::cornell::{CORNELL_LIGHT, GREEN, RED, WHITE, cornell_camera};
-use super::{DOWN, Scene, centroid, diffuse, emitter};
+use super::scene::{DOWN, Scene, centroid, diffuse, emitter};
 use crate::math::{V3, sin_cos, v3};
 use crate::mesh::{heightfield_volume, quad};
 use crate::obj::Material;
