@@ -152,8 +152,154 @@ fn absurd_sizes_and_sample_counts_are_refused_before_any_allocation() {
         (&["--spp", "2147483648"][..], "the 31-bit cluster count"),
     ] {
         let (code, err, written) = render(d, &obj, &camera, more);
-        assert_eq!(code, Some(1), "{more:?}: {err}");
+        // A value out of its range is a usage error (2); a render too big for this
+        // machine's memory fails on the environment (1).
+        let usage = if expect == "GiB of memory" { 1 } else { 2 };
+        assert_eq!(code, Some(usage), "{more:?}: {err}");
         assert!(err.contains(expect), "{more:?}: {err}");
         assert!(!written);
     }
+}
+
+/// Issue 14: `Pr nan` was accepted (a NaN survives clamping) and finite but huge `Ke` or
+/// `Kd` overflowed the f32 cluster sums: the render exited 0 with a capture its own
+/// verify rejected. Every MTL number piaf uses is now checked against its range, and the
+/// error names the MTL file and line.
+#[test]
+fn mtl_numbers_out_of_range_are_refused_with_file_and_line() {
+    let dir = temp_dir();
+    let d = dir.path();
+    let obj = write_scene(d, "floor", "", "");
+    let camera = write_camera(d, "[0, 1, -3]", "[0, 0, 0]", "[0, 1, 0]", (8, 8));
+    for (white, expect) in [
+        (
+            "Pm 1\nPr nan",
+            "line 3: material \"white\": Pr NaN must be in 0..=1",
+        ),
+        (
+            "Pm 1\nPr 2",
+            "line 3: material \"white\": Pr 2 must be in 0..=1",
+        ),
+        (
+            "Pm inf",
+            "line 2: material \"white\": Pm inf must be in 0..=1",
+        ),
+        ("Kd 1e30 0.5 0.5", "line 2: material \"white\": Kd"),
+        ("Ks 0.5 -1 0.5", "line 2: material \"white\": Ks"),
+        ("illum 7\nNi 1e30", "line 3: material \"white\": Ni"),
+    ] {
+        let mtl = format!("newmtl white\n{white}\nnewmtl light\nKe 10 10 10\n");
+        std::fs::write(d.join("m.mtl"), mtl).unwrap();
+        let (code, err, written) = render(d, &obj, &camera, &[]);
+        assert_eq!(code, Some(1), "{white}: {err}");
+        assert!(
+            err.contains("m.mtl: ") && err.contains(expect),
+            "{white}: {err}"
+        );
+        assert!(!written, "{white}: nothing is written");
+    }
+    // Radiance no f32 cluster sum can hold, on the light's line.
+    let mtl = "newmtl white\nKd 0.5 0.5 0.5\nnewmtl light\n\nKe 1e30 1e30 1e30\n";
+    std::fs::write(d.join("m.mtl"), mtl).unwrap();
+    let (code, err, written) = render(d, &obj, &camera, &[]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("m.mtl: line 5: material \"light\": Ke") && err.contains("overflows"),
+        "{err}"
+    );
+    assert!(!written);
+}
+
+/// Issue 14: an eye at 3e38 was refused with "target must differ from eye".
+#[test]
+fn a_camera_with_huge_coordinates_is_refused_as_too_large() {
+    let dir = temp_dir();
+    let d = dir.path();
+    let obj = write_scene(d, "floor", "", "");
+    let camera = write_camera(d, "[3e38, 1, -3]", "[0, 0, 0]", "[0, 1, 0]", (8, 8));
+    let (code, err, written) = render(d, &obj, &camera, &[]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("camera.json") && err.contains("coordinates too large"),
+        "{err}"
+    );
+    assert!(!written);
+}
+
+/// A scene may name any path: a device such as `/dev/zero` was read without end (found
+/// while writing the scene fuzzer). Inputs must be regular files.
+#[cfg(unix)]
+#[test]
+fn scene_inputs_that_are_not_regular_files_are_refused() {
+    let dir = temp_dir();
+    let d = dir.path();
+    let camera = write_camera(d, "[0, 1, -3]", "[0, 0, 0]", "[0, 1, 0]", (8, 8));
+    let obj = write_scene(d, "floor", "", "");
+    let text = std::fs::read_to_string(&obj).unwrap();
+    std::fs::write(&obj, text.replace("mtllib m.mtl", "mtllib /dev/zero")).unwrap();
+    let (code, err, written) = render(d, &obj, &camera, &[]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("/dev/zero") && err.contains("not a regular file"),
+        "{err}"
+    );
+    assert!(!written);
+}
+
+/// The scene fuzzer's cut of its input (`fuzz/fuzz_targets/scene.rs`; the same few
+/// lines): NUL bytes separate the OBJ, the MTL, `camera.json`, `scene.toml` and the PNG.
+fn load_fuzz_scene(dir: &Path, data: &[u8]) {
+    const FILES: [&str; 5] = ["a.obj", "m.mtl", "camera.json", "scene.toml", "t.png"];
+    let mut parts = data.splitn(FILES.len(), |&b| b == 0);
+    for name in FILES {
+        std::fs::write(dir.join(name), parts.next().unwrap_or(&[])).unwrap();
+    }
+    let _ = piaf_tracer::Scene::from_obj(&dir.join("a.obj"), &dir.join("camera.json"));
+    let _ = piaf_tracer::Scene::from_scene_file(&dir.join("scene.toml"));
+}
+
+/// The inputs of `target` (`scene`, `exr`) in the fuzzer's corpus, and the crashes it
+/// found (`fuzz/regressions/<target>-*`).
+fn fuzz_inputs(target: &str) -> Vec<Vec<u8>> {
+    let root = crate::support::repo_root().join("fuzz");
+    let mut paths: Vec<_> = std::fs::read_dir(root.join("corpus").join(target))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    paths.extend(
+        std::fs::read_dir(root.join("regressions"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| {
+                p.file_name()
+                    .is_some_and(|n| n.to_string_lossy().starts_with(&format!("{target}-")))
+            }),
+    );
+    paths.iter().map(|p| std::fs::read(p).unwrap()).collect()
+}
+
+/// The scene fuzzer's corpus and regressions load to a scene or an error, never a panic.
+#[test]
+fn scene_fuzzer_regressions_and_seeds_never_panic() {
+    let dir = temp_dir();
+    let inputs = fuzz_inputs("scene");
+    for data in &inputs {
+        load_fuzz_scene(dir.path(), data);
+    }
+    assert!(inputs.len() >= 5, "{} inputs", inputs.len());
+}
+
+/// The EXR fuzzer's corpus and regressions read to an image or an error, never a panic.
+#[test]
+fn exr_fuzzer_regressions_and_seeds_never_panic() {
+    let dir = temp_dir();
+    let path = dir.path().join("input.exr");
+    let inputs = fuzz_inputs("exr");
+    let mut read = 0;
+    for data in &inputs {
+        std::fs::write(&path, data).unwrap();
+        read += piaf_metrics::read_exr(&path).is_ok() as usize;
+    }
+    assert!(inputs.len() >= 5, "{} inputs", inputs.len());
+    assert!(read >= 5, "the seeds are valid EXRs: {read} read");
 }

@@ -209,7 +209,10 @@ fn render_refuses_bad_input_before_work() {
             .args(args)
             .output()
             .unwrap();
-        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        // A scene that cannot be loaded fails on the input (1); a value out of its range
+        // is a usage error (2).
+        let code = if args[1] == "cornell" { 2 } else { 1 };
+        assert_eq!(o.status.code(), Some(code), "{args:?}: {}", stderr(&o));
         assert!(stderr(&o).contains(needle), "{args:?}: {}", stderr(&o));
         assert!(!std::path::Path::new(out).exists());
     }
@@ -273,7 +276,8 @@ fn interrupted_render_writes_the_samples_done() {
     let mut rest = String::new();
     std::io::Read::read_to_string(&mut stderr, &mut rest).unwrap();
     let status = child.wait().unwrap();
-    assert!(status.success(), "{rest}");
+    // Stopped by Ctrl-C after writing the samples done: 130, as shells expect.
+    assert_eq!(status.code(), Some(130), "{rest}");
     assert!(rest.contains("interrupted"), "{rest}");
     let c = Capture::open(&out).unwrap();
     c.verify().unwrap();
@@ -373,7 +377,12 @@ fn filter_parameters_out_of_range_are_refused_before_work() {
         ];
         args.extend_from_slice(extra);
         let o = piaf(&args);
-        assert_eq!(o.status.code(), Some(1), "{extra:?}: {}", stderr(&o));
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{extra:?}: a usage error: {}",
+            stderr(&o)
+        );
         assert!(stderr(&o).contains(needle), "{extra:?}: {}", stderr(&o));
         assert!(!out.exists());
     }
@@ -539,6 +548,34 @@ fn metrics_measures_an_image_against_a_reference() {
         assert!(v > 0.0 && v.is_finite(), "{key} = {v}");
     }
     assert!(other["metrics"]["ssim"].as_f64().unwrap() < 1.0);
+    // The error map: the image and a colour bar under it; black where the images agree.
+    let (map, same_map) = (dir.path().join("map.png"), dir.path().join("same.png"));
+    for (reference, out) in [(&eb, &map), (&ea, &same_map)] {
+        let o = piaf(&[
+            "metrics",
+            ea.to_str().unwrap(),
+            reference.to_str().unwrap(),
+            "--error-map",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let decode = |p: &std::path::Path| {
+        let img = image::open(p).unwrap().to_rgb8();
+        (img.width(), img.height(), img.into_raw())
+    };
+    let (w, h, differs) = decode(&map);
+    assert_eq!(w, 16);
+    assert!(h > 16, "a colour bar under the 16 rows");
+    let (_, _, agrees) = decode(&same_map);
+    let image_bytes = 16 * 16 * 3;
+    assert!(
+        agrees[..image_bytes]
+            .iter()
+            .zip(&differs[..image_bytes])
+            .all(|(a, d)| a <= d)
+    );
+    assert!(agrees[..image_bytes] != differs[..image_bytes]);
     // Sizes must match; the error names both files.
     let small = dir.path().join("small.capture");
     let o = std::process::Command::new(crate::support::piaf_bin())
@@ -653,4 +690,40 @@ fn sweep_and_filter_give_the_same_image_for_one_setting() {
     let same =
         std::fs::read(&filtered).unwrap() == std::fs::read(swept.join("d16-s3.exr")).unwrap();
     assert!(same, "piaf sweep and piaf filter differ for d = 16, σ = 3");
+}
+
+/// The bundled scenes are embedded: `piaf scenes` lists them, and one renders — and its
+/// capture resumes — from a folder without `scenes/`.
+#[test]
+fn bundled_scenes_render_and_resume_from_any_folder() {
+    let dir = temp_dir();
+    let run = |args: &[&str]| {
+        std::process::Command::new(crate::support::piaf_bin())
+            .current_dir(dir.path())
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let o = run(&["scenes"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for name in ["cornell", "spheres", "bars", "water"] {
+        assert!(stdout(&o).contains(name), "{}", stdout(&o));
+    }
+    let o = run(&[
+        "render",
+        "cornell",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--spp",
+        "4",
+        "--out",
+        "c.capture",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&["render", "--resume", "c.capture", "--spp", "8"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c = Capture::open(&dir.path().join("c.capture")).unwrap();
+    assert_eq!(c.header().samples_per_pixel, 8);
 }

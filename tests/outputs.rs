@@ -35,7 +35,7 @@ fn no_output_replaces_an_input_or_another_output() {
         (vec!["merge", c, c, "--out", c], "also an input"),
     ] {
         let o = piaf(&args);
-        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
         assert!(stderr(&o).contains(expect), "{args:?}: {}", stderr(&o));
         assert_eq!(std::fs::read(&capture).unwrap(), before, "{args:?}");
         assert!(!exr.exists(), "{args:?} wrote {e}");
@@ -45,10 +45,12 @@ fn no_output_replaces_an_input_or_another_output() {
     let o = piaf(&["filter", c, "--out", e, "--png", png.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(std::fs::read(&capture).unwrap(), before);
-    // The image spelled through "./" is the same file as --out: refused.
-    let again = dir.path().join(".").join("f.exr");
-    let o = piaf(&["filter", c, "--out", e, "--png", again.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(1));
+    // The capture spelled through "./" is still the input: refused.
+    let again = dir.path().join(".").join("a.capture");
+    let o = piaf(&["reject", c, "--out", again.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("also an input"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&capture).unwrap(), before);
 }
 
 #[test]
@@ -97,7 +99,7 @@ fn the_filters_window_limit_is_the_one_quoted() {
         "--out",
         dir.path().join("f.exr").to_str().unwrap(),
     ]);
-    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("1..=127"), "{}", stderr(&o));
 }
 
@@ -195,4 +197,36 @@ fn in_memory_reading_gives_the_same_image() {
     );
     let o = piaf(&["inspect", "--verify", "--in-memory", c]);
     assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// The command a user reaches for on a damaged file does not crash on it: one 4-byte edit
+/// of CLINDEX[1] (no checksum fixed) makes `inspect` and `compare` say so, exit 1.
+#[test]
+fn inspect_and_compare_report_a_damaged_cluster_index() {
+    let dir = temp_dir();
+    let data = random_capture(4, 4, 3, 2, 8, 1);
+    let n_clusters = data.clusters.len() as u32;
+    let mut bytes = data.to_bytes().unwrap();
+    // CLINDEX is the first section: its offset is entry 0's field at 24.
+    let at = crate::support::table_field(&bytes, 0, 24);
+    let clindex = u64::from_le_bytes(bytes[at..at + 8].try_into().unwrap()) as usize;
+    bytes[clindex + 4..clindex + 8].copy_from_slice(&n_clusters.to_le_bytes());
+    let damaged = dir.path().join("damaged.capture");
+    std::fs::write(&damaged, &bytes).unwrap();
+    let sound = dir.path().join("sound.capture");
+    data.write_atomic(&sound).unwrap();
+    let d = damaged.to_str().unwrap();
+    for args in [
+        vec!["inspect", d],
+        vec!["inspect", "--json", d],
+        vec!["compare", sound.to_str().unwrap(), d],
+    ] {
+        let o = piaf(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("cluster index"),
+            "{args:?}: {}",
+            stderr(&o)
+        );
+    }
 }

@@ -45,20 +45,28 @@ impl MethodArg {
     }
 }
 
+/// The flags `filter` and `reject` share: one definition, one default, one range.
+#[derive(Debug, Args)]
+pub struct WindowArgs {
+    /// Window width σ in pixels (odd, 1..=127) of the filter and of noise removal.
+    #[arg(long, default_value_t = FilterRequest::default().sigma)]
+    pub sigma: u32,
+    /// Luminance similarity µ of two clusters, a fraction.
+    #[arg(long, default_value_t = FilterRequest::default().mu)]
+    pub mu: f32,
+}
+
 #[derive(Debug, Args)]
 pub struct FilterArgs {
+    /// The capture to filter (written by `piaf render`; never modified).
     pub capture: PathBuf,
     /// The filtered image (EXR).
     #[arg(long, short)]
     pub out: PathBuf,
     #[arg(long, value_enum, default_value_t = MethodArg::Poisson)]
     pub method: MethodArg,
-    /// Window width σ in pixels (odd).
-    #[arg(long, default_value_t = FilterRequest::default().sigma)]
-    pub sigma: u32,
-    /// Luminance similarity µ, a fraction.
-    #[arg(long, default_value_t = FilterRequest::default().mu)]
-    pub mu: f32,
+    #[command(flatten)]
+    pub window: WindowArgs,
     /// Density threshold d of the noise removal [default: 4]. With --method oidn, noise
     /// removal runs only when this is given: OIDN alone measured better overall
     /// (docs/filter.md, "Noise removal in front of OIDN").
@@ -91,8 +99,8 @@ pub struct FilterArgs {
 pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
     let request = FilterRequest {
         method: a.method.method(),
-        sigma: a.sigma,
-        mu: a.mu,
+        sigma: a.window.sigma,
+        mu: a.window.mu,
         density: a.density,
         mixing: match (a.mixture_prior, a.mixing) {
             (Some(tau), _) => Mixing::Prior(tau),
@@ -106,9 +114,8 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
         path: path.clone(),
         exposure: a.exposure,
     });
-    if preview.is_none() && !(a.exposure.is_finite() && a.exposure > 0.0) {
-        anyhow::bail!("--exposure {} must be a positive number", a.exposure);
-    }
+    // Checked even without --png, as a value out of range anywhere is.
+    piaf::check_exposure(a.exposure)?;
     let filtered = piaf::filter_file(&a.capture, &request, &a.out, preview.as_ref(), read)?;
     if let Some(r) = &filtered.rejection {
         eprintln!(
@@ -130,24 +137,26 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
         );
     }
     eprintln!(
-        "piaf: {} in {:.3} s; wrote {}",
+        "piaf: {} in {:.3} s; wrote {}{}",
         filtered.description,
         filtered.filter_seconds,
-        a.out.display()
+        a.out.display(),
+        a.png
+            .as_ref()
+            .map_or(String::new(), |p| format!(" and {}", p.display()))
     );
     Ok(())
 }
 
 #[derive(Debug, Args)]
 pub struct RejectArgs {
+    /// The capture to run noise removal on.
     pub capture: PathBuf,
     /// Density threshold d.
     #[arg(long, default_value_t = RejectionParams::paper().density)]
     pub density: u32,
-    #[arg(long, default_value_t = RejectionParams::paper().mu)]
-    pub mu: f32,
-    #[arg(long, default_value_t = RejectionParams::paper().window_px)]
-    pub sigma: u32,
+    #[command(flatten)]
+    pub window: WindowArgs,
     /// The new capture, with outlier bits set.
     #[arg(
         long,
@@ -163,7 +172,7 @@ pub struct RejectArgs {
 }
 
 pub fn run_reject(a: &RejectArgs, read: piaf::ReadMode) -> Result<()> {
-    let params = piaf::rejection_params(a.density, a.mu, a.sigma)?;
+    let params = piaf::rejection_params(a.density, a.window.mu, a.window.sigma)?;
     let out = if a.in_place { None } else { a.out.as_deref() };
     let run = piaf::reject_file(&a.capture, &params, out, read)?;
     let report = run.report;
@@ -181,6 +190,7 @@ pub fn run_reject(a: &RejectArgs, read: piaf::ReadMode) -> Result<()> {
 
 #[derive(Debug, Args)]
 pub struct SweepArgs {
+    /// The capture to sweep (never modified).
     pub capture: PathBuf,
     /// Density thresholds d to try, comma-separated.
     #[arg(long, value_delimiter = ',', default_values_t = SweepRequest::DEFAULT_DENSITIES)]
@@ -188,6 +198,7 @@ pub struct SweepArgs {
     /// Window widths σ to try, comma-separated.
     #[arg(long, value_delimiter = ',', default_values_t = [FilterRequest::default().sigma])]
     pub sigma: Vec<u32>,
+    /// Luminance similarity µ of two clusters, a fraction.
     #[arg(long, default_value_t = FilterRequest::default().mu)]
     pub mu: f32,
     /// A reference image (EXR) to measure relMSE against.
@@ -196,6 +207,7 @@ pub struct SweepArgs {
     /// Directory for the images, the contact sheet and the table.
     #[arg(long, short)]
     pub out: PathBuf,
+    /// Exposure of the contact sheet.
     #[arg(long, default_value_t = piaf::Writing::default().exposure)]
     pub exposure: f32,
 }

@@ -23,7 +23,8 @@ pub struct EvalArgs {
     /// Scenes to evaluate, comma-separated (default: every bundled scene).
     #[arg(long, value_delimiter = ',')]
     pub scenes: Option<Vec<String>>,
-    /// Directory for results.md; charts and crops go to its results/ folder.
+    /// Directory for results.md (or stability.md); charts and crops go to its results/
+    /// folder. `--out docs` regenerates the committed pages.
     #[arg(long, default_value_os_t = EvalOptions::default().out)]
     pub out: PathBuf,
 }

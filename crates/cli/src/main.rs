@@ -3,8 +3,10 @@
 //! its own.
 //!
 //! Exit codes: 0 success; 1 the command failed on its input or environment (a damaged or
-//! missing file, an unsupported version, a refused comparison); 2 a usage error (clap);
-//! 101 an internal bug (a panic).
+//! missing file, an unsupported version, a refused comparison, an output that cannot be
+//! written); 2 a usage error (clap's, or a value out of its range, options that do not go
+//! together, an output named like another kind of file); 130 a render stopped by Ctrl-C
+//! (the samples done are written); 101 an internal bug (a panic).
 
 mod compare;
 mod filter;
@@ -32,6 +34,8 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// List the bundled scenes (they are embedded: they render from any folder).
+    Scenes,
     /// Render a scene: write its capture, the path-traced image (EXR) and a PNG preview.
     Render(render::RenderArgs),
     /// Chart error against time for every method on the bundled scenes (docs/results.md).
@@ -53,6 +57,19 @@ enum Command {
     Reject(filter::RejectArgs),
     /// Try several noise removal settings from one mapping: images, a contact sheet, a table.
     Sweep(filter::SweepArgs),
+    /// Write a capture's buffers as one EXR with named channels (the path-traced image,
+    /// each layer's R and I, texture, clusters and outliers, emission, albedo, normal,
+    /// depth, samples), as tev, Nuke and Blender read them; or one RGB buffer as PFM.
+    Export {
+        /// The capture file.
+        capture: PathBuf,
+        /// The image to write: .exr (every buffer) or .pfm (one RGB buffer).
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Only these channel groups, comma-separated (e.g. beauty,normal,direct_radiance).
+        #[arg(long, value_delimiter = ',')]
+        layer: Vec<String>,
+    },
     /// Show a capture's header, section table and cluster statistics (the paper's Table 2).
     Inspect {
         /// The capture file.
@@ -73,11 +90,17 @@ enum Command {
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
+        /// Also write the per-pixel HDR-FLIP map here, false-coloured (PNG), with a colour
+        /// bar under it from 0 (left) to 1 (right).
+        #[arg(long, value_name = "PNG")]
+        error_map: Option<PathBuf>,
     },
     /// Compare two captures: header differences, per-layer clusters and energy, and the
     /// per-pixel difference of their path-traced images.
     Compare {
+        /// The first capture.
         a: PathBuf,
+        /// The second capture, of the same image size.
         b: PathBuf,
         /// Print JSON instead of text.
         #[arg(long)]
@@ -98,7 +121,11 @@ fn main() -> ExitCode {
         piaf::ReadMode::Mapped
     };
     let result = match cli.command {
-        Command::Render(args) => render::run(&args, read),
+        Command::Scenes => scenes(),
+        Command::Render(args) => match render::run(&args, read) {
+            Ok(true) => return ExitCode::from(130),
+            other => other.map(drop),
+        },
         Command::Merge { captures, out } => merge(&captures, &out, read),
         Command::Eval(args) => harness::run_eval(&args),
         Command::Reference(args) => harness::run_reference(&args),
@@ -110,18 +137,28 @@ fn main() -> ExitCode {
             verify,
             json,
         } => inspect::run(&capture, verify, json, read),
+        Command::Export {
+            capture,
+            out,
+            layer,
+        } => export(&capture, &out, &layer, read),
         Command::Compare { a, b, json } => compare::run(&a, &b, json, read),
         Command::Metrics {
             test,
             reference,
             json,
-        } => metrics(&test, &reference, json),
+            error_map,
+        } => metrics(&test, &reference, json, error_map.as_deref()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("piaf: error: {e:#}");
-            ExitCode::from(1)
+            match e.downcast_ref::<piaf::Error>().map(piaf::Error::kind) {
+                Some(piaf::ErrorKind::Parameter) => ExitCode::from(2),
+                Some(piaf::ErrorKind::Interrupted) => ExitCode::from(130),
+                _ => ExitCode::from(1),
+            }
         }
     }
 }
@@ -139,8 +176,17 @@ fn merge(captures: &[PathBuf], out: &std::path::Path, read: piaf::ReadMode) -> a
     Ok(())
 }
 
-fn metrics(test: &std::path::Path, reference: &std::path::Path, json: bool) -> anyhow::Result<()> {
+fn metrics(
+    test: &std::path::Path,
+    reference: &std::path::Path,
+    json: bool,
+    error_map: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
     let m = piaf::measure(test, reference)?;
+    if let Some(out) = error_map {
+        piaf::write_error_map(test, reference, out)?;
+        eprintln!("piaf: wrote the FLIP error map {}", out.display());
+    }
     if json {
         return print::print_stdout(&format!("{}\n", serde_json::to_string_pretty(&m)?));
     }
@@ -153,5 +199,28 @@ fn metrics(test: &std::path::Path, reference: &std::path::Path, json: bool) -> a
     if bad > 0 {
         text += &format!("warning    {bad} non-finite or negative values in the test image\n");
     }
+    print::print_stdout(&text)
+}
+
+fn export(
+    capture: &std::path::Path,
+    out: &std::path::Path,
+    layers: &[String],
+    read: piaf::ReadMode,
+) -> anyhow::Result<()> {
+    let exported = piaf::export(capture, out, layers, read)?;
+    eprintln!(
+        "piaf: wrote {} ({})",
+        out.display(),
+        exported.groups.join(", ")
+    );
+    Ok(())
+}
+
+fn scenes() -> anyhow::Result<()> {
+    let text: String = piaf::bundled_scenes()
+        .iter()
+        .map(|s| format!("{:<10} {}\n", s.name, s.description))
+        .collect();
     print::print_stdout(&text)
 }

@@ -19,10 +19,12 @@ use crate::cluster::ClusterStatistics;
 use crate::data::{CaptureData, ExtraSection};
 use crate::error::{CaptureError, Problem};
 use crate::header::{self, CaptureHeader, MAX_HEADER_BYTES};
+use crate::invariants::{Views, check_cluster_index, check_index_ends, check_invariants};
 use crate::layout::{
     MAGIC, MAX_SECTIONS, PRELUDE_LEN, Prelude, SECTION_ALIGN, SECTION_ENTRY_LEN, SectionEntry,
     SectionKind, VERSION_MAJOR, VERSION_MINOR,
 };
+use crate::staged::StagedFile;
 use crate::write::{self, SectionRef};
 
 #[cfg(target_endian = "big")]
@@ -107,6 +109,12 @@ impl Capture {
 
     pub fn open_with(path: &Path, mode: OpenMode) -> Result<Capture, CaptureError> {
         let io = |e| CaptureError::new(path, Problem::Io(e));
+        // A device or FIFO is no capture: reading `/dev/zero` into memory would never end,
+        // and opening a FIFO blocks until some writer appears.
+        let meta = std::fs::metadata(path).map_err(io)?;
+        if !meta.is_file() {
+            return Err(CaptureError::new(path, Problem::NotARegularFile));
+        }
         let backing = match mode {
             OpenMode::InMemory => Backing::from_bytes(&std::fs::read(path).map_err(io)?),
             OpenMode::ReadOnly | OpenMode::CopyOnWrite => {
@@ -298,11 +306,7 @@ impl Capture {
 
     /// [`Capture::write_atomic`] up to the rename: nothing at `path` changes until the
     /// staged file is committed.
-    pub fn stage(
-        &self,
-        path: &Path,
-        header: &CaptureHeader,
-    ) -> Result<crate::StagedFile, CaptureError> {
+    pub fn stage(&self, path: &Path, header: &CaptureHeader) -> Result<StagedFile, CaptureError> {
         header
             .check()
             .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e.to_string())))?;
@@ -315,6 +319,26 @@ impl Capture {
                 Problem::Inconsistent("a new header must keep the image size and layers".into()),
             ));
         }
+        // The capture was opened without `verify`, perhaps: what is written must pass it.
+        check_cluster_index(
+            self.cluster_index(),
+            self.clusters().len(),
+            header.max_clusters,
+        )
+        .and_then(|()| {
+            check_invariants(&Views {
+                header,
+                cluster_index: self.cluster_index(),
+                clusters: self.clusters(),
+                sample_count: self.sample_count(),
+                depth: self.depth(),
+                normal: self.normal(),
+                texture: self.texture(),
+                emission: self.emission(),
+                radiance: self.radiance(),
+            })
+        })
+        .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e)))?;
         write::stage(path, header, &self.section_refs())
     }
 
@@ -381,8 +405,21 @@ type Parsed = (
 );
 
 /// Validates the structure of a capture (everything but section CRCs and cluster
-/// invariants) without reading the large sections.
+/// invariants) without reading the large sections. Each step checks what the next one
+/// relies on, in the order of the file: the prelude locates the header and the section
+/// table, the table locates the sections.
 fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
+    let prelude = read_prelude(bytes)?;
+    let (header, header_range) = read_header(bytes, &prelude)?;
+    let (sections, table_range) = read_section_table(bytes, &prelude, &header_range)?;
+    check_section_spans(bytes, &sections, table_range.end as u64)?;
+    let ranges = known_section_ranges(&sections, &header)?;
+    check_cluster_index_ends(bytes, &ranges)?;
+    Ok((prelude, header, sections, ranges))
+}
+
+/// The prelude: magic, version, its checksum and the file length it declares.
+fn read_prelude(bytes: &[u8]) -> Result<Prelude, Problem> {
     let file_len = bytes.len() as u64;
     let prelude_bytes: &[u8; PRELUDE_LEN] = bytes
         .get(..PRELUDE_LEN)
@@ -412,7 +449,12 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
         });
     }
 
-    // Header.
+    Ok(prelude)
+}
+
+/// The header: where the prelude puts it, its checksum, its decode and range checks.
+fn read_header(bytes: &[u8], prelude: &Prelude) -> Result<(CaptureHeader, Range<usize>), Problem> {
+    let file_len = bytes.len() as u64;
     let header_end = prelude.header_offset.checked_add(prelude.header_len);
     let header_range = match header_end {
         Some(end)
@@ -449,8 +491,17 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
         });
     }
     header.check()?;
+    Ok((header, header_range))
+}
 
-    // Section table.
+/// The section table: where the prelude puts it (after the header), its checksum, zero
+/// padding before it, and its entries.
+fn read_section_table(
+    bytes: &[u8],
+    prelude: &Prelude,
+    header_range: &Range<usize>,
+) -> Result<(Vec<SectionEntry>, Range<usize>), Problem> {
+    let file_len = bytes.len() as u64;
     let table_len = prelude.section_count as u64 * SECTION_ENTRY_LEN as u64;
     let table_end = prelude.table_offset.checked_add(table_len);
     let table_range = match table_end {
@@ -483,10 +534,20 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
         .chunks_exact(SECTION_ENTRY_LEN)
         .map(SectionEntry::decode)
         .collect();
+    Ok((sections, table_range))
+}
 
-    // Every section: aligned, whole elements, inside the file, not overlapping anything.
+/// Every section: aligned, whole elements, inside the file, not overlapping anything
+/// (the table, which ends at `table_end`, or another section), zero padding between,
+/// and the last one ending the file.
+fn check_section_spans(
+    bytes: &[u8],
+    sections: &[SectionEntry],
+    table_end: u64,
+) -> Result<(), Problem> {
+    let file_len = bytes.len() as u64;
     let mut spans: Vec<(u64, u64, String)> = Vec::with_capacity(sections.len());
-    for e in &sections {
+    for e in sections {
         let tag = e.tag_name();
         if !e.offset.is_multiple_of(SECTION_ALIGN) {
             return Err(Problem::SectionMisaligned {
@@ -520,7 +581,7 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
         spans.push((e.offset, end, tag));
     }
     spans.sort_by_key(|s| (s.0, s.1));
-    let mut prev_end = table_range.end as u64;
+    let mut prev_end = table_end;
     let mut prev_tag = "section table".to_string();
     for (start, end, tag) in &spans {
         if *start < prev_end {
@@ -539,10 +600,17 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
             actual: file_len,
         });
     }
+    Ok(())
+}
 
-    // Known sections: right type and count, each exactly once.
+/// Known sections: right type and count, each exactly once; their byte ranges in
+/// [`SectionKind::ALL`] order.
+fn known_section_ranges(
+    sections: &[SectionEntry],
+    header: &CaptureHeader,
+) -> Result<[Range<usize>; SectionKind::ALL.len()], Problem> {
     let mut known: [Option<Range<usize>>; SectionKind::ALL.len()] = Default::default();
-    for e in &sections {
+    for e in sections {
         let Some(kind) = e.kind() else { continue };
         let tag = e.tag_name();
         let ty = kind.element_type();
@@ -555,7 +623,7 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
                 found_size: e.element_size,
             });
         }
-        if let Some(expected) = kind.expected_count(&header)
+        if let Some(expected) = kind.expected_count(header)
             && expected != e.element_count
         {
             return Err(Problem::SectionCount {
@@ -577,16 +645,21 @@ fn parse(bytes: &[u8]) -> Result<Parsed, Problem> {
     {
         *range = slot.ok_or(Problem::MissingSection { tag: kind.name() })?;
     }
+    Ok(ranges)
+}
 
-    // The cluster index: its ends are checked here, in O(1); the steps between them
-    // by `verify`. `cluster_range` clamps, so a damaged step gives a wrong slice, never
-    // an out-of-bounds one.
+/// The cluster index: its ends are checked here, in O(1); the steps between them by
+/// `verify`. `cluster_range` clamps, so a damaged step gives a wrong slice, never an
+/// out-of-bounds one.
+fn check_cluster_index_ends(
+    bytes: &[u8],
+    ranges: &[Range<usize>; SectionKind::ALL.len()],
+) -> Result<(), Problem> {
     let index: &[u32] = bytemuck::try_cast_slice(&bytes[ranges[0].clone()])
         .expect("aligned, whole u32 elements (checked above)");
     let n_clusters = ranges[1].len() / std::mem::size_of::<ClusterStatistics>();
     check_index_ends(index, n_clusters).map_err(Problem::ClusterIndex)?;
-
-    Ok((prelude, header, sections, ranges))
+    Ok(())
 }
 
 fn check_zero(bytes: &[u8], start: usize, end: usize, before: &str) -> Result<(), Problem> {
@@ -600,46 +673,50 @@ fn check_zero(bytes: &[u8], start: usize, end: usize, before: &str) -> Result<()
     }
 }
 
-fn check_index_ends(index: &[u32], n_clusters: usize) -> Result<(), String> {
-    match (index.first(), index.last()) {
-        (Some(0), Some(&last)) if last as usize == n_clusters => Ok(()),
-        (first, last) => Err(format!(
-            "runs from {first:?} to {last:?}, must run from 0 to the {n_clusters} clusters"
-        )),
-    }
-}
-
-/// A valid CSR index starts at 0, never decreases, gives each pixel layer at most
-/// `max_clusters` clusters and ends at the number of clusters.
-pub(crate) fn check_cluster_index(
-    index: &[u32],
-    n_clusters: usize,
-    max_clusters: u32,
-) -> Result<(), String> {
-    check_index_ends(index, n_clusters)?;
-    for (i, w) in index.windows(2).enumerate() {
-        if w[1] < w[0] || w[1] - w[0] > max_clusters {
-            return Err(format!(
-                "pixel layer {i} has offsets {}..{}: decreasing, or more than {max_clusters} clusters",
-                w[0], w[1]
-            ));
-        }
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::example::tiny_capture;
 
+    #[cfg(unix)]
     #[test]
-    fn index_checks() {
-        assert!(check_cluster_index(&[0, 2, 2, 5], 5, 8).is_ok());
-        assert!(check_cluster_index(&[1, 2], 2, 8).is_err());
-        assert!(check_cluster_index(&[0, 2], 3, 8).is_err());
-        assert!(check_cluster_index(&[0, 3, 2, 5], 5, 8).is_err());
-        assert!(check_cluster_index(&[0, 9], 9, 8).is_err());
-        assert!(check_cluster_index(&[], 0, 8).is_err());
+    fn devices_and_folders_are_not_captures() {
+        for mode in [
+            OpenMode::InMemory,
+            OpenMode::ReadOnly,
+            OpenMode::CopyOnWrite,
+        ] {
+            for path in ["/dev/zero", "/"] {
+                let err = Capture::open_with(Path::new(path), mode).unwrap_err();
+                assert!(matches!(err.problem, Problem::NotARegularFile), "{err}");
+            }
+        }
+    }
+
+    /// A decreasing index step, copied out of an unverified capture, made
+    /// `CaptureData::clusters_of` slice backwards (a panic).
+    #[test]
+    fn clusters_of_a_damaged_index_is_a_wrong_slice_not_a_panic() {
+        let mut data = tiny_capture();
+        data.cluster_index[1] = 6;
+        let bytes = {
+            // `to_bytes` refuses an inconsistent index: damage the encoded bytes instead.
+            let good = tiny_capture().to_bytes().unwrap();
+            let c = Capture::from_bytes(&good).unwrap();
+            let e = c
+                .sections()
+                .iter()
+                .find(|e| e.kind() == Some(SectionKind::ClusterIndex))
+                .unwrap();
+            let mut b = good.clone();
+            let at = e.offset as usize + 4;
+            b[at..at + 4].copy_from_slice(&6u32.to_le_bytes());
+            b
+        };
+        let copy = Capture::from_bytes(&bytes).unwrap().to_data();
+        assert_eq!(copy.cluster_index, data.cluster_index);
+        assert_eq!(copy.clusters_of(0, 1).len(), 0); // 6..3, clamped to 6..6
+        assert!(copy.check_consistent().is_err());
     }
 }
 

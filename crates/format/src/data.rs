@@ -1,6 +1,8 @@
 //! `CaptureData`, an owned capture in memory, and `CaptureBuilder`, which assembles one
 //! pixel layer at a time. Writers (the tracer, synthetic test captures) fill these and
-//! hand them to [`crate::write`]; readers use [`crate::Capture`] instead.
+//! hand them to [`crate::write`]; readers use [`crate::capture::Capture`] instead.
+//! [`CaptureData::verify`] checks them against the invariants of [`crate::invariants`]
+//! before they are written.
 //!
 //! Buffers that are per pixel layer (the cluster index, the texture buffers) are stored
 //! layer-major: element `layer × width × height + pixel_idx`, with
@@ -8,6 +10,7 @@
 
 use crate::cluster::ClusterStatistics;
 use crate::header::CaptureHeader;
+use crate::invariants::{Views, check_invariants};
 
 /// A section this build does not interpret, kept byte for byte (a newer minor's).
 #[derive(Debug, Clone, PartialEq)]
@@ -42,10 +45,16 @@ pub struct CaptureData {
 }
 
 impl CaptureData {
-    /// The clusters of pixel `pixel_idx` in `layer`, darkest first.
+    /// The clusters of pixel `pixel_idx` in `layer`, darkest first. Clamped like
+    /// [`crate::capture::Capture::cluster_range`]: data copied from an unverified capture
+    /// ([`crate::capture::Capture::to_data`]) may hold a damaged index, which gives a wrong slice
+    /// here, never a panic. [`CaptureData::check_consistent`] reports it.
     pub fn clusters_of(&self, layer: usize, pixel_idx: usize) -> &[ClusterStatistics] {
         let i = layer * self.header.n_pixels() + pixel_idx;
-        &self.clusters[self.cluster_index[i] as usize..self.cluster_index[i + 1] as usize]
+        let n = self.clusters.len();
+        let start = (self.cluster_index[i] as usize).min(n);
+        let end = (self.cluster_index[i + 1] as usize).clamp(start, n);
+        &self.clusters[start..end]
     }
 
     /// Checks that every buffer has the length the header implies and that the cluster
@@ -68,11 +77,30 @@ impl CaptureData {
                 return Err(format!("{name} has {found} elements, expected {expected}"));
             }
         }
-        crate::capture::check_cluster_index(
+        crate::invariants::check_cluster_index(
             &self.cluster_index,
             self.clusters.len(),
             self.header.max_clusters,
         )
+    }
+
+    /// What [`Capture::verify`](crate::capture::Capture::verify) checks, on data about to
+    /// be written (but no checksums: the writer computes them): the buffer lengths, the
+    /// cluster index and invariants 2–5 of the spec. Writers call it before the rename, so that piaf never leaves a
+    /// capture under its final name that its own `--verify` would reject.
+    pub fn verify(&self) -> Result<(), String> {
+        self.check_consistent()?;
+        check_invariants(&Views {
+            header: &self.header,
+            cluster_index: &self.cluster_index,
+            clusters: &self.clusters,
+            sample_count: &self.sample_count,
+            depth: &self.depth,
+            normal: &self.normal,
+            texture: &self.texture,
+            emission: &self.emission,
+            radiance: &self.radiance,
+        })
     }
 }
 

@@ -36,13 +36,15 @@ impl CaptureError {
 pub enum Problem {
     #[error("{0}")]
     Io(#[from] std::io::Error),
+    #[error("not a regular file (a folder, device or pipe)")]
+    NotARegularFile,
     #[error("file is {len} bytes, shorter than the 64-byte prelude")]
     TooShort { len: u64 },
     #[error("not a piaf capture: the magic bytes are {found:02x?}")]
     BadMagic { found: [u8; 8] },
     #[error(
         "capture format version {major}.{minor} is not supported by this build (reads {}.x)",
-        crate::VERSION_MAJOR
+        crate::layout::VERSION_MAJOR
     )]
     UnsupportedVersion { major: u16, minor: u16 },
     #[error(

@@ -1,15 +1,18 @@
 //! `Capture::verify`: the O(file size) checks that opening skips — every section's CRC-32
-//! and the cluster invariants of the spec (`formats/capture.md`, "Invariants").
+//! and the cluster invariants of the spec (`formats/capture.md`, "Invariants"). The
+//! invariants themselves are in [`crate::invariants`], which `CaptureData::verify` (in
+//! `data.rs`) checks on data about to be written.
 
 use crate::capture::Capture;
 use crate::error::{CaptureError, Problem};
+use crate::invariants::{Views, check_cluster_index, check_invariants};
 
 impl Capture {
     /// Checks every step of the cluster index (never decreasing, at most `max_clusters`
     /// per pixel layer): O(pixels), reading only `CLINDEX`. Stages that walk every pixel
     /// layer call it before they start; `verify` includes it.
     pub fn check_cluster_index(&self) -> Result<(), CaptureError> {
-        crate::capture::check_cluster_index(
+        check_cluster_index(
             self.cluster_index(),
             self.clusters().len(),
             self.header().max_clusters,
@@ -41,68 +44,59 @@ impl Capture {
     }
 
     fn check_invariants(&self) -> Result<(), String> {
-        let header = self.header();
-        let width = header.width as usize;
-        let at = |pixel: usize| format!("pixel ({}, {})", pixel % width, pixel / width);
-        let spp = self.sample_count();
-        for layer in 0..header.n_layers() {
-            for (pixel, &n_pixel) in spp.iter().enumerate() {
-                let clusters = self.clusters_of(layer, pixel);
-                let mut total: u64 = 0;
-                for (k, c) in clusters.iter().enumerate() {
-                    let finite = c
-                        .radiance
-                        .iter()
-                        .chain(&c.irradiance)
-                        .all(|v| v.is_finite())
-                        && c.min.is_finite()
-                        && c.max.is_finite();
-                    if c.n_samples() == 0 || !finite || !(0.0 <= c.min && c.min <= c.max) {
-                        return Err(format!(
-                            "{} layer {layer} cluster {k}: {} samples, luminance {}..{}, finite sums: {finite}",
-                            at(pixel),
-                            c.n_samples(),
-                            c.min,
-                            c.max
-                        ));
-                    }
-                    if k > 0 && clusters[k - 1].max > c.min {
-                        return Err(format!(
-                            "{} layer {layer}: clusters {} and {k} are not sorted by luminance ({} > {})",
-                            at(pixel),
-                            k - 1,
-                            clusters[k - 1].max,
-                            c.min
-                        ));
-                    }
-                    total += c.n_samples() as u64;
-                }
-                if total != n_pixel as u64 {
-                    return Err(format!(
-                        "{} layer {layer}: cluster counts sum to {total}, the pixel has {n_pixel} samples",
-                        at(pixel)
-                    ));
-                }
-            }
-        }
-        let finite3 = |v: &[f32; 3]| v.iter().all(|x| x.is_finite());
-        let buffers: [(&str, Option<usize>); 5] = [
-            (
-                "DEPTH",
-                self.depth().iter().position(|d| !d.is_finite() || *d < 0.0),
-            ),
-            ("NORMAL", self.normal().iter().position(|v| !finite3(v))),
-            ("TEXTURE", self.texture().iter().position(|v| !finite3(v))),
-            ("EMISSION", self.emission().iter().position(|v| !finite3(v))),
-            ("RADIANCE", self.radiance().iter().position(|v| !finite3(v))),
-        ];
-        for (name, bad) in buffers {
-            if let Some(i) = bad {
-                return Err(format!(
-                    "{name} element {i} is not finite (or a negative depth)"
-                ));
-            }
-        }
-        Ok(())
+        check_invariants(&Views {
+            header: self.header(),
+            cluster_index: self.cluster_index(),
+            clusters: self.clusters(),
+            sample_count: self.sample_count(),
+            depth: self.depth(),
+            normal: self.normal(),
+            texture: self.texture(),
+            emission: self.emission(),
+            radiance: self.radiance(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::example::tiny_capture;
+
+    /// Issue 14: a capture whose `SPP` (and cluster counts) disagree with the header's
+    /// samples per pixel passed `--verify`, and `merge`, which adds counts under the
+    /// headers' total, then overflowed a 31-bit count.
+    #[test]
+    fn verify_checks_spp_against_the_header() {
+        let mut data = tiny_capture();
+        data.header.samples_per_pixel = 1;
+        let capture = Capture::from_bytes(&data.to_bytes().unwrap()).unwrap();
+        let err = capture.verify().unwrap_err();
+        assert!(matches!(err.problem, Problem::Invariant(_)), "{err}");
+        assert!(err.to_string().contains("header says 1"), "{err}");
+        assert!(data.verify().unwrap_err().contains("header says 1"));
+    }
+
+    /// What `--verify` would reject is refused before the rename, and an earlier file of
+    /// that name stays.
+    #[test]
+    fn writing_refuses_data_that_verify_would_reject() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.capture");
+        tiny_capture().write_atomic(&path).unwrap();
+        let before = std::fs::read(&path).unwrap();
+        let mut data = tiny_capture();
+        data.radiance[0] = [f32::INFINITY, 0.0, 0.0];
+        let err = data.write_atomic(&path).unwrap_err();
+        assert!(err.to_string().contains("RADIANCE element 0"), "{err}");
+        let mut data = tiny_capture();
+        data.clusters[0].radiance[1] = f32::NAN;
+        assert!(data.write_atomic(&path).is_err());
+        assert_eq!(std::fs::read(&path).unwrap(), before);
+        // The same for a capture rewritten from an opened (unverified) one.
+        let capture = Capture::from_bytes(&data.to_bytes().unwrap()).unwrap();
+        let err = capture.write_atomic(&path, capture.header()).unwrap_err();
+        assert!(err.to_string().contains("finite sums: false"), "{err}");
+        assert_eq!(std::fs::read(&path).unwrap(), before);
     }
 }

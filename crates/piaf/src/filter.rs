@@ -16,6 +16,7 @@ use piaf_rejection::{RejectionParams, RejectionReport};
 use crate::error::{Context, Error, ErrorKind, Result};
 use crate::open::{ReadMode, open_verified};
 use crate::outputs::{FileKind, OutputSet};
+use crate::render::check_exposure;
 
 /// Which method makes the image.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -135,8 +136,11 @@ impl Default for FilterRequest {
     }
 }
 
-/// Noise removal's parameters with a window and µ checked.
+/// Noise removal's parameters with a window and µ checked. σ and µ are checked against
+/// the filter's ranges too (σ ≤ 127, narrower than noise removal's own 255), so that
+/// `reject`, `filter` and `sweep` accept the same values.
 pub fn rejection_params(density: u32, mu: f32, sigma: u32) -> Result<RejectionParams> {
+    filter_params(mu, sigma)?;
     let p = RejectionParams {
         density,
         mu,
@@ -245,24 +249,24 @@ pub fn filter_capture(capture: &mut Capture, request: &FilterRequest) -> Result<
         }
         method => {
             let (filter, name) = match method {
-                FilterMethod::Poisson => (piaf_filter::Method::Poisson, "Poisson"),
-                FilterMethod::CrossBilateral => {
-                    (piaf_filter::Method::CrossBilateral, "CrossBilateral")
-                }
-                _ => (piaf_filter::Method::None, "None"),
+                FilterMethod::Poisson => (piaf_filter::Method::Poisson, "Poisson filter"),
+                FilterMethod::CrossBilateral => (
+                    piaf_filter::Method::CrossBilateral,
+                    "cross-bilateral filter",
+                ),
+                _ => (piaf_filter::Method::None, "no filter"),
             };
             let mixing = match (method, params.mixing) {
                 (FilterMethod::Poisson, Mixing::Prior(tau)) => format!(", mixture prior τ = {tau}"),
                 (FilterMethod::Poisson, m) => format!(", {m:?} mixing").to_lowercase(),
                 _ => String::new(),
             };
-            (
-                piaf_filter::filter(capture, filter, &params)?,
-                format!(
-                    "{name} filter (σ = {}, µ = {}{mixing})",
-                    request.sigma, request.mu
-                ),
-            )
+            let description = if method == FilterMethod::None {
+                "no filter (the path-traced image)".to_string()
+            } else {
+                format!("{name} (σ = {}, µ = {}{mixing})", request.sigma, request.mu)
+            };
+            (piaf_filter::filter(capture, filter, &params)?, description)
         }
     };
     let energy = if keep_energy {
@@ -290,15 +294,6 @@ pub fn filter_capture(capture: &mut Capture, request: &FilterRequest) -> Result<
 pub struct Preview {
     pub path: PathBuf,
     pub exposure: f32,
-}
-
-fn check_exposure(exposure: f32) -> Result<()> {
-    if !(exposure.is_finite() && exposure > 0.0) {
-        return Err(Error::parameter(format!(
-            "--exposure {exposure} must be a positive number"
-        )));
-    }
-    Ok(())
 }
 
 /// `piaf filter`: filters the capture at `path` into the EXR `out` (and a preview).

@@ -52,16 +52,16 @@ pub fn inspect(path: &Path, verify: bool, read: ReadMode) -> Result<Inspection> 
     if verify {
         capture.verify().context("verifying the capture")?;
     }
-    Ok(describe(&capture, verify))
+    describe(&capture, verify)
 }
 
 /// What `piaf inspect` shows of an already open capture; `verified` says whether the
 /// caller verified it (this reads the cluster index and clusters for the statistics,
-/// and checks nothing).
-pub fn describe(capture: &Capture, verified: bool) -> Inspection {
-    let statistics = CaptureStatistics::of(capture);
+/// and checks only that its cluster index can be read).
+pub fn describe(capture: &Capture, verified: bool) -> Result<Inspection> {
+    let statistics = CaptureStatistics::try_of(capture).context("reading the cluster index")?;
     let p = capture.prelude();
-    Inspection {
+    Ok(Inspection {
         format: FormatVersion {
             file_len: p.file_len,
             flags: p.flags,
@@ -70,23 +70,28 @@ pub fn describe(capture: &Capture, verified: bool) -> Inspection {
         },
         header: capture.header().clone(),
         path: capture.path().to_string_lossy().into_owned(),
-        sections: capture
-            .sections()
-            .iter()
-            .map(|e| SectionSummary {
-                crc32: e.crc32,
-                element_count: e.element_count,
-                element_size: e.element_size,
-                element_type: e.element_type,
-                known: e.kind().is_some(),
-                length: e.length,
-                offset: e.offset,
-                tag: e.tag_name(),
-            })
-            .collect(),
+        sections: section_table(capture),
         statistics,
         verified,
-    }
+    })
+}
+
+/// The section table of an open capture, as `piaf inspect` lists it.
+pub fn section_table(capture: &Capture) -> Vec<SectionSummary> {
+    capture
+        .sections()
+        .iter()
+        .map(|e| SectionSummary {
+            crc32: e.crc32,
+            element_count: e.element_count,
+            element_size: e.element_size,
+            element_type: e.element_type,
+            known: e.kind().is_some(),
+            length: e.length,
+            offset: e.offset,
+            tag: e.tag_name(),
+        })
+        .collect()
 }
 
 /// One header field that differs.
@@ -155,7 +160,8 @@ pub fn compare(a_path: &Path, b_path: &Path, read: ReadMode) -> Result<Compariso
     let mut header = Vec::new();
     diff_values("", &to_value(ha), &to_value(hb), &mut header);
 
-    let (sa, sb) = (CaptureStatistics::of(&a), CaptureStatistics::of(&b));
+    let sa = CaptureStatistics::try_of(&a).context("reading the first capture's cluster index")?;
+    let sb = CaptureStatistics::try_of(&b).context("reading the second capture's cluster index")?;
     let lum = |c: [f64; 3]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
     let layers = sa
         .layers

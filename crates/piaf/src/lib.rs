@@ -1,6 +1,6 @@
 //! piaf: render Monte Carlo images once, denoise them many times. This crate is the set
 //! of operations a user runs — render (new, resumed, with checkpoints), merge, filter,
-//! reject, sweep, inspect, compare, metrics, reference, eval — each with typed parameters
+//! reject, sweep, export, inspect, compare, metrics, reference, eval — each with typed parameters
 //! (their defaults and ranges defined once, here or in the library below), a typed
 //! [`Error`], and outputs checked before the work and written as one set
 //! ([`outputs`]). The command line and the Python module only wrap it: they parse
@@ -12,6 +12,7 @@
 #![forbid(unsafe_code)]
 
 mod error;
+mod export;
 mod filter;
 mod harness;
 mod image;
@@ -20,8 +21,10 @@ mod measure;
 mod open;
 pub mod outputs;
 mod render;
+mod scenes;
 
 pub use error::{Context, Error, ErrorKind, Result};
+pub use export::{Exported, export};
 pub use filter::{
     FilterMethod, FilterRequest, Filtered, MIXING_NAMES, Preview, RejectionRun, SweepRequest,
     SweepSummary, filter_capture, filter_file, filter_params, mixing_from_name, mixing_name,
@@ -33,14 +36,17 @@ pub use harness::{
 pub use image::{read_exr, write_exr};
 pub use inspect::{
     Comparison, FormatVersion, HeaderDifference, Inspection, LayerDifference, RadianceDifference,
-    SectionSummary, compare, describe, inspect,
+    SectionSummary, compare, describe, inspect, section_table,
 };
-pub use measure::{Measurement, Merged, NamedImage, measure, measure_pixels, merge};
+pub use measure::{
+    Measurement, Merged, NamedImage, measure, measure_pixels, merge, write_error_map,
+};
 pub use open::{ReadMode, open_verified, working_copy};
 pub use render::{
     RenderJob, RenderObserver, RenderPaths, RenderRequest, RenderSummary, ResumeRequest, Writing,
-    prepare_render, prepare_resume,
+    check_exposure, prepare_render, prepare_resume,
 };
+pub use scenes::{BundledScene, bundled_scenes, load_scene};
 
 /// The types of the libraries below that appear in the parameters above.
 pub use piaf_filter::{Mixing, OIDN_AVAILABLE};

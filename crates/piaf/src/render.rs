@@ -9,12 +9,13 @@ use std::time::Duration;
 use piaf_format::CaptureData;
 use piaf_tracer::{
     Checkpoint, ClusterParams, Estimator, LightSampling, RenderControl, RenderSettings,
-    RenderState, Scene, check_fits_in_memory, load_scene, render_from,
+    RenderState, Scene, check_fits_in_memory, check_scene_fits_in_memory, render_from,
 };
 
 use crate::error::{Context, Error, ErrorKind, Result};
 use crate::open::ReadMode;
 use crate::outputs::{FileKind, OutputSet};
+use crate::scenes::load_scene;
 
 /// A new render. [`RenderRequest::new`] gives the defaults; `None` fields take the
 /// scene's value.
@@ -143,13 +144,19 @@ pub struct RenderObserver<'a> {
     pub checkpoint: Option<&'a dyn Fn(std::result::Result<u32, Error>)>,
 }
 
-fn check_exposure(exposure: f32) -> Result<()> {
+/// A preview's exposure must be a positive number.
+pub fn check_exposure(exposure: f32) -> Result<()> {
     if !(exposure.is_finite() && exposure > 0.0) {
         return Err(Error::parameter(format!(
             "--exposure {exposure} must be a positive number"
         )));
     }
     Ok(())
+}
+
+/// A render the machine cannot hold is not a usage error: the same settings fit elsewhere.
+fn too_big(e: piaf_tracer::SettingsError) -> Error {
+    Error::from_source(ErrorKind::Resources, e)
 }
 
 fn render_paths(out: &Path) -> RenderPaths {
@@ -210,7 +217,7 @@ pub fn prepare_render(request: &RenderRequest) -> Result<RenderJob> {
     settings.path.light_sampling = request.light_sampling;
     settings.clusters = request.clusters;
     settings.check()?;
-    check_fits_in_memory(&settings)?;
+    check_scene_fits_in_memory(&settings, &scene).map_err(too_big)?;
     let paths = render_paths(&request.out);
     let mut inputs: Vec<&Path> = vec![Path::new(&request.scene)];
     inputs.extend(request.camera.as_deref());
@@ -236,7 +243,8 @@ pub fn prepare_resume(request: &ResumeRequest) -> Result<RenderJob> {
     let cannot = || format!("{} cannot be resumed", capture_path.display());
     let capture = request.read.open(capture_path, false)?;
     capture.verify().with_context(cannot)?;
-    check_fits_in_memory(&piaf_tracer::resume_settings(&capture).with_context(cannot)?)?;
+    check_fits_in_memory(&piaf_tracer::resume_settings(&capture).with_context(cannot)?)
+        .map_err(too_big)?;
     let (mut settings, state) = RenderState::from_capture(&capture).with_context(cannot)?;
     let h = capture.header();
     let scene_arg = request
@@ -280,6 +288,7 @@ pub fn prepare_resume(request: &ResumeRequest) -> Result<RenderJob> {
     }
     settings.spp = target;
     settings.check()?;
+    check_scene_fits_in_memory(&settings, &scene).map_err(too_big)?;
     let paths = render_paths(&out);
     let outputs = plan_outputs(&paths, &[capture_path], Some(capture_path), true)?;
     Ok(RenderJob {

@@ -225,7 +225,7 @@ impl PyCapture {
     /// The section table, as `piaf inspect --json` lists it.
     #[getter]
     fn sections<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        to_python(py, &piaf::describe(&self.inner, false).sections)
+        to_python(py, &piaf::section_table(&self.inner))
     }
 
     /// `CLINDEX`: (n_layers × height × width + 1,) uint32, the clusters of pixel layer i
@@ -348,8 +348,9 @@ impl PyCapture {
 
     /// The paper's Table 2 and more, as `piaf inspect --json` has it under "statistics".
     fn statistics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let stats = py.detach(|| piaf::CaptureStatistics::of(&self.inner));
-        to_python(py, &stats)
+        // As `piaf inspect` reads them: refused on a cluster index that cannot be read.
+        let inspection = py.detach(|| piaf::describe(&self.inner, false)).py()?;
+        to_python(py, &inspection.statistics)
     }
 
     /// Everything `piaf inspect --json` prints: format, header, path, sections,
@@ -359,7 +360,7 @@ impl PyCapture {
         if verify {
             self.verify(py)?;
         }
-        let inspection = py.detach(|| piaf::describe(&self.inner, verify));
+        let inspection = py.detach(|| piaf::describe(&self.inner, verify)).py()?;
         to_python(py, &inspection)
     }
 

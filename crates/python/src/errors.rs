@@ -1,6 +1,7 @@
 //! `piaf::Error` as Python exceptions: one class per [`ErrorKind`], all under
 //! `piaf.Error`, each also a subclass of the built-in exception a Python caller would
-//! catch for that kind (`ValueError` for a parameter, `OSError` for an input or output).
+//! catch for that kind (`ValueError` for a parameter, `OSError` for an input or output, `MemoryError` for
+//! a render too big for the machine).
 //! The message is the error's Display, the same text the command line prints after
 //! `piaf: error: `. Nothing here decides what kind an error is: the library does.
 
@@ -18,11 +19,12 @@ struct Classes {
     input: Py<PyType>,
     output: Py<PyType>,
     unavailable: Py<PyType>,
+    resources: Py<PyType>,
     interrupted: Py<PyType>,
 }
 
 /// (name, kind, built-in base, docstring) of each class; `Error` is the base of all.
-const KINDS: [(&str, ErrorKind, &str, &str); 5] = [
+const KINDS: [(&str, ErrorKind, &str, &str); 6] = [
     (
         "ParameterError",
         ErrorKind::Parameter,
@@ -46,6 +48,12 @@ const KINDS: [(&str, ErrorKind, &str, &str); 5] = [
         ErrorKind::Unavailable,
         "RuntimeError",
         "Something this build of piaf does not have (e.g. the `oidn` feature).",
+    ),
+    (
+        "ResourceError",
+        ErrorKind::Resources,
+        "MemoryError",
+        "More than this machine has (the memory a render needs).",
     ),
     (
         "Interrupted",
@@ -82,9 +90,16 @@ pub fn register(module: &Bound<'_, PyModule>) -> PyResult<()> {
         )?;
         made.push(make(name, bases, doc)?);
     }
-    let [parameter, input, output, unavailable, interrupted]: [Py<PyType>; 5] = made
+    let [
+        parameter,
+        input,
+        output,
+        unavailable,
+        resources,
+        interrupted,
+    ]: [Py<PyType>; 6] = made
         .try_into()
-        .map_err(|_| PyRuntimeError::new_err("piaf: five exception classes expected"))?;
+        .map_err(|_| PyRuntimeError::new_err("piaf: six exception classes expected"))?;
     // A second import of the module (a sub-interpreter) keeps the first classes.
     let _ = CLASSES.set(
         py,
@@ -93,6 +108,7 @@ pub fn register(module: &Bound<'_, PyModule>) -> PyResult<()> {
             input,
             output,
             unavailable,
+            resources,
             interrupted,
         },
     );
@@ -110,6 +126,7 @@ pub fn to_py(e: piaf::Error) -> PyErr {
             ErrorKind::Input => &classes.input,
             ErrorKind::Output => &classes.output,
             ErrorKind::Unavailable => &classes.unavailable,
+            ErrorKind::Resources => &classes.resources,
             ErrorKind::Interrupted => &classes.interrupted,
         };
         PyErr::from_type(class.bind(py).clone(), e.to_string())

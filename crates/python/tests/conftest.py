@@ -51,7 +51,8 @@ def cli(piaf_bin):
 
 def cli_error(process):
     """The message of a failed command, as the module's exceptions carry it."""
-    assert process.returncode == 1, process.stderr
+    # 1: an input, output or resource; 2: a parameter (as clap's usage errors).
+    assert process.returncode in (1, 2), process.stderr
     last = process.stderr.strip().splitlines()[-1]
     prefix = "piaf: error: "
     assert last.startswith(prefix), process.stderr

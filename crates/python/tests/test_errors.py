@@ -65,8 +65,14 @@ def damaged(copy_of, capture_path, tag):
 def test_a_damaged_section_raises_the_cli_message(copy_of, capture_path, cli, tmp_path, tag):
     path = damaged(copy_of, capture_path, tag)
     cap = piaf.open(path)  # opening reads no section
-    cap.statistics()  # nor does anything that stays in bounds whatever the bytes
-    _ = cap.clusters["radiance"].sum()
+    _ = cap.clusters["radiance"].sum()  # the arrays stay in bounds whatever the bytes
+    if tag == "CLINDEX":  # the statistics need a sound index, as `piaf inspect` says
+        expected = cli_error(cli("inspect", path))
+        with pytest.raises(piaf.InputError) as e:
+            cap.statistics()
+        assert str(e.value) == expected
+    else:
+        cap.statistics()
     expected = cli_error(cli("inspect", "--verify", path))
     with pytest.raises(piaf.InputError) as e:
         cap.verify()
@@ -135,9 +141,13 @@ def test_random_damage_raises_a_piaf_error_or_nothing(tmp_path, scene):
         opened += 1
         for array in ["clusters", "cluster_index", "radiance", "texture", "sums", "outliers"]:
             getattr(cap, array)
-        cap.statistics()
-        cap.inspect()
-        for call in [cap.verify, lambda: cap.filter(sigma=3), lambda: cap.reject(sigma=3)]:
+        for call in [
+            cap.statistics,
+            cap.inspect,
+            cap.verify,
+            lambda: cap.filter(sigma=3),
+            lambda: cap.reject(sigma=3),
+        ]:
             try:
                 call()
             except piaf.Error:

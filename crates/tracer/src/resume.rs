@@ -6,11 +6,13 @@
 //! bit for bit: same sums, same clusters, same sample streams (`SampleStream(seed, pixel,
 //! sample)`), same merge points (every `batch` samples).
 
-use piaf_format::{Capture, CaptureHeader, ClusterStatistics, ExtraSection, SUMS_TAG};
+use piaf_format::{Capture, CaptureHeader, SUMS_TAG};
 
 use crate::clusters::{ClusterParams, GradientDifference};
-use crate::integrator::{Estimator, LightSampling, MAX_TRACE_LAYERS, PathSettings};
-use crate::render::{PixelSums, RenderSettings, RenderState};
+use crate::integrator::{Estimator, LightSampling, PathSettings};
+use crate::render::RenderState;
+use crate::settings::RenderSettings;
+use crate::sums::decode_sums;
 
 /// Why a capture cannot be continued (or merged) exactly.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -25,88 +27,10 @@ pub enum ResumeError {
     Settings(String),
     #[error("it merges the renders of seeds {0}; only a single render can be continued")]
     Merged(String),
-}
-
-/// f64 values per pixel in `SUMS` for `n_layers` layers.
-pub fn sums_per_pixel(n_layers: usize) -> usize {
-    13 + 4 * n_layers
-}
-
-/// The `SUMS` section of `sums` (formats/capture.md): per pixel, in this order,
-/// radiance (3), emission (3), depth, normal (3), hits, samples, rays, then per layer
-/// texture (3) and the count of samples that contributed to it; all f64 (the counts
-/// are integers, exact in f64).
-pub(crate) fn sums_section(sums: &[PixelSums], n_layers: usize) -> ExtraSection {
-    let mut values = Vec::with_capacity(sums.len() * sums_per_pixel(n_layers));
-    for s in sums {
-        values.extend_from_slice(&s.radiance);
-        values.extend_from_slice(&s.emission);
-        values.push(s.depth);
-        values.extend_from_slice(&s.normal);
-        values.push(s.n_hits as f64);
-        values.push(s.n_samples as f64);
-        values.push(s.n_rays as f64);
-        for layer in 0..n_layers {
-            values.extend_from_slice(&s.texture[layer]);
-            values.push(s.n_texture[layer] as f64);
-        }
-    }
-    ExtraSection {
-        tag: SUMS_TAG,
-        element_type: piaf_format::ElementType::F64.code(),
-        element_size: 8,
-        bytes: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
-    }
-}
-
-/// Reads `SUMS` back; every count must be a whole number that fits its field.
-pub(crate) fn decode_sums(
-    bytes: &[u8],
-    n_pixels: usize,
-    n_layers: usize,
-) -> Result<Vec<PixelSums>, ResumeError> {
-    let k = sums_per_pixel(n_layers);
-    if n_layers > MAX_TRACE_LAYERS || bytes.len() != n_pixels * k * 8 {
-        return Err(ResumeError::BadSums(format!(
-            "{} bytes, expected {} ({n_pixels} pixels × {k} f64)",
-            bytes.len(),
-            n_pixels * k * 8
-        )));
-    }
-    let values: Vec<f64> = bytes
-        .chunks_exact(8)
-        .map(|b| f64::from_le_bytes(b.try_into().expect("chunks of 8")))
-        .collect();
-    let count = |v: f64, max: f64| -> Result<f64, ResumeError> {
-        if v.fract() == 0.0 && (0.0..=max).contains(&v) {
-            Ok(v)
-        } else {
-            Err(ResumeError::BadSums(format!("a count of {v}")))
-        }
-    };
-    let mut sums = Vec::with_capacity(n_pixels);
-    for v in values.chunks_exact(k) {
-        if v.iter().any(|x| !x.is_finite()) {
-            return Err(ResumeError::BadSums("a value is not finite".into()));
-        }
-        let mut s = PixelSums {
-            radiance: [v[0], v[1], v[2]],
-            emission: [v[3], v[4], v[5]],
-            depth: v[6],
-            normal: [v[7], v[8], v[9]],
-            n_hits: count(v[10], u32::MAX as f64)? as u32,
-            n_samples: count(v[11], ClusterStatistics::MAX_SAMPLES as f64)? as u32,
-            n_rays: count(v[12], 2f64.powi(53))? as u64,
-            ..PixelSums::default()
-        };
-        for layer in 0..n_layers {
-            let t = &v[13 + 4 * layer..];
-            s.texture[layer] = [t[0], t[1], t[2]];
-            s.n_texture[layer] = count(t[3], u32::MAX as f64)? as u32;
-        }
-        sums.push(s);
-    }
-    Ok(sums)
+    /// Sections that disagree with each other or the header (a capture that was not
+    /// verified, or one whose damage no CRC shows).
+    #[error("it is damaged: {0}")]
+    Damaged(String),
 }
 
 /// The settings a capture was traced with, read from its header (spp: the samples done).
@@ -181,17 +105,12 @@ impl RenderState {
         let settings = resume_settings(capture)?;
         let bytes = capture.extra_section(SUMS_TAG).ok_or(ResumeError::NoSums)?;
         let (n_pixels, n_layers) = (h.n_pixels(), h.n_layers());
-        let sums = decode_sums(bytes, n_pixels, n_layers)?;
+        // Also checks every pixel's samples in SUMS and SPP against the header's.
+        let sums = decode_sums(bytes, h, capture.sample_count()).map_err(ResumeError::BadSums)?;
         let done = h.samples_per_pixel;
-        if let Some(p) =
-            (0..n_pixels).find(|&p| sums[p].n_samples != done || capture.sample_count()[p] != done)
-        {
-            return Err(ResumeError::BadSums(format!(
-                "pixel {p} has {} samples in SUMS and {} in SPP, the header says {done}",
-                sums[p].n_samples,
-                capture.sample_count()[p]
-            )));
-        }
+        capture
+            .check_cluster_index()
+            .map_err(|e| ResumeError::Damaged(e.problem.to_string()))?;
         let params = settings
             .clusters
             .expect("captures are traced with clusters");

@@ -22,6 +22,7 @@ __all__ = [
     "Interrupted",
     "OutputError",
     "ParameterError",
+    "ResourceError",
     "UnavailableError",
     "merge",
     "metrics",
@@ -70,6 +71,9 @@ class OutputError(Error, OSError):
 
 class UnavailableError(Error, RuntimeError):
     """Something this build does not have (e.g. the `oidn` feature)."""
+
+class ResourceError(Error, MemoryError):
+    """More than this machine has (the memory a render needs)."""
 
 class Interrupted(Error, RuntimeError):
     """The work was stopped before anything could be written."""
