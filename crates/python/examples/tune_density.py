@@ -5,9 +5,8 @@ against them (the paper's "offline tuning").
     python3 crates/python/examples/tune_density.py                 # cornell, 64², 16 spp
     python3 crates/python/examples/tune_density.py --size 16 --spp 4 --reference-spp 16
 
-Run it from the repository root (bundled scenes are found under scenes/), or give a
-scene folder with --scene. Writes the capture, a reference, sweep.csv and tune.png
-under --out.
+--scene takes a bundled name or a scene folder. Writes the capture, a reference,
+sweep.csv and tune.png under --out.
 """
 
 import argparse

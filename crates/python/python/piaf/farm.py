@@ -39,14 +39,11 @@ def split_spp(spp, workers):
 
 def portable_scene(scene):
     """The scene as workers should load it: a path made absolute (the workers' working
-    directory is not the driver's), a bundled name as the scene folder under scenes/
-    when it is there, else unchanged (a bundled name the workers resolve themselves)."""
+    directory is not the driver's); a bundled name unchanged, since every piaf holds
+    the bundled scenes."""
     given = Path(scene)
     if given.exists():
         return str(given.resolve())
-    bundled = Path("scenes") / scene
-    if bundled.is_dir():
-        return str(bundled.resolve())
     return scene
 
 
