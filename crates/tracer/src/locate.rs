@@ -1,5 +1,5 @@
 //! Finding what a user names: a scene given as a bundled name, a `scene.toml` (or its
-//! directory) or an OBJ with a camera; and whether a render fits in this machine's memory.
+//! directory), an OBJ with a camera or a glTF file (`.gltf`, `.glb`); and whether a render fits in this machine's memory.
 
 use std::path::{Path, PathBuf};
 
@@ -14,7 +14,8 @@ pub const BUNDLED_SCENES: &str = "scenes";
 /// `piaf` library, from `piaf-scenegen`) hands [`load_scene_with`].
 pub type BundledFiles<'a> = &'a dyn Fn(&str) -> Option<Vec<(String, Vec<u8>)>>;
 
-/// Loads `spec`: an OBJ file (then `camera`, a camera.json, is required), a directory with
+/// Loads `spec`: an OBJ file (then `camera`, a camera.json, is required), a glTF file
+/// (`.gltf` or `.glb`: its own camera, whose keys `camera` may replace), a directory with
 /// a `scene.toml`, a scene file, or the name of a bundled scene under [`BUNDLED_SCENES`].
 /// The scene's warnings are in [`Scene::warnings`].
 pub fn load_scene(spec: &str, camera: Option<&Path>) -> Result<Scene, SceneError> {
@@ -43,6 +44,8 @@ pub fn load_scene_with(
             });
         };
         Scene::from_obj(&path, camera)
+    } else if crate::scene::is_gltf(&path) {
+        Scene::from_gltf(&path, camera)
     } else if path.is_dir() {
         Scene::from_scene_file(&path.join("scene.toml"))
     } else if path.is_file() {

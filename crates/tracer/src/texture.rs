@@ -60,6 +60,15 @@ impl Texture {
         })
     }
 
+    /// The texture with every texel multiplied by `factor` (glTF's base colour is
+    /// factor × texture); unchanged for a white factor.
+    pub fn tinted(mut self, factor: Vec3) -> Texture {
+        if factor != Vec3::ONE {
+            self.texels.iter_mut().for_each(|t| *t *= factor);
+        }
+        self
+    }
+
     /// Bytes of memory the texels take.
     pub fn memory_bytes(&self) -> u64 {
         (self.texels.len() * std::mem::size_of::<Vec3>()) as u64

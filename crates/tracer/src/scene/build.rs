@@ -10,6 +10,7 @@ use obvhs::BvhBuildParams;
 use obvhs::cwbvh::CwBvh;
 use obvhs::rt_triangle::RtTriangle;
 
+use super::gltf::load_gltf;
 use super::input::{Hasher, SceneError, scene_error};
 use super::lights::build_lights;
 use super::obj::{SceneParts, load_obj};
@@ -27,9 +28,26 @@ impl Scene {
         mut hasher: Hasher,
     ) -> Result<Scene, SceneError> {
         let mut parts = SceneParts::default();
-        for obj in objs {
-            load_obj(obj, &mut parts, &mut hasher)?;
+        for file in objs {
+            // A scene file may list glTF files too; their cameras give way to its own.
+            if is_gltf(file) {
+                load_gltf(file, &mut parts, &mut hasher)?;
+            } else {
+                load_obj(file, &mut parts, &mut hasher)?;
+            }
         }
+        Self::from_parts(name, objs, parts, camera, default_spp, hasher)
+    }
+
+    /// The scene of the loaded `parts` of `files` (for naming them in messages).
+    pub(super) fn from_parts(
+        name: String,
+        objs: &[PathBuf],
+        mut parts: SceneParts,
+        camera: CameraSpec,
+        default_spp: Option<u32>,
+        hasher: Hasher,
+    ) -> Result<Scene, SceneError> {
         warn_dropped(objs, &mut parts);
         let first = objs.first().map_or(Path::new("."), |p| p.as_path());
         check_triangle_count(first, &parts.triangles)?;
@@ -38,7 +56,7 @@ impl Scene {
         if lights.by_power.triangles.is_empty() {
             return Err(scene_error(
                 first,
-                "the scene has no emissive triangles (`Ke` in the MTL): nothing would be lit",
+                "the scene has no emissive triangles (`Ke` in the MTL, `emissiveFactor` in glTF): nothing would be lit",
             ));
         }
         let epsilon = ray_epsilon(&triangles);
@@ -61,6 +79,12 @@ impl Scene {
         }
         Ok(scene)
     }
+}
+
+/// Whether `path` names a glTF file (`.gltf` or `.glb`).
+pub(crate) fn is_gltf(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("gltf") || e.eq_ignore_ascii_case("glb"))
 }
 
 /// One warning for all the degenerate triangles left out of `objs`.

@@ -9,6 +9,7 @@
 //! - `load.rs`: the scene file or the OBJ and camera file a user names.
 //! - `input.rs`: reading an input file (regular files only), `SceneError`, the content hash.
 //! - `obj.rs`: one OBJ: its MTL files, tobj's parse, its materials, textures and triangles.
+//! - `gltf.rs`: one glTF 2.0 file: its buffers, materials, node tree and camera.
 //! - `mtl.rs`: MTL text for tobj, unused statements, the MTL → material mapping.
 //! - `material.rs`: `Material` and `MaterialKind`.
 //! - `build.rs`: `Scene::build`, from the loaded OBJs to the runtime scene.
@@ -16,6 +17,7 @@
 //! - `runtime.rs`: the `Scene` a render uses: ray queries, the surface at a hit.
 
 mod build;
+mod gltf;
 mod input;
 mod lights;
 mod load;
@@ -25,8 +27,9 @@ mod obj;
 mod runtime;
 
 pub use crate::limits::{MAX_COORDINATE, MAX_EMISSION, MAX_ETA};
+pub(crate) use build::is_gltf;
 pub use input::SceneError;
-pub use load::{RenderDefaults, SceneFile};
+pub use load::{GLTF_DEFAULT_HEIGHT, RenderDefaults, SceneFile};
 pub use material::{Material, MaterialKind};
 pub(crate) use runtime::LightStrategy;
 pub use runtime::{Hit, Scene};
