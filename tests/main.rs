@@ -7,6 +7,7 @@ mod cli;
 mod export;
 mod filter;
 mod format;
+mod gltf;
 mod longrun;
 mod mitsuba;
 mod outputs;

@@ -12,6 +12,7 @@ use std::io::Write as _;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 
+mod gltf;
 mod math;
 mod mesh;
 mod obj;
@@ -48,6 +49,14 @@ pub fn generate(name: &str, root: &Path) -> std::io::Result<()> {
 /// without touching the disk; `None` for an unknown name.
 pub fn scene_files(name: &str) -> Option<Vec<(String, Vec<u8>)>> {
     build(name).map(|s| s.files())
+}
+
+/// The files of one bundled scene written as glTF 2.0 instead: `NAME.gltf`, its buffer
+/// `NAME.bin` and any PNG textures, from the same data as its OBJ, so that both load to
+/// the same triangles, materials and camera. Never under `scenes/` (the tests write it
+/// into a temporary folder); `None` for an unknown name.
+pub fn gltf_scene_files(name: &str) -> Option<Vec<(String, Vec<u8>)>> {
+    build(name).map(|s| gltf::gltf_files(&s))
 }
 
 /// The files of one stability scene (see [`STABILITY_SCENE_NAMES`]), like
