@@ -562,6 +562,12 @@ impl Walk<'_> {
                 "skins are not supported (meshes are rendered unskinned)",
             );
         }
+        if node.camera().is_some() && self.camera.is_some() {
+            self.warn.once(
+                parts,
+                "cameras after the first perspective one are not used",
+            );
+        }
         if let Some(camera) = node.camera()
             && self.camera.is_none()
         {
@@ -675,7 +681,7 @@ impl Walk<'_> {
             Some(a) => read_indices(&a, self.buffers).map_err(accessor_error)?,
             None => (0..n as u32).collect(),
         };
-        if indices.len() % 3 != 0 {
+        if !indices.len().is_multiple_of(3) {
             return Err(accessor_error(format!(
                 "{} indices is not a whole number of triangles",
                 indices.len()
