@@ -9,8 +9,12 @@ use piaf_tracer::{RenderControl, RenderSettings, Scene, render};
 use crate::support::{repo_root, temp_dir};
 
 fn render_32(scene: &Scene) -> Vec<[f32; 3]> {
+    render_32_seed(scene, 7)
+}
+
+fn render_32_seed(scene: &Scene, seed: u64) -> Vec<[f32; 3]> {
     let mut s = RenderSettings::defaults_for(scene);
-    (s.width, s.height, s.spp, s.seed) = (32, 32, 16, 7);
+    (s.width, s.height, s.spp, s.seed) = (32, 32, 16, seed);
     render(scene, &s, &RenderControl::default()).unwrap().image
 }
 
@@ -68,5 +72,106 @@ fn load_scene_takes_a_gltf_path_and_a_camera_json_overrides_its_size() {
     assert!(
         e.to_string().contains("cornell.bin") && e.to_string().contains("not a regular file"),
         "{e}"
+    );
+}
+
+/// The glTF and bin files of the Cornell box, written to `dir`; returns the JSON.
+fn cornell_gltf(dir: &std::path::Path) -> serde_json::Value {
+    let files = piaf_scenegen::gltf_scene_files("cornell").unwrap();
+    piaf_scenegen::write_scene_files(dir, &files).unwrap();
+    serde_json::from_slice(&files[0].1).unwrap()
+}
+
+/// The same box as one `.glb` (JSON chunk, then the buffer as the binary chunk) renders
+/// to the same image as the `.gltf`.
+#[test]
+fn the_cornell_box_as_glb_renders_as_its_gltf() {
+    let dir = temp_dir();
+    let mut json = cornell_gltf(dir.path());
+    let bin = std::fs::read(dir.path().join("cornell.bin")).unwrap();
+    json["buffers"][0].as_object_mut().unwrap().remove("uri");
+    let mut text = serde_json::to_vec(&json).unwrap();
+    while text.len() % 4 != 0 {
+        text.push(b' ');
+    }
+    let mut blob = bin.clone();
+    while blob.len() % 4 != 0 {
+        blob.push(0);
+    }
+    let mut glb = Vec::new();
+    glb.extend_from_slice(b"glTF");
+    glb.extend_from_slice(&2u32.to_le_bytes());
+    glb.extend_from_slice(&((12 + 8 + text.len() + 8 + blob.len()) as u32).to_le_bytes());
+    glb.extend_from_slice(&(text.len() as u32).to_le_bytes());
+    glb.extend_from_slice(b"JSON");
+    glb.extend_from_slice(&text);
+    glb.extend_from_slice(&(blob.len() as u32).to_le_bytes());
+    glb.extend_from_slice(b"BIN\0");
+    glb.extend_from_slice(&blob);
+    let glb_path = dir.path().join("box.glb");
+    std::fs::write(&glb_path, glb).unwrap();
+    let a = Scene::from_gltf(&glb_path, None).unwrap();
+    let b = Scene::from_gltf(&dir.path().join("cornell.gltf"), None).unwrap();
+    assert!(render_32(&a) == render_32(&b));
+}
+
+/// The whole box, camera included, under a parent node that rotates it 90° about y,
+/// scales it from millimetres to metres and moves it: the camera sees the same box, so
+/// the image is the same up to rounding (same seed, so nearly the same paths); a
+/// transform applied in the wrong order, or a unit lost, would move or lose it.
+#[test]
+fn the_cornell_box_under_a_rotated_scaled_parent_node_renders_the_same() {
+    let dir = temp_dir();
+    let mut json = cornell_gltf(dir.path());
+    let n = json["nodes"].as_array().unwrap().len();
+    let s = std::f64::consts::FRAC_1_SQRT_2;
+    json["nodes"]
+        .as_array_mut()
+        .unwrap()
+        .push(serde_json::json!({
+            "name": "root",
+            "children": (0..n).collect::<Vec<_>>(),
+            "translation": [3.0, -1.0, 2.0],
+            "rotation": [0.0, s, 0.0, s],
+            "scale": [0.001, 0.001, 0.001],
+        }));
+    json["scenes"][0]["nodes"] = serde_json::json!([n]);
+    let moved = dir.path().join("moved.gltf");
+    std::fs::write(&moved, serde_json::to_vec(&json).unwrap()).unwrap();
+    let a = render_32(&Scene::from_gltf(&moved, None).unwrap());
+    let b = render_32(&Scene::from_gltf(&dir.path().join("cornell.gltf"), None).unwrap());
+    // Per quadrant and channel, the mean pixel difference against its standard error
+    // (a paired test: where paths diverge, the two renders are independent noise).
+    for q in 0..4 {
+        for k in 0..3 {
+            let d: Vec<f64> = (0..a.len())
+                .filter(|i| ((i / 32 >= 16) as usize * 2 + (i % 32 >= 16) as usize) == q)
+                .map(|i| a[i][k] as f64 - b[i][k] as f64)
+                .collect();
+            let m = d.iter().sum::<f64>() / d.len() as f64;
+            let var = d.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (d.len() - 1) as f64;
+            let se = (var / d.len() as f64).sqrt();
+            assert!(
+                m.abs() <= 4.0 * se + 1e-4,
+                "quadrant {q} channel {k}: mean difference {m} ± {se}"
+            );
+        }
+    }
+    // relMSE of the moved render against the plain one, below that of the plain one
+    // against itself with another seed: the difference is under the noise.
+    let rel_mse = |a: &[[f32; 3]], b: &[[f32; 3]]| {
+        a.iter()
+            .zip(b)
+            .flat_map(|(x, y)| (0..3).map(move |k| (x[k] as f64, y[k] as f64)))
+            .map(|(x, y)| (x - y).powi(2) / (y * y + 1e-2))
+            .sum::<f64>()
+            / (a.len() * 3) as f64
+    };
+    let plain = Scene::from_gltf(&dir.path().join("cornell.gltf"), None).unwrap();
+    let noise = rel_mse(&render_32_seed(&plain, 8), &b);
+    let moved = rel_mse(&a, &b);
+    assert!(
+        moved < noise,
+        "relMSE {moved} against a noise level of {noise}"
     );
 }

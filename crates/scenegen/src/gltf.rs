@@ -28,6 +28,8 @@ fn toml_f32(x: f64) -> f32 {
 /// A JSON number that parses (to f64, then f32) back to exactly `x`: the f64 of an f32
 /// is exact, and Rust prints the shortest text that reads back to it.
 fn num(x: f32) -> String {
+    // Without the sign of zero, as `fmt_num` (`-0` would be a spurious difference).
+    let x = if x == 0.0 { 0.0 } else { x };
     format!("{}", x as f64)
 }
 
@@ -331,4 +333,39 @@ pub(crate) fn gltf_files(scene: &Scene) -> Vec<(String, Vec<u8>)> {
     ];
     files.extend(scene.textures.iter().cloned());
     files
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn emission_and_fov_round_trip_through_the_tracers_arithmetic() {
+        for ke in [[17.0f32, 12.0, 4.0], [0.3, 0.2, 0.1], [4800.0, 1.7, 0.0]] {
+            let (factor, strength) = emission(ke);
+            assert!(
+                factor.iter().all(|&f| (0.0..=1.0).contains(&f)),
+                "{factor:?}"
+            );
+            assert_eq!(factor.map(|f| f * strength), ke);
+        }
+        for fov in [39.3077f32, 50.0, 1.0, 120.0] {
+            assert_eq!((yfov(fov) as f64).to_degrees() as f32, fov);
+        }
+    }
+
+    #[test]
+    fn gltf_files_are_deterministic_and_not_bundled() {
+        let files = crate::gltf_scene_files("cornell").unwrap();
+        assert_eq!(Some(&files), crate::gltf_scene_files("cornell").as_ref());
+        let names: Vec<&str> = files.iter().map(|(f, _)| f.as_str()).collect();
+        assert_eq!(names, ["cornell.gltf", "cornell.bin"]);
+        assert!(crate::gltf_scene_files("nope").is_none());
+        // The camera looking along +z is turned half a turn about y.
+        let json = String::from_utf8(files[0].1.clone()).unwrap();
+        assert!(
+            json.contains(r#""translation": [278, 273, -800], "rotation": [0, 1, 0, 0]"#),
+            "{json}"
+        );
+    }
 }
