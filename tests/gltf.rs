@@ -91,11 +91,11 @@ fn the_cornell_box_as_glb_renders_as_its_gltf() {
     let bin = std::fs::read(dir.path().join("cornell.bin")).unwrap();
     json["buffers"][0].as_object_mut().unwrap().remove("uri");
     let mut text = serde_json::to_vec(&json).unwrap();
-    while text.len() % 4 != 0 {
+    while !text.len().is_multiple_of(4) {
         text.push(b' ');
     }
     let mut blob = bin.clone();
-    while blob.len() % 4 != 0 {
+    while !blob.len().is_multiple_of(4) {
         blob.push(0);
     }
     let mut glb = Vec::new();
