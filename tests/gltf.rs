@@ -175,3 +175,26 @@ fn the_cornell_box_under_a_rotated_scaled_parent_node_renders_the_same() {
         "relMSE {moved} against a noise level of {noise}"
     );
 }
+
+/// `piaf render model.gltf` works from the command line, with no camera file.
+#[test]
+fn piaf_render_takes_a_gltf_file() {
+    let dir = temp_dir();
+    cornell_gltf(dir.path());
+    let gltf = dir.path().join("cornell.gltf");
+    let out = dir.path().join("box.capture");
+    let o = crate::support::piaf(&[
+        "render",
+        gltf.to_str().unwrap(),
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--spp",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", crate::support::stderr(&o));
+    assert!(out.is_file());
+}
