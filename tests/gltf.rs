@@ -15,6 +15,8 @@ fn render_32(scene: &Scene) -> Vec<[f32; 3]> {
 fn render_32_seed(scene: &Scene, seed: u64) -> Vec<[f32; 3]> {
     let mut s = RenderSettings::defaults_for(scene);
     (s.width, s.height, s.spp, s.seed) = (32, 32, 16, seed);
+    // glTF has no path length: both renders use the same, not their files' defaults.
+    s.path.max_depth = 12;
     render(scene, &s, &RenderControl::default()).unwrap().image
 }
 
@@ -140,8 +142,15 @@ fn the_cornell_box_under_a_rotated_scaled_parent_node_renders_the_same() {
     std::fs::write(&moved, serde_json::to_vec(&json).unwrap()).unwrap();
     let a = render_32(&Scene::from_gltf(&moved, None).unwrap());
     let b = render_32(&Scene::from_gltf(&dir.path().join("cornell.gltf"), None).unwrap());
-    // Per quadrant and channel, the mean pixel difference against its standard error
-    // (a paired test: where paths diverge, the two renders are independent noise).
+    let plain = Scene::from_gltf(&dir.path().join("cornell.gltf"), None).unwrap();
+    assert_within_noise("moved cornell", &a, &b, &render_32_seed(&plain, 8));
+}
+
+/// `a` is `b` up to noise: per quadrant and channel the mean pixel difference is within
+/// four standard errors (a paired test: where paths diverge, the two renders are
+/// independent noise), and the relMSE of `a` against `b` is below that of `b_other_seed`
+/// against `b`, the noise level.
+fn assert_within_noise(what: &str, a: &[[f32; 3]], b: &[[f32; 3]], b_other_seed: &[[f32; 3]]) {
     for q in 0..4 {
         for k in 0..3 {
             let d: Vec<f64> = (0..a.len())
@@ -153,12 +162,10 @@ fn the_cornell_box_under_a_rotated_scaled_parent_node_renders_the_same() {
             let se = (var / d.len() as f64).sqrt();
             assert!(
                 m.abs() <= 4.0 * se + 1e-4,
-                "quadrant {q} channel {k}: mean difference {m} ± {se}"
+                "{what}: quadrant {q} channel {k}: mean difference {m} ± {se}"
             );
         }
     }
-    // relMSE of the moved render against the plain one, below that of the plain one
-    // against itself with another seed: the difference is under the noise.
     let rel_mse = |a: &[[f32; 3]], b: &[[f32; 3]]| {
         a.iter()
             .zip(b)
@@ -167,12 +174,10 @@ fn the_cornell_box_under_a_rotated_scaled_parent_node_renders_the_same() {
             .sum::<f64>()
             / (a.len() * 3) as f64
     };
-    let plain = Scene::from_gltf(&dir.path().join("cornell.gltf"), None).unwrap();
-    let noise = rel_mse(&render_32_seed(&plain, 8), &b);
-    let moved = rel_mse(&a, &b);
+    let (got, noise) = (rel_mse(a, b), rel_mse(b_other_seed, b));
     assert!(
-        moved < noise,
-        "relMSE {moved} against a noise level of {noise}"
+        got < noise,
+        "{what}: relMSE {got} against a noise level of {noise}"
     );
 }
 
@@ -197,4 +202,26 @@ fn piaf_render_takes_a_gltf_file() {
     ]);
     assert!(o.status.success(), "{}", crate::support::stderr(&o));
     assert!(out.is_file());
+}
+
+/// Every bundled scene as glTF: the same materials (conductors, mirror, glass, textures,
+/// several lights) and, at 32 × 32, an image within the noise of the OBJ's, with the
+/// same quadrant means to the noise (a texture read as linear, or its v not flipped,
+/// would change the textured spheres).
+#[test]
+fn every_bundled_scene_as_gltf_renders_as_its_obj() {
+    for name in piaf_scenegen::SCENE_NAMES {
+        let dir = temp_dir();
+        let files = piaf_scenegen::gltf_scene_files(name).unwrap();
+        piaf_scenegen::write_scene_files(dir.path(), &files).unwrap();
+        let gltf = Scene::from_gltf(&dir.path().join(format!("{name}.gltf")), None).unwrap();
+        let obj =
+            Scene::from_scene_file(&repo_root().join(format!("scenes/{name}/scene.toml"))).unwrap();
+        assert_eq!(gltf.materials, obj.materials, "{name}");
+        let (a, b) = (render_32(&gltf), render_32(&obj));
+        // Bit for bit where no UV is involved; v → 1 − v → 1 − (1 − v) rounds in f32.
+        if a != b {
+            assert_within_noise(name, &a, &b, &render_32_seed(&obj, 8));
+        }
+    }
 }

@@ -1142,4 +1142,33 @@ mod tests {
         let e = load(&json).err().unwrap();
         assert!(e.to_string().contains("is a JPEG"), "{e}");
     }
+
+    /// glTF's v = 0 is the image's top row, piaf's the bottom: TEXCOORD_0 (0.25, 0.125)
+    /// reaches the triangle as (0.25, 0.875).
+    #[test]
+    fn texture_coordinates_flip_v() {
+        let mut bin = Vec::new();
+        for v in [
+            0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.25, 0.125, 0.5, 0.5, 1.0, 1.0,
+        ] {
+            bin.extend_from_slice(&v.to_le_bytes());
+        }
+        let data = base64::engine::general_purpose::STANDARD.encode(&bin);
+        let json = file("{}", r#"{"mesh": 0}"#, "")
+            .replace(&triangle_buffer(), &data)
+            .replace(r#""byteLength": 36, "uri""#, r#""byteLength": 60, "uri""#)
+            .replace(
+                r#""bufferViews": [{"buffer": 0, "byteLength": 36}]"#,
+                r#""bufferViews": [{"buffer": 0, "byteLength": 36}, {"buffer": 0, "byteOffset": 36, "byteLength": 24}]"#,
+            )
+            .replace(
+                r#""max": [1, 1, 0]}]"#,
+                r#""max": [1, 1, 0]}, {"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC2"}]"#,
+            )
+            .replace(r#"{"POSITION": 0}"#, r#"{"POSITION": 0, "TEXCOORD_0": 1}"#);
+        let (parts, _) = load(&json).unwrap();
+        let uvs = parts.triangles[0].uvs.unwrap();
+        assert_eq!(uvs[0], Vec2::new(0.25, 0.875));
+        assert_eq!(uvs[2], Vec2::new(1.0, 0.0));
+    }
 }
