@@ -303,3 +303,29 @@ fn exr_fuzzer_regressions_and_seeds_never_panic() {
     assert!(inputs.len() >= 5, "{} inputs", inputs.len());
     assert!(read >= 5, "the seeds are valid EXRs: {read} read");
 }
+
+/// A light whose winding faces away from every surface (as exports often are) lights
+/// nothing: the render says so, naming the light and the fix; the right winding does not.
+#[test]
+fn a_light_that_lights_nothing_is_named_with_the_fix() {
+    let dir = temp_dir();
+    let d = dir.path();
+    let camera = write_camera(d, "[0, 1, -3]", "[0, 0, 0]", "[0, 1, 0]", (8, 8));
+    let good = write_scene(d, "good", "", "");
+    let (code, err, _) = render(d, &good, &camera, &[]);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(!err.contains("faces away"), "{err}");
+    // The same scene with the light's face wound the other way: it faces the sky.
+    let flipped = std::fs::read_to_string(&good)
+        .unwrap()
+        .replace("f 5 7 6", "f 5 6 7");
+    let path = d.join("flipped.obj");
+    std::fs::write(&path, flipped).unwrap();
+    let (code, err, _) = render(d, path.to_str().unwrap(), &camera, &[]);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(
+        err.contains("warning: light \"light\" faces away from every surface")
+            && err.contains("reverse the vertex order"),
+        "{err}"
+    );
+}

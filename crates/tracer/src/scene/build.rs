@@ -11,7 +11,7 @@ use obvhs::cwbvh::CwBvh;
 use obvhs::rt_triangle::RtTriangle;
 
 use super::input::{Hasher, SceneError, scene_error};
-use super::lights::build_lights;
+use super::lights::{build_lights, lights_facing_away};
 use super::obj::{SceneParts, load_obj};
 use super::runtime::{Scene, TriangleData};
 use crate::camera::{Camera, CameraSpec};
@@ -41,6 +41,9 @@ impl Scene {
                 "the scene has no emissive triangles (`Ke` in the MTL): nothing would be lit",
             ));
         }
+        parts
+            .warnings
+            .extend(lights_facing_away(&triangles, &parts.materials));
         let epsilon = ray_epsilon(&triangles);
         let mut scene = Scene {
             name,
