@@ -311,21 +311,23 @@ fn a_light_that_lights_nothing_is_named_with_the_fix() {
     let dir = temp_dir();
     let d = dir.path();
     let camera = write_camera(d, "[0, 1, -3]", "[0, 0, 0]", "[0, 1, 0]", (8, 8));
-    let good = write_scene(d, "good", "", "");
-    let (code, err, _) = render(d, &good, &camera, &[]);
-    assert_eq!(code, Some(0), "{err}");
-    assert!(!err.contains("faces away"), "{err}");
-    // The same scene with the light's face wound the other way: it faces the sky.
-    let flipped = std::fs::read_to_string(&good)
-        .unwrap()
-        .replace("f 5 7 6", "f 5 6 7");
-    let path = d.join("flipped.obj");
-    std::fs::write(&path, flipped).unwrap();
-    let (code, err, _) = render(d, path.to_str().unwrap(), &camera, &[]);
+    // The helper's light, `f 5 7 6`, is wound to face up (+y), away from the floor under
+    // it: it lights nothing (the tests above only need the scene to load).
+    let away = write_scene(d, "away", "", "");
+    let (code, err, _) = render(d, &away, &camera, &[]);
     assert_eq!(code, Some(0), "{err}");
     assert!(
         err.contains("warning: light \"light\" faces away from every surface")
             && err.contains("reverse the vertex order"),
         "{err}"
     );
+    // Wound the other way it faces the floor: no warning.
+    let toward = std::fs::read_to_string(&away)
+        .unwrap()
+        .replace("f 5 7 6", "f 5 6 7");
+    let path = d.join("toward.obj");
+    std::fs::write(&path, toward).unwrap();
+    let (code, err, _) = render(d, path.to_str().unwrap(), &camera, &[]);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(!err.contains("faces away"), "{err}");
 }

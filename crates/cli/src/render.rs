@@ -41,12 +41,14 @@ pub enum GradientArg {
 #[derive(Debug, Args)]
 pub struct RenderArgs {
     /// A bundled scene name (`cornell`, `spheres`, `bars`, `water`: `piaf scenes`; they
-    /// are embedded and render from any folder), a scene.toml or its directory, or an OBJ
-    /// file (then --camera is required). With --resume, defaults to
+    /// are embedded and render from any folder), a scene.toml or its directory, a glTF
+    /// 2.0 file (.gltf or .glb, as Blender exports; --camera optional), or an OBJ file
+    /// (then --camera is required). With --resume, defaults to
     /// the bundled scene the capture names.
     #[arg(required_unless_present = "resume")]
     pub scene: Option<String>,
-    /// camera.json for an OBJ scene.
+    /// camera.json for an OBJ scene (required) or a glTF scene (its keys replace the
+    /// file's camera, e.g. only "width" and "height").
     #[arg(long)]
     pub camera: Option<PathBuf>,
     /// The capture to write; the image goes beside it as .exr and .png. With --resume,
