@@ -5,7 +5,7 @@
 
 use crate::capture::Capture;
 use crate::error::{CaptureError, Problem};
-use crate::invariants::{Views, check_cluster_index, check_invariants};
+use crate::invariants::{check_cluster_index, check_invariants};
 
 impl Capture {
     /// Checks every step of the cluster index (never decreasing, at most `max_clusters`
@@ -44,17 +44,7 @@ impl Capture {
     }
 
     fn check_invariants(&self) -> Result<(), String> {
-        check_invariants(&Views {
-            header: self.header(),
-            cluster_index: self.cluster_index(),
-            clusters: self.clusters(),
-            sample_count: self.sample_count(),
-            depth: self.depth(),
-            normal: self.normal(),
-            texture: self.texture(),
-            emission: self.emission(),
-            radiance: self.radiance(),
-        })
+        check_invariants(&self.views(self.header()))
     }
 }
 
