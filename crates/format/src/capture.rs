@@ -325,21 +325,24 @@ impl Capture {
             self.clusters().len(),
             header.max_clusters,
         )
-        .and_then(|()| {
-            check_invariants(&Views {
-                header,
-                cluster_index: self.cluster_index(),
-                clusters: self.clusters(),
-                sample_count: self.sample_count(),
-                depth: self.depth(),
-                normal: self.normal(),
-                texture: self.texture(),
-                emission: self.emission(),
-                radiance: self.radiance(),
-            })
-        })
+        .and_then(|()| check_invariants(&self.views(header)))
         .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e)))?;
         write::stage(path, header, &self.section_refs())
+    }
+
+    /// Every section's view, with `header` (this capture's, or one about to be written).
+    pub(crate) fn views<'a>(&'a self, header: &'a CaptureHeader) -> Views<'a> {
+        Views {
+            header,
+            cluster_index: self.cluster_index(),
+            clusters: self.clusters(),
+            sample_count: self.sample_count(),
+            depth: self.depth(),
+            normal: self.normal(),
+            texture: self.texture(),
+            emission: self.emission(),
+            radiance: self.radiance(),
+        }
     }
 
     /// An owned copy of every section.
