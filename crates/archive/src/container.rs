@@ -577,7 +577,8 @@ pub fn decode(bytes: &[u8], limits: &Limits, path: &Path) -> Result<Vec<u8>, Arc
 /// Decodes an archive and opens the capture it holds in memory, named `path`.
 pub fn decode_capture(bytes: &[u8], limits: &Limits, path: &Path) -> Result<Capture, ArchiveError> {
     let decoded = decode(bytes, limits, path)?;
-    Capture::from_bytes(&decoded).map_err(|e| ArchiveError::new(path, ArchiveProblem::Capture(e)))
+    Capture::from_bytes_named(&decoded, path)
+        .map_err(|e| ArchiveError::new(path, ArchiveProblem::Capture(e)))
 }
 
 fn decode_inner(bytes: &[u8], limits: &Limits) -> Result<Vec<u8>, ArchiveProblem> {

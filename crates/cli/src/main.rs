@@ -95,6 +95,37 @@ enum Command {
         #[arg(long, value_name = "PNG")]
         error_map: Option<PathBuf>,
     },
+    /// Compress a capture into an archive (formats/archive.md), a fraction of its size;
+    /// every command that reads a capture reads it too. Lossless unless --precision f16.
+    Archive {
+        /// The capture (or an archive) to archive.
+        capture: PathBuf,
+        /// The archive to write (e.g. scene.piafz).
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Keep the SUMS section, which resuming and merging need (filtering does not).
+        #[arg(long)]
+        keep_sums: bool,
+        /// exact (every bit), or f16: cluster sums and bounds rounded to half
+        /// precision's 11 significant bits (the archive records the largest error).
+        #[arg(long, value_parser = ["exact", "f16"], default_value = piaf::Precision::default().name())]
+        precision: String,
+        /// zstd level, 1..=22: higher is smaller and slower to archive (not to read).
+        #[arg(long, default_value_t = piaf::ArchiveOptions::default().level)]
+        level: i32,
+        /// Then filter the capture and the archive with the default settings and print
+        /// the relMSE between the two images (0 when lossless).
+        #[arg(long)]
+        check: bool,
+    },
+    /// Decode an archive back into its capture (bit for bit, when it is lossless).
+    Unarchive {
+        /// The archive.
+        archive: PathBuf,
+        /// The capture to write.
+        #[arg(long, short)]
+        out: PathBuf,
+    },
     /// Compare two captures: header differences, per-layer clusters and energy, and the
     /// per-pixel difference of their path-traced images.
     Compare {
@@ -143,6 +174,15 @@ fn main() -> ExitCode {
             layer,
         } => export(&capture, &out, &layer, read),
         Command::Compare { a, b, json } => compare::run(&a, &b, json, read),
+        Command::Archive {
+            capture,
+            out,
+            keep_sums,
+            precision,
+            level,
+            check,
+        } => archive(&capture, &out, keep_sums, &precision, level, check, read),
+        Command::Unarchive { archive, out } => unarchive(&archive, &out),
         Command::Metrics {
             test,
             reference,
@@ -213,6 +253,75 @@ fn export(
         "piaf: wrote {} ({})",
         out.display(),
         exported.groups.join(", ")
+    );
+    Ok(())
+}
+
+fn archive(
+    capture: &std::path::Path,
+    out: &std::path::Path,
+    keep_sums: bool,
+    precision: &str,
+    level: i32,
+    check: bool,
+    read: piaf::ReadMode,
+) -> anyhow::Result<()> {
+    let options = piaf::ArchiveOptions {
+        keep_sums,
+        precision: match precision {
+            "f16" => piaf::Precision::F16,
+            _ => piaf::Precision::Exact,
+        },
+        level,
+    };
+    let a = piaf::archive(capture, out, &options, read)?;
+    let s = &a.summary;
+    let mut what = vec![s.precision.name().to_string()];
+    if s.sections_left_out {
+        what.push("SUMS left out".into());
+    }
+    if s.loss.values_rounded > 0 {
+        what.push(format!(
+            "{} cluster values rounded, largest relative error {:.2e}",
+            s.loss.values_rounded, s.loss.max_relative_error
+        ));
+    }
+    eprintln!(
+        "piaf: wrote {}: {} bytes of a {}-byte capture ({:.1} B/px, {:.1} %; {}); archived in {:.2} s, checked in {:.2} s",
+        out.display(),
+        s.archive_len,
+        a.capture_bytes,
+        a.bytes_per_pixel(),
+        100.0 * s.archive_len as f64 / a.capture_bytes as f64,
+        what.join(", "),
+        a.encode_seconds,
+        a.check_seconds
+    );
+    if check {
+        let c = piaf::check_archive(capture, out, read)?;
+        print::print_stdout(&format!(
+            "filtered (default settings) from the archive against from the capture: relMSE {:.3e}, largest relative difference {:.3e}{}\n",
+            c.rel_mse,
+            c.max_relative_difference,
+            if c.identical {
+                " (identical bit for bit)"
+            } else {
+                ""
+            }
+        ))?;
+    }
+    Ok(())
+}
+
+fn unarchive(archive: &std::path::Path, out: &std::path::Path) -> anyhow::Result<()> {
+    let u = piaf::unarchive(archive, out)?;
+    eprintln!(
+        "piaf: wrote {} ({} bytes, {}) from {} in {:.2} s",
+        out.display(),
+        u.summary.capture_len,
+        u.summary.precision.name(),
+        archive.display(),
+        u.seconds
     );
     Ok(())
 }

@@ -134,6 +134,12 @@ impl Capture {
         Self::validate(PathBuf::from("<memory>"), Backing::from_bytes(bytes))
     }
 
+    /// [`Capture::from_bytes`] for bytes that stand for the file `path` (a capture
+    /// decoded from an archive), so that errors and [`Capture::path`] name it.
+    pub fn from_bytes_named(bytes: &[u8], path: &Path) -> Result<Capture, CaptureError> {
+        Self::validate(path.to_path_buf(), Backing::from_bytes(bytes))
+    }
+
     /// Encodes `data` and opens the result in memory.
     pub fn from_data(data: &CaptureData) -> Result<Capture, CaptureError> {
         Self::from_bytes(&data.to_bytes()?)

@@ -133,6 +133,7 @@ macro_rules! kind_of {
 
 kind_of! {
     piaf_format::CaptureError => |_| ErrorKind::Input,
+    piaf_archive::ArchiveError => |_| ErrorKind::Input,
     piaf_tracer::SceneError => |_| ErrorKind::Input,
     piaf_tracer::SettingsError => |_| ErrorKind::Parameter,
     piaf_tracer::ResumeError => |_| ErrorKind::Input,

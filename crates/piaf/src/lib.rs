@@ -1,6 +1,7 @@
 //! piaf: render Monte Carlo images once, denoise them many times. This crate is the set
 //! of operations a user runs — render (new, resumed, with checkpoints), merge, filter,
-//! reject, sweep, export, inspect, compare, metrics, reference, eval — each with typed parameters
+//! reject, sweep, export, inspect, compare, metrics, reference, eval, archive,
+//! unarchive — each with typed parameters
 //! (their defaults and ranges defined once, here or in the library below), a typed
 //! [`Error`], and outputs checked before the work and written as one set
 //! ([`outputs`]). The command line and the Python module only wrap it: they parse
@@ -11,6 +12,7 @@
 
 #![forbid(unsafe_code)]
 
+mod archive;
 mod error;
 mod export;
 mod filter;
@@ -23,6 +25,9 @@ pub mod outputs;
 mod render;
 mod scenes;
 
+pub use archive::{
+    ArchiveCheck, Archived, Precision, Unarchived, archive, check_archive, unarchive,
+};
 pub use error::{Context, Error, ErrorKind, Result};
 pub use export::{Exported, export};
 pub use filter::{
@@ -48,6 +53,7 @@ pub use render::{
 };
 pub use scenes::{BundledScene, bundled_scenes, load_scene};
 
+pub use piaf_archive::{ArchiveOptions, ArchiveSummary, StreamSummary};
 /// The types of the libraries below that appear in the parameters above.
 pub use piaf_filter::{Mixing, OIDN_AVAILABLE};
 pub use piaf_format::{Capture, CaptureStatistics, ClusterStatistics, SUMS_TAG};

@@ -2,6 +2,8 @@
 //! demand) or read into memory, which `formats/capture.md` recommends where another
 //! program might truncate the file while piaf reads it (a mapping then dies of SIGBUS);
 //! and the writable working copy of an already open capture that noise removal needs.
+//! An archive (`formats/archive.md`, recognised by its magic) is decoded into memory, so
+//! every reading command takes one and nothing after opening knows.
 
 use std::path::Path;
 
@@ -23,6 +25,9 @@ pub enum ReadMode {
 impl ReadMode {
     /// Opens `path`; `writable` when the outlier bits will be set in memory.
     pub fn open(self, path: &Path, writable: bool) -> Result<Capture> {
+        if starts_as_archive(path) {
+            return crate::archive::open_archive(path);
+        }
         let mode = match (self, writable) {
             (ReadMode::InMemory, _) => OpenMode::InMemory,
             (ReadMode::Mapped, true) => OpenMode::CopyOnWrite,
@@ -36,6 +41,15 @@ impl ReadMode {
             None => e.into(),
         })
     }
+}
+
+/// Whether the file starts with an archive's magic (a capture's is different).
+pub(crate) fn starts_as_archive(path: &Path) -> bool {
+    use std::io::Read;
+    let mut magic = [0u8; 8];
+    std::fs::metadata(path).is_ok_and(|m| m.is_file())
+        && std::fs::File::open(path).is_ok_and(|mut f| f.read_exact(&mut magic).is_ok())
+        && piaf_archive::is_archive(&magic)
 }
 
 /// "an EXR" or "a PNG" when the file starts as one, for errors that say what was given.

@@ -16,6 +16,8 @@ use crate::error::{Error, Result};
 pub enum FileKind {
     /// A capture: any name but an image's.
     Capture,
+    /// An archive of a capture (`formats/archive.md`): any name but an image's.
+    Archive,
     /// A float image: `.exr`.
     Exr,
     /// A preview: `.png`.
@@ -74,7 +76,9 @@ impl OutputSet {
         let ext = extension(path);
         let ext = ext.as_deref();
         let wrong = match kind {
-            FileKind::Capture => ext.is_some_and(|e| IMAGE_EXTENSIONS.contains(&e)),
+            FileKind::Capture | FileKind::Archive => {
+                ext.is_some_and(|e| IMAGE_EXTENSIONS.contains(&e))
+            }
             FileKind::Exr => ext != Some("exr"),
             FileKind::Png => ext != Some("png"),
             FileKind::Pfm => ext != Some("pfm"),
@@ -84,6 +88,10 @@ impl OutputSet {
             return Err(Error::parameter(match kind {
                 FileKind::Capture => format!(
                     "{flag} {} names an image; a capture needs another name (e.g. scene.capture)",
+                    path.display()
+                ),
+                FileKind::Archive => format!(
+                    "{flag} {} names an image; an archive needs another name (e.g. scene.piafz)",
                     path.display()
                 ),
                 FileKind::Exr => format!("{flag} {} must name an .exr file", path.display()),
@@ -113,6 +121,14 @@ impl OutputSet {
     /// Like [`OutputSet::plan`] for an output that replaces its input on purpose
     /// (`reject --in-place`, `render --resume`): only the folder is checked.
     pub fn plan_replacing(&mut self, path: &Path) -> Result<()> {
+        // What replaces an input is a capture: over an archive it would silently turn
+        // the small file into a large one of another kind.
+        if crate::open::starts_as_archive(path) {
+            return Err(Error::parameter(format!(
+                "{} is an archive, which is never replaced in place: write the result with --out",
+                path.display()
+            )));
+        }
         check_writable(path, FileKind::Capture)?;
         let target = resolved(path);
         self.inputs.retain(|i| *i != target);
@@ -180,6 +196,7 @@ fn folder_of(path: &Path) -> &Path {
 fn check_writable(path: &Path, kind: FileKind) -> Result<()> {
     let what = match kind {
         FileKind::Capture => "the capture",
+        FileKind::Archive => "the archive",
         FileKind::Exr => "the image",
         FileKind::Png => "the preview",
         FileKind::Pfm => "the image",
