@@ -2,6 +2,7 @@
 //! and the `piaf` command line (see ARCHITECTURE.md, "Tests"). Fixtures are tiny and
 //! deterministic; nothing here asserts on time.
 
+mod archive;
 mod badinput;
 mod cli;
 mod export;
