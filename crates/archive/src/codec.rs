@@ -75,13 +75,11 @@ pub fn forward(codec: Codec, param: u32, geometry: Geometry, bytes: &[u8]) -> Op
             .then(|| clusters_forward(bytes, Quantum { dropped: param }))
             .flatten(),
         Codec::Image => {
-            let channels = param as usize;
+            let (channels, layered) = image_param(param)?;
             let plane = geometry.width * geometry.height;
             let words = bytes.len() / 4;
-            (matches!(channels, 1 | 3)
-                && plane > 0
-                && bytes.len().is_multiple_of(4 * channels * plane))
-            .then(|| image_forward(&words_of(bytes), channels, geometry, words))
+            (plane > 0 && bytes.len().is_multiple_of(4 * channels * plane))
+                .then(|| image_forward(&words_of(bytes), channels, layered, geometry, words))
         }
     }
 }
@@ -121,8 +119,11 @@ pub fn transformed_len(
             Ok(decoded_len + n.div_ceil(8))
         }
         Codec::Image => {
-            let unit = 4 * param as u64 * (geometry.width * geometry.height) as u64;
-            if !matches!(param, 1 | 3) || unit == 0 || !decoded_len.is_multiple_of(unit) {
+            let Some((channels, _)) = image_param(param) else {
+                return Err(format!("image codec parameter {param:#x}"));
+            };
+            let unit = 4 * channels as u64 * (geometry.width * geometry.height) as u64;
+            if unit == 0 || !decoded_len.is_multiple_of(unit) {
                 return Err(format!(
                     "{decoded_len} bytes are not whole {}×{} images of {param} channels",
                     geometry.width, geometry.height
@@ -168,8 +169,8 @@ pub fn inverse(
             clusters_inverse(t, decoded_len / CLUSTER_BYTES, Quantum { dropped: param })
         }
         Codec::Image => {
-            let words = image_inverse(t, param as usize, geometry);
-            bytes_of(&words)
+            let (channels, layered) = image_param(param).expect("checked by transformed_len");
+            bytes_of(&image_inverse(t, channels, layered, geometry))
         }
     })
 }
@@ -488,9 +489,29 @@ fn predict(plane: &[u32], width: usize, x: usize, y: usize) -> u32 {
     }
 }
 
+/// The image codec's parameter: the channels (1 or 3) in the low byte; bit 8 set when
+/// every image after the first is predicted from the same pixel of the image before it
+/// (the layers of `TEXTURE`, which mostly see the same surface) instead of its neighbours.
+fn image_param(param: u32) -> Option<(usize, bool)> {
+    let channels = (param & 0xff) as usize;
+    (matches!(channels, 1 | 3) && param & !0x1ff == 0).then_some((channels, param & 0x100 != 0))
+}
+
+/// The image codec's parameter for `channels`, `layered` as [`image_param`] reads it.
+pub fn image_codec_param(channels: u32, layered: bool) -> u32 {
+    channels | if layered { 0x100 } else { 0 }
+}
+
 /// Images of interleaved channels (`[f32; 3]` per pixel, or f32), one after another (the
-/// layers of `TEXTURE`): each channel plane's residuals from [`predict`], as byte planes.
-fn image_forward(words: &[u32], channels: usize, g: Geometry, n_words: usize) -> Vec<u8> {
+/// layers of `TEXTURE`): each channel plane's residuals from [`predict`] (or from the
+/// image before, `layered`), as byte planes.
+fn image_forward(
+    words: &[u32],
+    channels: usize,
+    layered: bool,
+    g: Geometry,
+    n_words: usize,
+) -> Vec<u8> {
     let plane_len = g.width * g.height;
     let images = n_words / (channels * plane_len);
     let mut residuals = Vec::with_capacity(n_words);
@@ -503,8 +524,13 @@ fn image_forward(words: &[u32], channels: usize, g: Geometry, n_words: usize) ->
             }
             for y in 0..g.height {
                 for x in 0..g.width {
-                    let code = plane[y * g.width + x];
-                    residuals.push(zigzag(code.wrapping_sub(predict(&plane, g.width, x, y))));
+                    let p = y * g.width + x;
+                    let predicted = if layered && image > 0 {
+                        ordered(words[base - plane_len * channels + p * channels + c])
+                    } else {
+                        predict(&plane, g.width, x, y)
+                    };
+                    residuals.push(zigzag(plane[p].wrapping_sub(predicted)));
                 }
             }
         }
@@ -514,7 +540,7 @@ fn image_forward(words: &[u32], channels: usize, g: Geometry, n_words: usize) ->
     out
 }
 
-fn image_inverse(t: &[u8], channels: usize, g: Geometry) -> Vec<u32> {
+fn image_inverse(t: &[u8], channels: usize, layered: bool, g: Geometry) -> Vec<u32> {
     let n_words = t.len() / 4;
     let plane_len = g.width * g.height;
     let images = n_words / (channels * plane_len);
@@ -528,8 +554,13 @@ fn image_inverse(t: &[u8], channels: usize, g: Geometry) -> Vec<u32> {
             for y in 0..g.height {
                 for x in 0..g.width {
                     let d = *r.next().expect("as many residuals as pixels");
-                    plane[y * g.width + x] =
-                        predict(&plane, g.width, x, y).wrapping_add(unzigzag(d));
+                    let p = y * g.width + x;
+                    let predicted = if layered && image > 0 {
+                        ordered(words[base - plane_len * channels + p * channels + c])
+                    } else {
+                        predict(&plane, g.width, x, y)
+                    };
+                    plane[p] = predicted.wrapping_add(unzigzag(d));
                 }
             }
             for (p, &code) in plane.iter().enumerate() {
@@ -592,6 +623,8 @@ mod tests {
         };
         let image: Vec<f32> = (0..18).map(|i| (i as f32 * 0.37).sin() * 5.0).collect();
         round_trip(Codec::Image, 3, g, &floats(&image));
+        round_trip(Codec::Image, 0x103, g, &floats(&image[..18]));
+        round_trip(Codec::Image, 0x101, g, &floats(&image));
         round_trip(Codec::Image, 1, g, &floats(&image));
         round_trip(Codec::Planes, 4, g, &floats(&image));
         round_trip(Codec::Planes, 8, g, &floats(&image[..16]));

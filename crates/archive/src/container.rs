@@ -193,25 +193,30 @@ impl Prelude {
     }
 }
 
-/// The codec of each known section, and its parameter. The others (`SUMS`, a newer
-/// minor's) go as byte planes of their element size when that is 2, 4 or 8 bytes.
-fn preferred_codec(tag: [u8; 8], element_size: u32, precision: Precision) -> (Codec, u32) {
+/// The codecs of each known section, best first, with their parameters. The others
+/// (`SUMS`, a newer minor's) go as byte planes of their element size when that is 2, 4
+/// or 8 bytes.
+fn preferred_codecs(tag: [u8; 8], element_size: u32, precision: Precision) -> Vec<(Codec, u32)> {
+    let image = |channels| (Codec::Image, codec::image_codec_param(channels, false));
     match SectionKind::ALL.into_iter().find(|k| k.tag() == tag) {
-        Some(SectionKind::ClusterIndex) => (Codec::IndexSteps, 0),
+        Some(SectionKind::ClusterIndex) => vec![(Codec::IndexSteps, 0)],
         Some(SectionKind::Clusters) => match precision {
-            Precision::Exact => (Codec::Clusters, 0),
-            Precision::F16 => (Codec::Clusters, crate::lossy::DROPPED_BITS),
+            Precision::Exact => vec![(Codec::Clusters, 0)],
+            Precision::F16 => vec![
+                (Codec::Clusters, crate::lossy::DROPPED_BITS),
+                (Codec::Clusters, 0),
+            ],
         },
-        Some(SectionKind::Depth) => (Codec::Image, 1),
-        Some(
-            SectionKind::Normal
-            | SectionKind::Texture
-            | SectionKind::Emission
-            | SectionKind::Radiance,
-        ) => (Codec::Image, 3),
-        Some(SectionKind::SampleCount) => (Codec::Planes, 4),
-        None if matches!(element_size, 2 | 4 | 8) => (Codec::Planes, element_size),
-        None => (Codec::Stored, 0),
+        Some(SectionKind::Depth) => vec![image(1)],
+        Some(SectionKind::Texture) => {
+            vec![(Codec::Image, codec::image_codec_param(3, true)), image(3)]
+        }
+        Some(SectionKind::Normal | SectionKind::Emission | SectionKind::Radiance) => {
+            vec![image(3)]
+        }
+        Some(SectionKind::SampleCount) => vec![(Codec::Planes, 4)],
+        None if matches!(element_size, 2 | 4 | 8) => vec![(Codec::Planes, element_size)],
+        None => vec![],
     }
 }
 
@@ -263,14 +268,31 @@ pub(crate) fn encode_exact(
     streams.push(z);
     for e in capture.sections() {
         let section = &bytes[e.offset as usize..(e.offset + e.length) as usize];
-        let (preferred, param) = preferred_codec(e.tag, e.element_size, provenance.precision);
-        // A section the preferred codec does not fit (an index that decreases in an
-        // unverified capture) goes as byte planes or as it is: still exact.
-        let (codec, param, transformed) = [(preferred, param), (preferred, 0), (Codec::Planes, 4)]
+        // Candidates in order of preference; where the better one depends on the image
+        // (TEXTURE's layers predicted from one another or from their neighbours), both
+        // are tried and the smaller kept. A section no codec fits (an index that
+        // decreases, in an unverified capture) goes as byte planes or as it is.
+        let mut candidates = preferred_codecs(e.tag, e.element_size, provenance.precision);
+        candidates.push((Codec::Planes, 4));
+        let n_tried = if e.tag == SectionKind::Texture.tag() {
+            2
+        } else {
+            1
+        };
+        let mut best: Option<(Codec, u32, Vec<u8>)> = None;
+        let applicable = candidates
             .into_iter()
-            .find_map(|(c, p)| codec::forward(c, p, geometry, section).map(|t| (c, p, t)))
-            .unwrap_or_else(|| (Codec::Stored, 0, section.to_vec()));
-        let z = compress(&transformed)?;
+            .filter_map(|(c, p)| codec::forward(c, p, geometry, section).map(|t| (c, p, t)));
+        for (c, p, t) in applicable.take(n_tried) {
+            let z = compress(&t)?;
+            if best.as_ref().is_none_or(|b| z.len() < b.2.len()) {
+                best = Some((c, p, z));
+            }
+        }
+        let (codec, param, z) = match best {
+            Some(b) => b,
+            None => (Codec::Stored, 0, compress(section)?),
+        };
         entries.push(Entry {
             tag: e.tag,
             codec: codec as u32,
