@@ -25,6 +25,9 @@ pub enum Codec {
     /// Per-pixel images of `param` f32 channels, predicted from the left, upper and
     /// upper-left neighbours.
     Image = 4,
+    /// `RADIANCE` predicted from the sections before it: emission + the clusters'
+    /// radiance over the samples ([`radiance_forward`]).
+    Radiance = 5,
 }
 
 impl Codec {
@@ -35,6 +38,7 @@ impl Codec {
             2 => Codec::IndexSteps,
             3 => Codec::Clusters,
             4 => Codec::Image,
+            5 => Codec::Radiance,
             _ => return None,
         })
     }
@@ -46,6 +50,7 @@ impl Codec {
             Codec::IndexSteps => "index-steps",
             Codec::Clusters => "clusters",
             Codec::Image => "image",
+            Codec::Radiance => "radiance",
         }
     }
 }
@@ -74,6 +79,8 @@ pub fn forward(codec: Codec, param: u32, geometry: Geometry, bytes: &[u8]) -> Op
         Codec::Clusters => (param < 23 && bytes.len().is_multiple_of(CLUSTER_BYTES))
             .then(|| clusters_forward(bytes, Quantum { dropped: param }))
             .flatten(),
+        // Needs the sections before it: `radiance_forward`.
+        Codec::Radiance => None,
         Codec::Image => {
             let (channels, layered) = image_param(param)?;
             let plane = geometry.width * geometry.height;
@@ -117,6 +124,14 @@ pub fn transformed_len(
             }
             let n = decoded_len / CLUSTER_BYTES as u64;
             Ok(decoded_len + n.div_ceil(8))
+        }
+        Codec::Radiance => {
+            if param != 0 || !decoded_len.is_multiple_of(12) {
+                return Err(format!(
+                    "radiance of {decoded_len} bytes, parameter {param}"
+                ));
+            }
+            Ok(decoded_len)
         }
         Codec::Image => {
             let Some((channels, _)) = image_param(param) else {
@@ -168,6 +183,7 @@ pub fn inverse(
         Codec::Clusters => {
             clusters_inverse(t, decoded_len / CLUSTER_BYTES, Quantum { dropped: param })
         }
+        Codec::Radiance => return Err("needs the cluster index, clusters and emission".into()),
         Codec::Image => {
             let (channels, layered) = image_param(param).expect("checked by transformed_len");
             bytes_of(&image_inverse(t, channels, layered, geometry))
@@ -571,6 +587,110 @@ fn image_inverse(t: &[u8], channels: usize, layered: bool, g: Geometry) -> Vec<u
     words
 }
 
+/// The sections `RADIANCE` is predicted from, decoded before it.
+#[derive(Debug, Clone, Copy)]
+pub struct Earlier<'a> {
+    pub cluster_index: &'a [u8],
+    pub clusters: &'a [u8],
+    pub emission: &'a [u8],
+}
+
+/// The prediction of every pixel's path-traced radiance: its emission plus the sum of
+/// its clusters' radiance over every layer divided by its samples (the count of its
+/// layer-0 clusters; invariant 4), in f32, in cluster order. The tracer divides f64 sums,
+/// so this misses by a few units in the last place where the capture is exact, and by
+/// the rounding where the clusters were rounded. A damaged index gives clamped slices
+/// (wrong predictions, never a panic); `None` when the sections do not fit `pixels`.
+fn predicted_radiance(pixels: usize, e: &Earlier<'_>) -> Option<Vec<[f32; 3]>> {
+    let index = words_of(e.cluster_index);
+    let clusters = words_of(e.clusters);
+    let emission = words_of(e.emission);
+    let n_clusters = clusters.len() / 9;
+    if pixels == 0
+        || index.is_empty()
+        || !(index.len() - 1).is_multiple_of(pixels)
+        || emission.len() != 3 * pixels
+        || clusters.len() != 9 * n_clusters
+    {
+        return None;
+    }
+    let layers = (index.len() - 1) / pixels;
+    let range = |i: usize| {
+        let start = (index[i] as usize).min(n_clusters);
+        start..(index[i + 1] as usize).clamp(start, n_clusters)
+    };
+    Some(
+        (0..pixels)
+            .map(|p| {
+                let mut sum = [0f32; 3];
+                let mut samples = 0u64;
+                for layer in 0..layers {
+                    for k in range(layer * pixels + p) {
+                        for (c, s) in sum.iter_mut().enumerate() {
+                            *s += f32::from_bits(clusters[9 * k + c]);
+                        }
+                        if layer == 0 {
+                            samples += (clusters[9 * k + 8] & 0x7fff_ffff) as u64;
+                        }
+                    }
+                }
+                let e = |c: usize| f32::from_bits(emission[3 * p + c]);
+                if samples == 0 {
+                    [e(0), e(1), e(2)]
+                } else {
+                    let n = samples as f32;
+                    [e(0) + sum[0] / n, e(1) + sum[1] / n, e(2) + sum[2] / n]
+                }
+            })
+            .collect(),
+    )
+}
+
+/// `RADIANCE` as its residuals from [`predicted_radiance`] (red of every pixel, then
+/// green, then blue) as byte planes.
+pub fn radiance_forward(bytes: &[u8], earlier: &Earlier<'_>) -> Option<Vec<u8>> {
+    let pixels = bytes.len() / 12;
+    if !bytes.len().is_multiple_of(12) {
+        return None;
+    }
+    let predicted = predicted_radiance(pixels, earlier)?;
+    let words = words_of(bytes);
+    let residuals: Vec<u32> = (0..3)
+        .flat_map(|c| {
+            let (words, predicted) = (&words, &predicted);
+            (0..pixels).map(move |p| {
+                zigzag(ordered(words[3 * p + c]).wrapping_sub(finite_code(predicted[p][c])))
+            })
+        })
+        .collect();
+    let mut out = Vec::with_capacity(bytes.len());
+    planes_of_words(&residuals, &mut out);
+    Some(out)
+}
+
+/// Undoes [`radiance_forward`]; `t` is `decoded_len` bytes.
+pub fn radiance_inverse(t: &[u8], earlier: &Earlier<'_>) -> Result<Vec<u8>, String> {
+    let pixels = t.len() / 12;
+    let predicted = predicted_radiance(pixels, earlier).ok_or_else(|| {
+        "the cluster index, clusters and emission before it do not fit its pixels".to_string()
+    })?;
+    let residuals = words_of_planes(t, 3 * pixels);
+    let mut words = vec![0u32; 3 * pixels];
+    for c in 0..3 {
+        for p in 0..pixels {
+            let code =
+                finite_code(predicted[p][c]).wrapping_add(unzigzag(residuals[c * pixels + p]));
+            words[3 * p + c] = unordered(code);
+        }
+    }
+    Ok(bytes_of(&words))
+}
+
+/// The ordered code of a prediction, +0's where it is not finite.
+fn finite_code(x: f32) -> u32 {
+    ordered(if x.is_finite() { x } else { 0.0 }.to_bits())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -661,6 +781,37 @@ mod tests {
                 b
             })
             .collect()
+    }
+
+    #[test]
+    fn radiance_round_trips_from_the_sections_before_it() {
+        let data = piaf_format::random_capture(5, 4, 3, 8, 16, 6);
+        let index: Vec<u8> = data
+            .cluster_index
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let clusters = cluster_bytes(&data);
+        let emission = floats(&data.emission.concat());
+        let earlier = Earlier {
+            cluster_index: &index,
+            clusters: &clusters,
+            emission: &emission,
+        };
+        let radiance = floats(&data.radiance.concat());
+        let t = radiance_forward(&radiance, &earlier).unwrap();
+        assert_eq!(radiance_inverse(&t, &earlier).unwrap(), radiance);
+        // random_capture's radiance is emission + the clusters' over spp, as a tracer's.
+        assert!(
+            t[2 * 60..].iter().all(|&b| b == 0),
+            "high planes are zero"
+        );
+        let short = Earlier {
+            emission: &emission[..12],
+            ..earlier
+        };
+        assert!(radiance_forward(&radiance, &short).is_none());
+        assert!(radiance_inverse(&t, &short).is_err());
     }
 
     #[test]

@@ -211,13 +211,23 @@ fn preferred_codecs(tag: [u8; 8], element_size: u32, precision: Precision) -> Ve
         Some(SectionKind::Texture) => {
             vec![(Codec::Image, codec::image_codec_param(3, true)), image(3)]
         }
-        Some(SectionKind::Normal | SectionKind::Emission | SectionKind::Radiance) => {
-            vec![image(3)]
-        }
+        Some(SectionKind::Radiance) => vec![(Codec::Radiance, 0), image(3)],
+        Some(SectionKind::Normal | SectionKind::Emission) => vec![image(3)],
         Some(SectionKind::SampleCount) => vec![(Codec::Planes, 4)],
         None if matches!(element_size, 2 | 4 | 8) => vec![(Codec::Planes, element_size)],
         None => vec![],
     }
+}
+
+/// The sections `RADIANCE` is predicted from, when they come before it (`done`: the
+/// sections already coded, in table order, with their bytes).
+fn earlier<'a>(done: &[([u8; 8], &'a [u8])]) -> Option<codec::Earlier<'a>> {
+    let find = |kind: SectionKind| done.iter().find(|(tag, _)| *tag == kind.tag()).map(|s| s.1);
+    Some(codec::Earlier {
+        cluster_index: find(SectionKind::ClusterIndex)?,
+        clusters: find(SectionKind::Clusters)?,
+        emission: find(SectionKind::Emission)?,
+    })
 }
 
 /// What the encoder records besides the capture.
@@ -266,6 +276,7 @@ pub(crate) fn encode_exact(
         decoded_crc32: crc32fast::hash(frame),
     });
     streams.push(z);
+    let mut done: Vec<([u8; 8], &[u8])> = Vec::new();
     for e in capture.sections() {
         let section = &bytes[e.offset as usize..(e.offset + e.length) as usize];
         // Candidates in order of preference; where the better one depends on the image
@@ -274,15 +285,21 @@ pub(crate) fn encode_exact(
         // decreases, in an unverified capture) goes as byte planes or as it is.
         let mut candidates = preferred_codecs(e.tag, e.element_size, provenance.precision);
         candidates.push((Codec::Planes, 4));
-        let n_tried = if e.tag == SectionKind::Texture.tag() {
+        let n_tried = if e.tag == SectionKind::Texture.tag() || e.tag == SectionKind::Radiance.tag()
+        {
             2
         } else {
             1
         };
         let mut best: Option<(Codec, u32, Vec<u8>)> = None;
-        let applicable = candidates
-            .into_iter()
-            .filter_map(|(c, p)| codec::forward(c, p, geometry, section).map(|t| (c, p, t)));
+        let context = earlier(&done);
+        let applicable = candidates.into_iter().filter_map(|(c, p)| {
+            let t = match (c, &context) {
+                (Codec::Radiance, Some(earlier)) => codec::radiance_forward(section, earlier),
+                _ => codec::forward(c, p, geometry, section),
+            };
+            t.map(|t| (c, p, t))
+        });
         for (c, p, t) in applicable.take(n_tried) {
             let z = compress(&t)?;
             if best.as_ref().is_none_or(|b| z.len() < b.2.len()) {
@@ -303,6 +320,7 @@ pub(crate) fn encode_exact(
             decoded_crc32: crc32fast::hash(section),
         });
         streams.push(z);
+        done.push((e.tag, section));
     }
     let table: Vec<u8> = entries.iter().flat_map(Entry::encode).collect();
     let archive_len =
@@ -676,16 +694,31 @@ fn decode_inner(bytes: &[u8], limits: &Limits) -> Result<Vec<u8>, ArchiveProblem
         })?;
     out.resize(p.capture_len as usize, 0);
     out[..frame.len()].copy_from_slice(&frame);
+    let mut done: Vec<([u8; 8], std::ops::Range<usize>)> = Vec::new();
     for (e, &(_, offset, length, _)) in entries[1..].iter().zip(&f.sections) {
         let codec = Codec::from_code(e.codec)
             .ok_or_else(|| stream_problem(&e.tag, format!("unknown codec {}", e.codec)))?;
         let expected = codec::transformed_len(codec, e.param, f.geometry, length)
             .map_err(|m| stream_problem(&e.tag, m))?;
         let t = decompress(e, next(e), expected)?;
-        let section = codec::inverse(codec, e.param, f.geometry, &t, length as usize)
-            .map_err(|m| stream_problem(&e.tag, m))?;
+        let section = match codec {
+            Codec::Radiance => {
+                let sections: Vec<([u8; 8], &[u8])> = done
+                    .iter()
+                    .map(|(tag, r)| (*tag, &out[r.clone()]))
+                    .collect();
+                let context = earlier(&sections).ok_or_else(|| {
+                    stream_problem(&e.tag, "predicted from sections that do not come before it")
+                })?;
+                codec::radiance_inverse(&t, &context)
+            }
+            _ => codec::inverse(codec, e.param, f.geometry, &t, length as usize),
+        }
+        .map_err(|m| stream_problem(&e.tag, m))?;
         check_crc(e, &section)?;
-        out[offset as usize..(offset + length) as usize].copy_from_slice(&section);
+        let range = offset as usize..(offset + length) as usize;
+        out[range.clone()].copy_from_slice(&section);
+        done.push((e.tag, range));
     }
     let computed = crc32fast::hash(&out);
     if computed != p.capture_crc32 {
