@@ -36,8 +36,8 @@ pub struct ArchiveOptions {
     pub keep_sums: bool,
     /// Default: [`Precision::Exact`].
     pub precision: Precision,
-    /// zstd level, 1..=22. Default: 9 (see docs/performance.md for the size and time of
-    /// other levels).
+    /// zstd level, 1..=22. Default: 12 (docs/performance.md: on spheres 1024², 16 spp, as
+    /// fast as 9 and 0.4 % smaller; 19 is 5 % smaller and 20 times slower).
     pub level: i32,
 }
 
@@ -46,7 +46,7 @@ impl Default for ArchiveOptions {
         Self {
             keep_sums: false,
             precision: Precision::Exact,
-            level: 9,
+            level: 12,
         }
     }
 }

@@ -300,7 +300,7 @@ fn archive(
     if check {
         let c = piaf::check_archive(capture, out, read)?;
         print::print_stdout(&format!(
-            "filtered (default settings) from the archive against from the capture: relMSE {:.3e}, largest relative difference {:.3e}{}\n",
+            "the default filter's image of the archive against the capture's: relMSE {:.3e}, largest relative difference {:.3e}{}\n",
             c.rel_mse,
             c.max_relative_difference,
             if c.identical {
