@@ -802,10 +802,7 @@ mod tests {
         let t = radiance_forward(&radiance, &earlier).unwrap();
         assert_eq!(radiance_inverse(&t, &earlier).unwrap(), radiance);
         // random_capture's radiance is emission + the clusters' over spp, as a tracer's.
-        assert!(
-            t[2 * 60..].iter().all(|&b| b == 0),
-            "high planes are zero"
-        );
+        assert!(t[2 * 60..].iter().all(|&b| b == 0), "high planes are zero");
         let short = Earlier {
             emission: &emission[..12],
             ..earlier

@@ -397,6 +397,7 @@ fn parse_head(bytes: &[u8]) -> Result<(Prelude, Vec<Entry>), ArchiveProblem> {
         return Err(ArchiveProblem::UnsupportedVersion {
             major: p.major,
             minor: p.minor,
+            reads: VERSION_MAJOR,
         });
     }
     let stored = le_u32(bytes, 60);

@@ -45,10 +45,9 @@ pub enum ArchiveProblem {
     #[error("not a piaf archive: the magic bytes are {found:02x?}")]
     BadMagic { found: [u8; 8] },
     #[error(
-        "archive format version {major}.{minor} is not supported by this build (reads {}.x)",
-        crate::VERSION_MAJOR
+        "archive format version {major}.{minor} is not supported by this build (reads {reads}.x)"
     )]
-    UnsupportedVersion { major: u16, minor: u16 },
+    UnsupportedVersion { major: u16, minor: u16, reads: u16 },
     #[error(
         "prelude checksum is {stored:#010x}, its bytes give {computed:#010x} (damaged prelude)"
     )]

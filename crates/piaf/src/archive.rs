@@ -6,12 +6,12 @@
 use std::path::Path;
 use std::time::Instant;
 
-use piaf_archive::{ArchiveOptions, ArchiveSummary, Limits};
+use piaf_archive::{ArchiveOptions, ArchiveSummary};
 use piaf_format::Capture;
 
 use crate::error::{Context, Error, ErrorKind, Result};
 use crate::filter::{FilterRequest, filter_capture};
-use crate::open::ReadMode;
+use crate::open::{ReadMode, archive_limits as limits, open_verified, read_archive};
 use crate::outputs::{FileKind, OutputSet};
 
 pub use piaf_archive::Precision;
@@ -51,7 +51,7 @@ pub fn archive(
     }
     let mut outputs = OutputSet::new(&[capture_path]);
     outputs.plan("--out", out, FileKind::Archive)?;
-    let capture = crate::open::open_verified(capture_path, read)?;
+    let capture = open_verified(capture_path, read)?;
     let start = Instant::now();
     let bytes = piaf_archive::encode(&capture, options)
         .with_context(|| format!("archiving {}", capture_path.display()))?;
@@ -129,7 +129,7 @@ pub fn check_archive(
     let bytes = read_archive(archive_path)?;
     let summary = piaf_archive::summarize(&bytes, archive_path)?;
     let request = FilterRequest::default();
-    let mut original = crate::open::open_verified(capture_path, read)?;
+    let mut original = open_verified(capture_path, read)?;
     let reference = filter_capture(&mut original, &request)?.image;
     drop(original);
     let mut archived = piaf_archive::decode_capture(&bytes, &limits(), archive_path)?;
@@ -161,42 +161,4 @@ pub fn check_archive(
         max_relative_difference,
         identical,
     })
-}
-
-/// The archive's bytes, from a regular file (a device or pipe could never end).
-fn read_archive(path: &Path) -> Result<Vec<u8>> {
-    let meta = std::fs::metadata(path)
-        .map_err(|e| Error::input(format!("reading {}: {e}", path.display())))?;
-    if !meta.is_file() {
-        return Err(Error::input(format!(
-            "{} is not a regular file (a folder, device or pipe)",
-            path.display()
-        )));
-    }
-    std::fs::read(path).map_err(|e| Error::input(format!("reading {}: {e}", path.display())))
-}
-
-/// Opens an archive as a capture in memory (what [`ReadMode::open`] does with one).
-pub(crate) fn open_archive(path: &Path) -> Result<Capture> {
-    let bytes = read_archive(path)?;
-    let capture = piaf_archive::decode_capture(&bytes, &limits(), path)?;
-    Ok(capture)
-}
-
-/// The decoder's limits: the decoded capture, and the copy opening it makes, must fit in
-/// the memory available (Linux's MemAvailable; elsewhere the library's default).
-fn limits() -> Limits {
-    let available = std::fs::read_to_string("/proc/meminfo")
-        .ok()
-        .and_then(|info| {
-            let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
-            let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-            Some(kib * 1024)
-        });
-    match available {
-        Some(bytes) => Limits {
-            max_capture_bytes: bytes / 2,
-        },
-        None => Limits::default(),
-    }
 }

@@ -26,7 +26,7 @@ impl ReadMode {
     /// Opens `path`; `writable` when the outlier bits will be set in memory.
     pub fn open(self, path: &Path, writable: bool) -> Result<Capture> {
         if starts_as_archive(path) {
-            return crate::archive::open_archive(path);
+            return open_archive(path);
         }
         let mode = match (self, writable) {
             (ReadMode::InMemory, _) => OpenMode::InMemory,
@@ -40,6 +40,47 @@ impl ReadMode {
             )),
             None => e.into(),
         })
+    }
+}
+
+/// Opens an archive as a capture in memory, named after the archive.
+fn open_archive(path: &Path) -> Result<Capture> {
+    let bytes = read_archive(path)?;
+    Ok(piaf_archive::decode_capture(
+        &bytes,
+        &archive_limits(),
+        path,
+    )?)
+}
+
+/// An archive's bytes, from a regular file (a device or pipe could never end).
+pub(crate) fn read_archive(path: &Path) -> Result<Vec<u8>> {
+    let meta = std::fs::metadata(path)
+        .map_err(|e| Error::input(format!("reading {}: {e}", path.display())))?;
+    if !meta.is_file() {
+        return Err(Error::input(format!(
+            "{} is not a regular file (a folder, device or pipe)",
+            path.display()
+        )));
+    }
+    std::fs::read(path).map_err(|e| Error::input(format!("reading {}: {e}", path.display())))
+}
+
+/// The archive decoder's limits: the decoded capture, and the copy opening it makes, must
+/// fit in the memory available (Linux's MemAvailable; elsewhere the library's default).
+pub(crate) fn archive_limits() -> piaf_archive::Limits {
+    let available = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|info| {
+            let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+            let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+            Some(kib * 1024)
+        });
+    match available {
+        Some(bytes) => piaf_archive::Limits {
+            max_capture_bytes: bytes / 2,
+        },
+        None => piaf_archive::Limits::default(),
     }
 }
 
