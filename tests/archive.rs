@@ -194,37 +194,6 @@ fn the_golden_archive_decodes_and_filters_to_its_stored_image() {
     );
 }
 
-/// `data` with its prelude, table and compressed streams' CRCs made right, as the archive
-/// fuzz target (fuzz/fuzz_targets/archive.rs) repairs its inputs.
-fn repaired(data: &[u8]) -> Vec<u8> {
-    let mut b = data.to_vec();
-    if b.len() < 64 {
-        return b;
-    }
-    let len = b.len() as u64;
-    b[24..32].copy_from_slice(&len.to_le_bytes());
-    let count = (u32::from_le_bytes(b[32..36].try_into().unwrap()) as usize).min(257);
-    let table_end = 64 + 48 * count;
-    if table_end <= b.len() {
-        let mut at = table_end as u64;
-        for i in 0..count {
-            let e = 64 + 48 * i;
-            let n = u64::from_le_bytes(b[e + 24..e + 32].try_into().unwrap());
-            let Some(end) = at.checked_add(n).filter(|&end| end <= len) else {
-                break;
-            };
-            let crc = crc32fast::hash(&b[at as usize..end as usize]);
-            b[e + 32..e + 36].copy_from_slice(&crc.to_le_bytes());
-            at = end;
-        }
-        let crc = crc32fast::hash(&b[64..table_end]);
-        b[56..60].copy_from_slice(&crc.to_le_bytes());
-    }
-    let crc = crc32fast::hash(&b[..60]);
-    b[60..64].copy_from_slice(&crc.to_le_bytes());
-    b
-}
-
 /// The archive fuzzer's corpus (fuzz/, `cargo fuzz run archive`) and the crashes it
 /// found (`fuzz/regressions/archive-*`), replayed through what the target runs: each
 /// input as it is and repaired.
@@ -244,7 +213,7 @@ fn archive_fuzzer_regressions_and_seeds_never_panic() {
             }
             let bytes = std::fs::read(&path).unwrap();
             replayed += 1;
-            for bytes in [bytes.clone(), repaired(&bytes)] {
+            for bytes in [bytes.clone(), piaf_archive::with_checksums_repaired(&bytes)] {
                 let _ = piaf_archive::summarize(&bytes, &path);
                 if let Ok(capture) = decode(&bytes, &limits, &path) {
                     decoded += 1;

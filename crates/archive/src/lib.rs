@@ -17,6 +17,7 @@ mod codec;
 mod container;
 mod error;
 mod lossy;
+mod repair;
 
 use piaf_format::{Capture, CaptureData, SUMS_TAG};
 
@@ -27,6 +28,7 @@ pub use container::{
 };
 pub use error::{ArchiveError, ArchiveProblem};
 pub use lossy::{Loss, Precision, round_f16_mantissa};
+pub use repair::with_checksums_repaired;
 
 /// How to archive a capture.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
