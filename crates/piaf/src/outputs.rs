@@ -219,12 +219,18 @@ fn check_writable(path: &Path, kind: FileKind) -> Result<()> {
             dir.display()
         )));
     }
-    // A probe file, gone when dropped: the only portable test that the folder takes one.
-    // The error is the system's, without the probe's temporary name.
-    StagedFile::new(path).map(drop).map_err(|e| {
-        // tempfile appends the probe's temporary path, which means nothing to a user.
-        let text = e.to_string();
-        let cause = text.split(" at path ").next().unwrap_or(&text).to_string();
+    // A probe file made and removed here (not through tempfile, whose errors carry the
+    // probe's name): the only portable test that the folder takes a new file.
+    let probe = dir.join(format!(".piaf-probe-{}.partial", std::process::id()));
+    let made = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .open(&probe)
+        .map(|_| {
+            let _ = std::fs::remove_file(&probe);
+        });
+    made.map_err(|cause| {
         Error::output(format!(
             "writing {what} {} would fail: the folder {} does not take a new file: {cause}",
             path.display(),

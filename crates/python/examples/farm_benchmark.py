@@ -1,6 +1,6 @@
 """Benchmark (not a test) of the Ray farm on this machine: a K-worker farm against one
 process rendering the same samples, and the merge's time against the render's
-(docs/farm.md). Run from the repository root:
+(docs/render-farm.md). Run from the repository root:
 
     python3 crates/python/examples/farm_benchmark.py --size 256 --spp 64 --workers 2
 """

@@ -1,5 +1,5 @@
 """A render farm on Ray: one render split by seed across workers, the partial captures
-merged by `piaf merge` as they finish (docs/farm.md).
+merged by `piaf merge` as they finish (docs/render-farm.md).
 
     python3 -m piaf.farm render SCENE --spp N --workers K --out M.capture [--address ADDR]
 
