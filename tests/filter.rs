@@ -530,3 +530,107 @@ fn filtering_never_modifies_the_capture_file() {
         assert!(sweep.join(f).exists(), "{f}");
     }
 }
+
+/// `piaf filter --rows` on three bands of a rendered scene, `piaf stitch`ed in another
+/// order, gives the image `piaf filter` gives, bit for bit (with noise removal and the
+/// energy step, which the stitch runs); a band of another capture is refused.
+#[test]
+fn filter_rows_and_stitch_give_the_whole_filter_bit_for_bit() {
+    use piaf_tracer::{RenderControl, RenderSettings, Scene, render};
+    let dir = crate::support::temp_dir();
+    let scene = Scene::from_scene_file(
+        &crate::support::repo_root()
+            .join("scenes")
+            .join("spheres")
+            .join("scene.toml"),
+    )
+    .unwrap();
+    let mut s = RenderSettings::defaults_for(&scene);
+    (s.width, s.height, s.spp, s.seed) = (40, 37, 4, 1);
+    let path = dir.path().join("c.capture");
+    let capture = render(&scene, &s, &RenderControl::default()).unwrap();
+    capture
+        .capture
+        .as_ref()
+        .unwrap()
+        .write_atomic(&path)
+        .unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let run = |args: &[&str]| {
+        let o = crate::support::piaf(args);
+        assert!(
+            o.status.success(),
+            "{args:?}: {}",
+            crate::support::stderr(&o)
+        );
+    };
+    let capture_path = path.to_str().unwrap();
+    run(&["filter", capture_path, "--out", &p("whole.exr")]);
+    for (rows, name) in [("0..13", "a.exr"), ("13..14", "b.exr"), ("14..37", "c.exr")] {
+        run(&["filter", capture_path, "--rows", rows, "--out", &p(name)]);
+    }
+    run(&[
+        "stitch",
+        capture_path,
+        &p("c.exr"),
+        &p("a.exr"),
+        &p("b.exr"),
+        "--out",
+        &p("stitched.exr"),
+    ]);
+    let (_, _, whole) = piaf_metrics::read_exr(std::path::Path::new(&p("whole.exr"))).unwrap();
+    let (w, h, stitched) =
+        piaf_metrics::read_exr(std::path::Path::new(&p("stitched.exr"))).unwrap();
+    assert_eq!((w, h), (40, 37));
+    let bits = |v: &[[f32; 3]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert!(
+        bits(&stitched) == bits(&whole),
+        "the stitched image differs"
+    );
+    // The energy step ran: without it the image is another one.
+    run(&[
+        "filter",
+        capture_path,
+        "--no-energy-keep",
+        "--out",
+        &p("dropped.exr"),
+    ]);
+    let (_, _, dropped) = piaf_metrics::read_exr(std::path::Path::new(&p("dropped.exr"))).unwrap();
+    assert!(
+        bits(&dropped) != bits(&whole),
+        "no energy was spread in this test"
+    );
+    // A band of another capture (another seed) is refused, and nothing is written.
+    s.seed = 2;
+    let other = dir.path().join("other.capture");
+    render(&scene, &s, &RenderControl::default())
+        .unwrap()
+        .capture
+        .unwrap()
+        .write_atomic(&other)
+        .unwrap();
+    run(&[
+        "filter",
+        other.to_str().unwrap(),
+        "--rows",
+        "13..14",
+        "--out",
+        &p("other-b.exr"),
+    ]);
+    let o = crate::support::piaf(&[
+        "stitch",
+        capture_path,
+        &p("a.exr"),
+        &p("other-b.exr"),
+        &p("c.exr"),
+        "--out",
+        &p("mixed.exr"),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        crate::support::stderr(&o).contains("is not a band of"),
+        "{}",
+        crate::support::stderr(&o)
+    );
+    assert!(!dir.path().join("mixed.exr").exists());
+}

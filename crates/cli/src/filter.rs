@@ -89,11 +89,53 @@ pub struct FilterArgs {
     #[arg(long, conflicts_with = "no_rejection")]
     pub no_energy_keep: bool,
     /// Also write a tone-mapped PNG preview here.
+    #[arg(long, conflicts_with = "rows")]
+    pub png: Option<PathBuf>,
+    /// Exposure of the PNG preview.
+    #[arg(long, default_value_t = piaf::Writing::default().exposure)]
+    pub exposure: f32,
+    /// Filter only the band of rows Y0..Y1 (row 0 at the top, Y1 excluded), reading only
+    /// those rows of the capture and the rows the windows reach (2 × σ/2 above and below
+    /// with noise removal): an EXR of the band, placed in the whole image's frame, for
+    /// `piaf stitch` to put together with the other bands (docs/render-farm.md).
+    #[arg(long, value_name = "Y0..Y1")]
+    pub rows: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct StitchArgs {
+    /// The capture the bands were filtered from (only its header and depth are read).
+    pub capture: PathBuf,
+    /// The bands (EXRs of `piaf filter --rows`), together every row once, in any order.
+    #[arg(required = true)]
+    pub bands: Vec<PathBuf>,
+    /// The stitched image (EXR): the image `piaf filter` gives with the bands' settings.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Also write a tone-mapped PNG preview here.
     #[arg(long)]
     pub png: Option<PathBuf>,
     /// Exposure of the PNG preview.
     #[arg(long, default_value_t = piaf::Writing::default().exposure)]
     pub exposure: f32,
+}
+
+pub fn run_stitch(a: &StitchArgs, read: piaf::ReadMode) -> Result<()> {
+    let preview = a.png.as_ref().map(|path| piaf::Preview {
+        path: path.clone(),
+        exposure: a.exposure,
+    });
+    piaf::check_exposure(a.exposure)?;
+    piaf::stitch_files(&a.capture, &a.bands, &a.out, preview.as_ref(), read)?;
+    eprintln!(
+        "piaf: stitched {} bands; wrote {}{}",
+        a.bands.len(),
+        a.out.display(),
+        a.png
+            .as_ref()
+            .map_or(String::new(), |p| format!(" and {}", p.display()))
+    );
+    Ok(())
 }
 
 pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
@@ -116,6 +158,20 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
     });
     // Checked even without --png, as a value out of range anywhere is.
     piaf::check_exposure(a.exposure)?;
+    if let Some(rows) = &a.rows {
+        let rows = piaf::parse_rows(rows)?;
+        let band = piaf::filter_band_file(&a.capture, &request, rows, &a.out, read)?;
+        eprintln!(
+            "piaf: rows {}..{} of {} filtered in {:.3} s ({}); wrote {}",
+            band.rows().start,
+            band.rows().end,
+            band.height,
+            band.filter_seconds,
+            band.source,
+            a.out.display()
+        );
+        return Ok(());
+    }
     let filtered = piaf::filter_file(&a.capture, &request, &a.out, preview.as_ref(), read)?;
     if let Some(r) = &filtered.rejection {
         eprintln!(

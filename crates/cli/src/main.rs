@@ -53,6 +53,8 @@ enum Command {
     },
     /// Remove noise and filter a capture into an image (the capture file is never modified).
     Filter(filter::FilterArgs),
+    /// Put the bands of `piaf filter --rows` together into the whole filtered image.
+    Stitch(filter::StitchArgs),
     /// Run noise removal and write a new capture with the outlier bits set.
     Reject(filter::RejectArgs),
     /// Try several noise removal settings from one mapping: images, a contact sheet, a table.
@@ -161,6 +163,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => harness::run_eval(&args),
         Command::Reference(args) => harness::run_reference(&args),
         Command::Filter(args) => filter::run_filter(&args, read),
+        Command::Stitch(args) => filter::run_stitch(&args, read),
         Command::Reject(args) => filter::run_reject(&args, read),
         Command::Sweep(args) => filter::run_sweep(&args, read),
         Command::Inspect {

@@ -108,28 +108,46 @@ pub struct EnergyReport {
 }
 
 /// Spreads the energy of `capture`'s outlier clusters back over `filtered` (the
-/// filter's image of that capture, row 0 at the top).
+/// filter's image of that capture, row 0 at the top): [`spread_rejected`] of
+/// [`rejected_radiance`].
 pub fn keep_energy(
     capture: &Capture,
     filtered: &mut [[f32; 3]],
     params: &EnergyParams,
 ) -> Result<EnergyReport, FilterError> {
-    params.check()?;
     capture.check_cluster_index()?;
+    spread_rejected(capture, filtered, &rejected_radiance(capture), params)
+}
+
+/// Spreads `rejected` (e(p) of the module doc, [`rejected_radiance`] of `capture` or of
+/// its bands put together) back over `filtered`. Of the capture only the first-hit
+/// depth is read: the energy lands on the pixels that saw a surface. A tiled filter
+/// filters bands and keeps their e, and spreads it once over the stitched image, which
+/// then equals the whole filter's.
+pub fn spread_rejected(
+    capture: &Capture,
+    filtered: &mut [[f32; 3]],
+    rejected: &[[f32; 3]],
+    params: &EnergyParams,
+) -> Result<EnergyReport, FilterError> {
+    params.check()?;
     let h = capture.header();
     let size = (h.width as usize, h.height as usize);
-    if filtered.len() != size.0 * size.1 {
-        return Err(FilterError::Params(format!(
-            "the image has {} pixels, the capture {} × {}",
-            filtered.len(),
-            size.0,
-            size.1
-        )));
+    for (what, len) in [
+        ("image", filtered.len()),
+        ("rejected energy", rejected.len()),
+    ] {
+        if len != size.0 * size.1 {
+            return Err(FilterError::Params(format!(
+                "the {what} has {len} pixels, the capture {} × {}",
+                size.0, size.1
+            )));
+        }
     }
-    let rejected = rejected_radiance(capture);
     if rejected.iter().all(|e| *e == [0.0; 3]) {
         return Ok(EnergyReport::default());
     }
+    let rejected: Vec<[f64; 3]> = rejected.iter().map(|e| e.map(f64::from)).collect();
     let surface: Vec<f64> = capture
         .depth()
         .iter()
@@ -145,9 +163,11 @@ pub fn keep_energy(
 }
 
 /// e(p) per channel: Σ over layers and outlier clusters of R / the pixel's sample
-/// count. Clusters with a non-finite radiance are left out (as the filter leaves them
-/// out), negative channels count as 0.
-fn rejected_radiance(capture: &Capture) -> Vec<[f64; 3]> {
+/// count, summed in f64 and then rounded to f32 (the precision a band's e is kept in
+/// between tiled filtering and stitching). Clusters with a non-finite radiance are left
+/// out (as the filter leaves them out), negative channels count as 0. Each pixel's e is
+/// its own clusters' alone.
+pub fn rejected_radiance(capture: &Capture) -> Vec<[f32; 3]> {
     let h = capture.header();
     let counts = capture.sample_count();
     let mut e = vec![[0.0f64; 3]; h.n_pixels()];
@@ -166,7 +186,7 @@ fn rejected_radiance(capture: &Capture) -> Vec<[f64; 3]> {
             }
         }
     }
-    e
+    e.into_iter().map(|e| e.map(|v| v as f32)).collect()
 }
 
 /// `piaf_format::luminance` in f64, so that the report's sums add up to the digit.

@@ -25,7 +25,7 @@ mod poisson;
 mod simd;
 
 pub use cross_bilateral::{albedo, cross_bilateral};
-pub use energy::{EnergyParams, EnergyReport, keep_energy};
+pub use energy::{EnergyParams, EnergyReport, keep_energy, rejected_radiance, spread_rejected};
 pub use geometry::GeometryParams;
 pub use oidn::{OIDN_AVAILABLE, oidn, oidn_denoise};
 pub use outliers::image_without_outliers;

@@ -14,6 +14,7 @@ mod example;
 mod header;
 mod invariants;
 mod layout;
+mod rows;
 mod staged;
 mod stats;
 mod verify;

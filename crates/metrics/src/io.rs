@@ -41,10 +41,9 @@ pub enum ImageError {
     },
 }
 
-/// Reads the first RGB(A) layer of an EXR as linear RGB, row 0 at the top: (width,
-/// height, pixels).
-pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<[f32; 3]>), ImageError> {
-    use exr::prelude::*;
+/// Refuses what is not a regular file, and an EXR whose header declares more pixels
+/// than piaf reads, before anything is allocated.
+fn check_declared_size(path: &Path) -> Result<(), ImageError> {
     let read_error = |source| ImageError::Read {
         path: path.to_path_buf(),
         source,
@@ -72,6 +71,18 @@ pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<[f32; 3]>), ImageError> {
             });
         }
     }
+    Ok(())
+}
+
+/// Reads the first RGB(A) layer of an EXR as linear RGB, row 0 at the top: (width,
+/// height, pixels).
+pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<[f32; 3]>), ImageError> {
+    use exr::prelude::*;
+    let read_error = |source| ImageError::Read {
+        path: path.to_path_buf(),
+        source,
+    };
+    check_declared_size(path)?;
     let image = read_first_rgba_layer_from_file(
         path,
         |resolution, _| {
@@ -160,6 +171,155 @@ pub fn encode_exr_channels(
         .to_buffered(&mut bytes)
         .map_err(|e| encode_error(e.to_string()))?;
     Ok(bytes.into_inner())
+}
+
+/// A band of rows of an image, as a tiled filter writes it: rows `first_row ..
+/// first_row + rows` of an image of `full` (width, height) pixels, with the linear RGB
+/// of those rows and, when noise removal's energy is to be spread after stitching, the
+/// rejected energy of each pixel (`rejected.R/G/B`). In the EXR the band is the data
+/// window and the whole image the display window, so a viewer shows it in place.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExrBand {
+    pub full: (u32, u32),
+    pub first_row: u32,
+    pub rows: u32,
+    pub rgb: Vec<[f32; 3]>,
+    pub rejected: Option<Vec<[f32; 3]>>,
+    /// What the band is a band of (the capture and the filter's settings, in words),
+    /// kept in the EXR's `piafBandOf` attribute: bands of different sources are not
+    /// stitched together.
+    pub source: String,
+}
+
+const BAND_SOURCE_ATTRIBUTE: &str = "piafBandOf";
+const BAND_RGB: [&str; 3] = ["R", "G", "B"];
+const BAND_REJECTED: [&str; 3] = ["rejected.R", "rejected.G", "rejected.B"];
+
+/// `band` as the bytes of a zip-compressed (lossless) float EXR; `path` only names it in
+/// errors.
+pub fn encode_exr_band(path: &Path, band: &ExrBand) -> Result<Vec<u8>, ImageError> {
+    use exr::prelude::*;
+    let encode_error = |message: String| ImageError::Encode {
+        path: path.to_path_buf(),
+        message,
+    };
+    let (w, h) = (band.full.0 as usize, band.rows as usize);
+    if band.rgb.len() != w * h || band.rejected.as_ref().is_some_and(|r| r.len() != w * h) {
+        return Err(encode_error(format!(
+            "a band of {h} rows of {w} pixels holds {} values",
+            band.rgb.len()
+        )));
+    }
+    let mut list: Vec<AnyChannel<FlatSamples>> = Vec::new();
+    let mut add = |names: [&str; 3], rgb: &[[f32; 3]]| {
+        for (ch, name) in names.iter().enumerate() {
+            let values = rgb.iter().map(|p| p[ch]).collect();
+            list.push(AnyChannel::new(*name, FlatSamples::F32(values)));
+        }
+    };
+    add(BAND_RGB, &band.rgb);
+    if let Some(rejected) = &band.rejected {
+        add(BAND_REJECTED, rejected);
+    }
+    let mut layer = Layer::new(
+        (w, h),
+        LayerAttributes::default(),
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(list.into_iter().collect()),
+    );
+    layer.attributes.software_name = Some(Text::from("piaf"));
+    layer.attributes.layer_position = Vec2(0, band.first_row as i32);
+    let source = Text::new_or_none(&band.source)
+        .ok_or_else(|| encode_error(format!("{:?} is not Latin-1 text", band.source)))?;
+    layer.attributes.other.insert(
+        Text::from(BAND_SOURCE_ATTRIBUTE),
+        AttributeValue::Text(source),
+    );
+    let display = IntegerBounds::new(Vec2(0, 0), Vec2(band.full.0 as usize, band.full.1 as usize));
+    let mut bytes = Cursor::new(Vec::new());
+    Image::new(ImageAttributes::new(display), layer)
+        .write()
+        .to_buffered(&mut bytes)
+        .map_err(|e| encode_error(e.to_string()))?;
+    Ok(bytes.into_inner())
+}
+
+/// Reads a band written by [`encode_exr_band`] (any EXR whose first layer has float R, G
+/// and B, and optionally `rejected.R/G/B`, inside its display window).
+pub fn read_exr_band(path: &Path) -> Result<ExrBand, ImageError> {
+    use exr::prelude::*;
+    let bad = |message: String| ImageError::Read {
+        path: path.to_path_buf(),
+        source: exr::error::Error::Invalid(message.into()),
+    };
+    check_declared_size(path)?;
+    let image = exr::prelude::read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|source| ImageError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    let display = image.attributes.display_window;
+    let layer = &image.layer_data;
+    let position = layer.attributes.layer_position;
+    let (w, h) = (layer.size.width(), layer.size.height());
+    if display.position != Vec2(0, 0)
+        || position.x() != 0
+        || w != display.size.width()
+        || position.y() < 0
+        || position.y() as usize + h > display.size.height()
+    {
+        return Err(bad(format!(
+            "its data window ({w} × {h} at {position:?}) is not a band of whole rows of its display window ({} × {})",
+            display.size.width(),
+            display.size.height()
+        )));
+    }
+    let channel = |name: &str| -> std::result::Result<Option<Vec<f32>>, ImageError> {
+        match layer.channel_data.list.iter().find(|c| c.name.eq(name)) {
+            None => Ok(None),
+            Some(c) => match &c.sample_data {
+                FlatSamples::F32(v) => Ok(Some(v.clone())),
+                _ => Err(bad(format!("channel {name} is not 32-bit float"))),
+            },
+        }
+    };
+    let rgb_of = |names: [&str; 3]| -> std::result::Result<Option<Vec<[f32; 3]>>, ImageError> {
+        let found: Vec<Option<Vec<f32>>> = names
+            .iter()
+            .map(|n| channel(n))
+            .collect::<std::result::Result<_, _>>()?;
+        match found.as_slice() {
+            [Some(r), Some(g), Some(b)] => {
+                Ok(Some((0..w * h).map(|i| [r[i], g[i], b[i]]).collect()))
+            }
+            [None, None, None] => Ok(None),
+            _ => Err(bad(format!(
+                "it has some of the channels {names:?} but not all"
+            ))),
+        }
+    };
+    let rgb = rgb_of(BAND_RGB)?.ok_or_else(|| bad("it has no R, G and B channels".into()))?;
+    Ok(ExrBand {
+        full: (display.size.width() as u32, display.size.height() as u32),
+        first_row: position.y() as u32,
+        rows: h as u32,
+        rgb,
+        rejected: rgb_of(BAND_REJECTED)?,
+        source: match layer
+            .attributes
+            .other
+            .get(&Text::from(BAND_SOURCE_ATTRIBUTE))
+        {
+            Some(AttributeValue::Text(t)) => t.to_string(),
+            _ => String::new(),
+        },
+    })
 }
 
 /// A linear RGB image as a Portable Float Map (little-endian, rows from the bottom as the
@@ -277,6 +437,46 @@ mod tests {
         let pixels: Vec<[f32; 3]> = (0..6).map(|i| [i as f32, 0.5, -1.0]).collect();
         write_exr(&path, 3, 2, &pixels).unwrap();
         assert_eq!(read_exr(&path).unwrap(), (3, 2, pixels));
+    }
+
+    /// A band reads back with its place in the image, its rejected energy and its
+    /// source; an image of the whole frame is a band of every row; a band written
+    /// outside its frame is refused.
+    #[test]
+    fn a_band_reads_back_as_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("band.exr");
+        let band = ExrBand {
+            full: (3, 10),
+            first_row: 4,
+            rows: 2,
+            rgb: (0..6).map(|i| [i as f32, 0.5, -1.0]).collect(),
+            rejected: Some((0..6).map(|i| [0.0, i as f32 * 1e-3, 2.0]).collect()),
+            source: "capture 0123; poisson sigma=11".into(),
+        };
+        std::fs::write(&path, encode_exr_band(&path, &band).unwrap()).unwrap();
+        assert_eq!(read_exr_band(&path).unwrap(), band);
+        let kept_dropped = ExrBand {
+            rejected: None,
+            ..band.clone()
+        };
+        std::fs::write(&path, encode_exr_band(&path, &kept_dropped).unwrap()).unwrap();
+        assert_eq!(read_exr_band(&path).unwrap(), kept_dropped);
+        write_exr(&path, 3, 2, &band.rgb).unwrap();
+        let whole = read_exr_band(&path).unwrap();
+        assert_eq!((whole.full, whole.first_row, whole.rows), ((3, 2), 0, 2));
+        let outside = ExrBand {
+            first_row: 9,
+            ..band.clone()
+        };
+        std::fs::write(&path, encode_exr_band(&path, &outside).unwrap()).unwrap();
+        let e = read_exr_band(&path).unwrap_err();
+        assert!(e.to_string().contains("not a band of whole rows"), "{e}");
+        let not_latin1 = ExrBand {
+            source: "σ".into(),
+            ..band
+        };
+        assert!(encode_exr_band(&path, &not_latin1).is_err());
     }
 
     #[test]

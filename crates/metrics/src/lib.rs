@@ -25,8 +25,9 @@ mod outcome;
 pub use display::{ImageRef, display, srgb_encode};
 pub use flip::{error_map_image, hdr_flip, ldr_flip};
 pub use io::{
-    ImageError, MAX_IMAGE_PIXELS, encode_exr, encode_exr_channels, encode_pfm, encode_png_preview,
-    encode_png_rgb8, read_exr, write_exr, write_png_preview,
+    ExrBand, ImageError, MAX_IMAGE_PIXELS, encode_exr, encode_exr_band, encode_exr_channels,
+    encode_pfm, encode_png_preview, encode_png_rgb8, read_exr, read_exr_band, write_exr,
+    write_png_preview,
 };
 pub use metrics::{Metrics, REL_MSE_EPSILON, SMAPE_EPSILON, psnr, rel_mse, smape, ssim};
 pub use outcome::{bad_values, energy_ratio, luminance_mean, rel_mse_percentile};

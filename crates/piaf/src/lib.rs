@@ -13,6 +13,7 @@
 #![forbid(unsafe_code)]
 
 mod archive;
+mod band;
 mod error;
 mod export;
 mod filter;
@@ -28,6 +29,7 @@ mod scenes;
 pub use archive::{
     ArchiveCheck, Archived, Precision, Unarchived, archive, check_archive, unarchive,
 };
+pub use band::{Band, band_halo, filter_band, filter_band_file, parse_rows, stitch, stitch_files};
 pub use error::{Context, Error, ErrorKind, Result};
 pub use export::{Exported, export};
 pub use filter::{
