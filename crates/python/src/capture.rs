@@ -9,8 +9,9 @@ use std::sync::Mutex;
 use numpy::{IntoPyArray, PyArray1, PyArray3};
 use piaf::{FilterMethod, FilterRequest, ReadMode, RejectionParams};
 use pyo3::prelude::*;
+use pyo3::types::PyTuple;
 
-use crate::arrays::{cluster_dtype, dtype, image_to_py, section_array};
+use crate::arrays::{cluster_dtype, dtype, image_from_py, image_to_py, section_array};
 use crate::errors::IntoPyResult;
 use crate::json::to_python;
 
@@ -394,21 +395,110 @@ impl PyCapture {
         rejection: bool,
         energy_keep: bool,
     ) -> PyResult<Bound<'py, PyArray3<f32>>> {
-        let request = FilterRequest {
-            method: FilterMethod::from_name(method).py()?,
+        let request = filter_request(
+            method,
             density,
             sigma,
             mu,
-            mixing: piaf::mixing_from_name(mixing, mixture_prior).py()?,
+            mixing,
+            mixture_prior,
             rejection,
             energy_keep,
-        };
+        )?;
         // Parameters before the working copy, whose verification reads the whole file.
         request.check().py()?;
         let filtered = py
             .detach(|| self.with_work(|c| piaf::filter_capture(c, &request)))
             .py()?;
         image_to_py(py, filtered.width, filtered.height, filtered.image)
+    }
+
+    /// The rows `first_row .. end_row` of what `filter` gives with the same options, as
+    /// `piaf filter --rows` makes them: read from only those rows of the capture and the
+    /// rows the windows reach, for a farm to filter a large image in bands. Returns
+    /// `(first_row, image, rejected, source)`: the band's (rows, width, 3) float32
+    /// pixels before the energy step, each pixel's rejected energy (same shape; None
+    /// when nothing is to be spread) and what it is a band of (capture and settings).
+    /// `stitch` puts bands together into `filter`'s image, bit for bit. OIDN has no
+    /// bands. Releases the GIL while it runs.
+    #[pyo3(signature = (
+        first_row,
+        end_row,
+        method = FilterRequest::default().method.name(),
+        density = FilterRequest::default().density,
+        sigma = FilterRequest::default().sigma,
+        mu = FilterRequest::default().mu,
+        mixing = piaf::mixing_name(FilterRequest::default().mixing),
+        mixture_prior = None,
+        rejection = FilterRequest::default().rejection,
+        energy_keep = FilterRequest::default().energy_keep,
+    ))]
+    #[allow(clippy::too_many_arguments)] // One Python keyword argument each.
+    fn filter_band<'py>(
+        &self,
+        py: Python<'py>,
+        first_row: u32,
+        end_row: u32,
+        method: &str,
+        density: Option<u32>,
+        sigma: u32,
+        mu: f32,
+        mixing: &str,
+        mixture_prior: Option<f32>,
+        rejection: bool,
+        energy_keep: bool,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let request = filter_request(
+            method,
+            density,
+            sigma,
+            mu,
+            mixing,
+            mixture_prior,
+            rejection,
+            energy_keep,
+        )?;
+        let band = py
+            .detach(|| piaf::filter_band(&self.inner, &request, first_row..end_row))
+            .py()?;
+        let rows = band.rows().len() as u32;
+        let image = image_to_py(py, band.width, rows, band.image)?;
+        let rejected = match band.rejected {
+            Some(r) => Some(image_to_py(py, band.width, rows, r)?),
+            None => None,
+        };
+        (band.first_row, image, rejected, band.source).into_pyobject(py)
+    }
+
+    /// The image the bands of `filter_band` make together (every row once, in any
+    /// order, all with the same source): their pixels with the rejected energy spread
+    /// over them once, as `filter` spreads it. A (height, width, 3) float32 array.
+    fn stitch<'py>(
+        &self,
+        py: Python<'py>,
+        bands: Vec<PyBand<'py>>,
+    ) -> PyResult<Bound<'py, PyArray3<f32>>> {
+        let h = self.inner.header();
+        let (width, height) = (h.width, h.height);
+        let mut read = Vec::with_capacity(bands.len());
+        for (first_row, image, rejected, source) in bands {
+            let (w, _, image) = image_from_py(&image)?;
+            let rejected = match rejected {
+                Some(r) => Some(image_from_py(&r)?.2),
+                None => None,
+            };
+            read.push(piaf::Band {
+                width: w,
+                height,
+                first_row,
+                image,
+                rejected,
+                source,
+                filter_seconds: 0.0,
+            });
+        }
+        let image = py.detach(|| piaf::stitch(&self.inner, &read)).py()?;
+        image_to_py(py, width, height, image)
     }
 
     /// Noise removal alone, as `piaf reject` runs it: the outlier flag it sets on every
@@ -439,6 +529,32 @@ impl PyCapture {
         Ok(mask.into_pyarray(py))
     }
 }
+
+/// The filter's parameters from the keyword arguments of `filter` and `filter_band`.
+#[allow(clippy::too_many_arguments)] // One Python keyword argument each.
+fn filter_request(
+    method: &str,
+    density: Option<u32>,
+    sigma: u32,
+    mu: f32,
+    mixing: &str,
+    mixture_prior: Option<f32>,
+    rejection: bool,
+    energy_keep: bool,
+) -> PyResult<FilterRequest> {
+    Ok(FilterRequest {
+        method: FilterMethod::from_name(method).py()?,
+        density,
+        sigma,
+        mu,
+        mixing: piaf::mixing_from_name(mixing, mixture_prior).py()?,
+        rejection,
+        energy_keep,
+    })
+}
+
+/// A band as `filter_band` returns it: (first_row, image, rejected, source).
+type PyBand<'py> = (u32, Bound<'py, PyAny>, Option<Bound<'py, PyAny>>, String);
 
 fn outlier_mask(capture: &piaf::Capture) -> Vec<bool> {
     capture.clusters().iter().map(|c| c.is_outlier()).collect()

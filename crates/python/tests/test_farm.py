@@ -5,6 +5,7 @@ mid-render."""
 import os
 import signal
 
+import numpy as np
 import pytest
 
 import piaf
@@ -103,3 +104,57 @@ def test_the_command_line(local_ray, scene, tmp_path, monkeypatch):
     assert farm.main(["render", "cornell", "--spp", "4", "--workers", "2", "--width", "8", "--height", "8", "--out", str(out)]) == 0
     assert piaf.open(out).samples_per_pixel == 4
     assert farm.main(["render", "cornell", "--spp", "1", "--workers", "2", "--out", str(out)]) == 1
+
+
+def bits(image):
+    return np.ascontiguousarray(image, dtype=np.float32).view(np.uint32)
+
+
+def test_the_rows_split_adds_up():
+    assert farm.split_rows(10, 3) == [(0, 4), (4, 7), (7, 10)]
+    assert farm.split_rows(5, 1) == [(0, 5)]
+    for bad in (0, 6):
+        with pytest.raises(ValueError):
+            farm.split_rows(5, bad)
+
+
+@pytest.mark.parametrize(
+    "options",
+    [{}, dict(density=16, sigma=7), dict(mixing="paper", energy_keep=False), dict(method="cross-bilateral"), dict(rejection=False)],
+)
+def test_bands_stitched_in_any_order_equal_the_whole_filter(capture_path, options):
+    cap = piaf.open(capture_path)
+    whole = cap.filter(**options)
+    bands = [cap.filter_band(a, b, **options) for a, b in [(7, 20), (0, 1), (1, 7)]]
+    first_row, image, rejected, source = bands[0]
+    assert first_row == 7 and image.shape == (13, 24, 3)
+    assert (rejected is not None) == (options.get("energy_keep", True) and "method" not in options and options.get("rejection", True))
+    assert np.array_equal(bits(cap.stitch(bands)), bits(whole))
+
+
+def test_bands_that_do_not_tile_or_cannot_be_are_refused(capture_path):
+    cap = piaf.open(capture_path)
+    with pytest.raises(piaf.ParameterError, match="not a band"):
+        cap.filter_band(5, 5)
+    with pytest.raises(piaf.Error):
+        cap.filter_band(0, 5, method="oidn")
+    bands = [cap.filter_band(0, 10), cap.filter_band(10, 20, sigma=5)]
+    with pytest.raises(piaf.InputError, match="different"):
+        cap.stitch(bands)
+    with pytest.raises(piaf.InputError, match="missing"):
+        cap.stitch(bands[:1])
+
+
+def test_the_farm_filter_equals_piaf_filter(local_ray, cli, capture_path, tmp_path):
+    image = farm.filter(capture_path, 3, tmp_path / "farm.exr", density=8)
+    p = cli("filter", capture_path, "--density", 8, "--out", tmp_path / "cli.exr")
+    assert p.returncode == 0, p.stderr
+    expected = bits(piaf.read_exr(tmp_path / "cli.exr"))
+    assert np.array_equal(bits(image), expected)
+    assert np.array_equal(bits(piaf.read_exr(tmp_path / "farm.exr")), expected)
+    # The command line, with the bands as many as the rows.
+    out = tmp_path / "main.exr"
+    args = ["filter", str(capture_path), "--bands", "20", "--density", "8", "--out", str(out)]
+    assert farm.main(args) == 0
+    assert np.array_equal(bits(piaf.read_exr(out)), expected)
+    assert farm.main(["filter", str(capture_path), "--bands", "21", "--out", str(out)]) == 1

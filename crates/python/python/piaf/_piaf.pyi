@@ -82,6 +82,11 @@ _Path = Union[str, os.PathLike[str]]
 _Image = Union[_Path, npt.ArrayLike]
 
 @final
+Band = tuple[
+    int, npt.NDArray[np.float32], Optional[npt.NDArray[np.float32]], str
+]
+"""A band of a filtered image: (first_row, pixels, rejected energy or None, source)."""
+
 class Capture:
     """A capture opened read-only (memory-mapped, or read into memory). Section arrays
     are read-only views of the file without copying; they keep the capture alive."""
@@ -193,6 +198,25 @@ class Capture:
     ) -> npt.NDArray[np.float32]:
         """Noise removal, then the filter: a new (height, width, 3) image, what
         `piaf filter` writes with the same options. Releases the GIL."""
+    def filter_band(
+        self,
+        first_row: int,
+        end_row: int,
+        method: str = ...,
+        density: Optional[int] = ...,
+        sigma: int = ...,
+        mu: float = ...,
+        mixing: str = ...,
+        mixture_prior: Optional[float] = None,
+        rejection: bool = ...,
+        energy_keep: bool = ...,
+    ) -> Band:
+        """Rows first_row..end_row of `filter`'s image, read from only those rows and
+        their halo, as `piaf filter --rows` makes them: (first_row, image before the
+        energy step, rejected energy or None, source). Releases the GIL."""
+    def stitch(self, bands: Sequence[Band]) -> npt.NDArray[np.float32]:
+        """The image bands of `filter_band` make together (every row once, any order):
+        `filter`'s image, bit for bit."""
     def reject(
         self, density: int = ..., sigma: int = ..., mu: float = ...
     ) -> npt.NDArray[np.bool_]:

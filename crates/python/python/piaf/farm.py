@@ -1,7 +1,9 @@
 """A render farm on Ray: one render split by seed across workers, the partial captures
-merged by `piaf merge` as they finish (docs/render-farm.md).
+merged by `piaf merge` as they finish; one filter split into bands of rows, stitched
+(docs/render-farm.md).
 
     python3 -m piaf.farm render SCENE --spp N --workers K --out M.capture [--address ADDR]
+    python3 -m piaf.farm filter CAPTURE --bands K --out IMAGE.exr [filter options]
 
 K tasks render seeds 1..K with N/K samples per pixel each (the first N mod K take one
 more, so the total is N). With ``--merge tree`` (the default) the parts are merged in a
@@ -11,6 +13,11 @@ the result does not depend on the order the tasks finish in; it is what the same
 one step, which is ``piaf merge`` of the K parts. A task whose worker dies is retried by
 Ray (``--retries``) without losing the others' work.
 
+``filter`` runs ``Capture.filter_band`` on K bands of rows as tasks, each reading only its
+rows of the capture and the rows its windows reach (the capture must be at the same path
+on every worker: a shared filesystem, or a local cluster), and ``Capture.stitch`` puts
+them together: the image ``piaf filter`` writes with the same options, bit for bit.
+
 Ray is the engine: ``ray.init()`` starts a local cluster of this machine, and the same
 code takes ``--address`` for a real one. Everything piaf does happens in the ``piaf``
 module on the workers, which must have it installed; this file only splits, schedules
@@ -18,6 +25,7 @@ and moves bytes.
 """
 
 import argparse
+import functools
 import os
 import sys
 import tempfile
@@ -45,6 +53,22 @@ def portable_scene(scene):
     if given.exists():
         return str(given.resolve())
     return scene
+
+
+def split_rows(height, bands):
+    """`bands` bands of rows (first, end) covering 0..height, the first height mod
+    bands one row taller."""
+    if bands < 1:
+        raise ValueError(f"--bands {bands}: give at least 1")
+    if bands > height:
+        raise ValueError(f"--bands {bands} is more than the image's {height} rows")
+    base, extra = divmod(height, bands)
+    out, first = [], 0
+    for i in range(bands):
+        end = first + base + (i < extra)
+        out.append((first, end))
+        first = end
+    return out
 
 
 def _remote_functions():
@@ -95,6 +119,17 @@ def _remote_functions():
             return out.read_bytes()
 
     return Progress, render_part, merge_parts
+
+
+@functools.lru_cache(maxsize=None)
+def _filter_task():
+    import ray
+
+    @ray.remote
+    def filter_band(path, first_row, end_row, options):
+        return piaf.open(path).filter_band(first_row, end_row, **options)
+
+    return filter_band
 
 
 def _write_parts(folder, blobs):
@@ -180,6 +215,66 @@ def render(
             ray.shutdown()
 
 
+def filter(
+    capture,
+    bands,
+    out=None,
+    *,
+    retries=3,
+    address=None,
+    num_cpus=None,
+    verify=False,
+    progress=None,
+    **options,
+):
+    """Filters the capture at `capture` in `bands` bands of rows on Ray and stitches
+    them; returns the (height, width, 3) float32 image `Capture.filter(**options)`
+    gives, and writes it to the EXR `out` when given. Every worker opens the capture at
+    the same (absolute) path and reads only its band's rows and halo. `verify` checks
+    every checksum of the capture here first (reading it whole); without it each band
+    checks the invariants of the rows it reads. `progress(done, total)` is called as
+    bands finish. Ray as in `render`.
+    """
+    import ray
+
+    path = str(Path(capture).resolve())
+    opened = piaf.open(path)
+    if verify:
+        opened.verify()
+    rows = split_rows(opened.height, bands)
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(address=address, num_cpus=num_cpus, log_to_driver=False)
+    try:
+        task = _filter_task().options(max_retries=retries)
+        pending = [task.remote(path, first, end, options) for first, end in rows]
+        done = []
+        while pending:
+            finished, pending = ray.wait(pending, num_returns=1)
+            done.extend(ray.get(finished))
+            if progress is not None:
+                progress(len(done), len(rows))
+        image = opened.stitch(done)
+    finally:
+        if started_here:
+            ray.shutdown()
+    if out is not None:
+        piaf.write_exr(out, image)
+    return image
+
+
+def _filter_options(a):
+    options = dict(method=a.method, sigma=a.sigma, mu=a.mu, mixing=a.mixing)
+    for name in ("density", "mixture_prior"):
+        if getattr(a, name) is not None:
+            options[name] = getattr(a, name)
+    if a.no_rejection:
+        options["rejection"] = False
+    if a.no_energy_keep:
+        options["energy_keep"] = False
+    return options
+
+
 def _bar(done, total, parts, started):
     width = 30
     filled = width * done // max(total, 1)
@@ -205,8 +300,27 @@ def main(argv=None):
     r.add_argument("--retries", type=int, default=3, help="Ray's retries of a task whose worker died")
     r.add_argument("--address", help="a Ray cluster to join (default: a local one)")
     r.add_argument("--num-cpus", type=int, help="CPUs of the local cluster (default: all)")
+    f = sub.add_parser("filter", help="filter one capture in bands of rows across Ray workers")
+    f.add_argument("capture", type=Path, help="the capture (at the same path on every worker)")
+    f.add_argument("--bands", type=int, required=True, help="bands of rows, one task each")
+    f.add_argument("--out", type=Path, required=True, help="the stitched image (EXR)")
+    defaults = piaf.FILTER_DEFAULTS
+    f.add_argument("--method", default=defaults["method"], choices=[m for m in piaf.METHODS if m != "oidn"])
+    f.add_argument("--density", type=int, help="noise removal's density threshold d")
+    f.add_argument("--sigma", type=int, default=defaults["sigma"])
+    f.add_argument("--mu", type=float, default=defaults["mu"])
+    f.add_argument("--mixing", default=defaults["mixing"], choices=piaf.MIXINGS)
+    f.add_argument("--mixture-prior", type=float, dest="mixture_prior")
+    f.add_argument("--no-rejection", action="store_true")
+    f.add_argument("--no-energy-keep", action="store_true")
+    f.add_argument("--verify", action="store_true", help="check every checksum of the capture first")
+    f.add_argument("--retries", type=int, default=3, help="Ray's retries of a task whose worker died")
+    f.add_argument("--address", help="a Ray cluster to join (default: a local one)")
+    f.add_argument("--num-cpus", type=int, help="CPUs of the local cluster (default: all)")
     a = p.parse_args(argv)
     started = time.monotonic()
+    if a.command == "filter":
+        return _main_filter(a, started)
     show = (lambda *x: _bar(*x, started)) if sys.stderr.isatty() else None
     try:
         capture = render(
@@ -228,6 +342,36 @@ def main(argv=None):
     print(
         f"\npiaf.farm: {a.workers} parts, {capture.samples_per_pixel} spp "
         f"(seeds {capture.metadata.get('merged seeds')}), "
+        f"{time.monotonic() - started:.1f} s; wrote {a.out}",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def _main_filter(a, started):
+    def show(done, total):
+        if sys.stderr.isatty():
+            sys.stderr.write(f"\r{done}/{total} bands filtered")
+            sys.stderr.flush()
+
+    try:
+        image = filter(
+            a.capture,
+            a.bands,
+            a.out,
+            retries=a.retries,
+            address=a.address,
+            num_cpus=a.num_cpus,
+            verify=a.verify,
+            progress=show,
+            **_filter_options(a),
+        )
+    except (piaf.Error, ValueError) as e:
+        print(f"\npiaf.farm: error: {e}", file=sys.stderr)
+        return 1
+    height, width, _ = image.shape
+    print(
+        f"\npiaf.farm: {a.bands} bands of {width} × {height}, "
         f"{time.monotonic() - started:.1f} s; wrote {a.out}",
         file=sys.stderr,
     )
