@@ -23,7 +23,9 @@ use piaf_filter::EnergyParams;
 use piaf_format::Capture;
 
 use crate::error::{Context, Error, Result};
-use crate::filter::{FilterMethod, FilterRequest, Preview, filter_capture};
+use crate::filter::{
+    FilterMethod, FilterRequest, Preview, filter_after_noise_removal, remove_noise,
+};
 use crate::open::ReadMode;
 use crate::outputs::{FileKind, OutputSet};
 use crate::render::check_exposure;
@@ -73,21 +75,30 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
     let (width, height) = (h.width, h.height);
     check_rows(&rows, height)?;
     let start = Instant::now();
-    let read = rows.start.saturating_sub(halo)..(rows.end + halo).min(height);
-    let copy = capture
-        .rows(read.clone())
-        .context("reading the band's rows of the capture")?;
-    let mut copy = Capture::from_data(&copy).context("reading the band's rows of the capture")?;
-    let whole = filter_capture(
-        &mut copy,
-        &FilterRequest {
-            energy_keep: false,
-            ..*request
-        },
-    )?;
-    let keep_energy = whole.rejection.is_some() && request.energy_keep;
+    let around = |margin: u32| rows.start.saturating_sub(margin)..(rows.end + margin).min(height);
+    let band_of = |capture: &Capture, rows: Range<u32>| -> Result<Capture> {
+        let copy = capture
+            .rows(rows)
+            .context("reading the band's rows of the capture")?;
+        Capture::from_data(&copy).context("reading the band's rows of the capture")
+    };
+    // Noise removal on the rows the filter's windows reach, from their own halo; then
+    // the filter on those rows alone (their outlier bits copied with them).
+    let read = around(halo);
+    let mut copy = band_of(capture, read.clone())?;
+    let rejection = remove_noise(&mut copy, request)?;
+    let filtered_rows = around(request.sigma / 2);
+    let first = filtered_rows.start - read.start;
+    let copy = band_of(&copy, first..first + filtered_rows.len() as u32)?;
+    let keep_energy = rejection.is_some() && request.energy_keep;
+    let without_energy = FilterRequest {
+        energy_keep: false,
+        ..*request
+    };
+    let whole = filter_after_noise_removal(&copy, &without_energy, rejection)?;
     let w = width as usize;
-    let band = (rows.start - read.start) as usize * w..(rows.end - read.start) as usize * w;
+    let band = (rows.start - filtered_rows.start) as usize * w
+        ..(rows.end - filtered_rows.start) as usize * w;
     let rejected =
         keep_energy.then(|| piaf_filter::rejected_radiance(&copy)[band.clone()].to_vec());
     let prelude = capture.prelude();

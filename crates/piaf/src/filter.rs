@@ -211,9 +211,19 @@ impl FilterRequest {
 
 /// Filters an opened capture (its outlier bits are set, or cleared, on the way).
 pub fn filter_capture(capture: &mut Capture, request: &FilterRequest) -> Result<Filtered> {
-    let (params, rejection) = request.check()?;
+    let rejection = remove_noise(capture, request)?;
+    filter_after_noise_removal(capture, request, rejection)
+}
+
+/// The noise removal `request` asks for: sets the outlier bits of `capture`, or clears
+/// them when it asks for none.
+pub(crate) fn remove_noise(
+    capture: &mut Capture,
+    request: &FilterRequest,
+) -> Result<Option<RejectionRun>> {
+    let (_, rejection) = request.check()?;
     let start = Instant::now();
-    let rejection = match rejection {
+    Ok(match rejection {
         Some(r) => {
             let report = piaf_rejection::reject(capture, &r)?;
             Some(RejectionRun {
@@ -226,7 +236,17 @@ pub fn filter_capture(capture: &mut Capture, request: &FilterRequest) -> Result<
             piaf_rejection::clear(capture)?;
             None
         }
-    };
+    })
+}
+
+/// The filter of `request` on a capture whose outlier bits [`remove_noise`] has set
+/// (`rejection` is what it did), then the energy step.
+pub(crate) fn filter_after_noise_removal(
+    capture: &Capture,
+    request: &FilterRequest,
+    rejection: Option<RejectionRun>,
+) -> Result<Filtered> {
+    let (params, _) = request.check()?;
     let t = Instant::now();
     let h = capture.header().clone();
     let keep_energy = rejection.is_some() && request.energy_keep;
