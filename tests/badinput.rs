@@ -289,7 +289,8 @@ fn scene_fuzzer_regressions_and_seeds_never_panic() {
     assert!(inputs.len() >= 5, "{} inputs", inputs.len());
 }
 
-/// The EXR fuzzer's corpus and regressions read to an image or an error, never a panic.
+/// The EXR fuzzer's corpus and regressions read to an image or an error, never a panic,
+/// as images and as bands.
 #[test]
 fn exr_fuzzer_regressions_and_seeds_never_panic() {
     let dir = temp_dir();
@@ -299,6 +300,7 @@ fn exr_fuzzer_regressions_and_seeds_never_panic() {
     for data in &inputs {
         std::fs::write(&path, data).unwrap();
         read += piaf_metrics::read_exr(&path).is_ok() as usize;
+        let _ = piaf_metrics::read_exr_band(&path);
     }
     assert!(inputs.len() >= 5, "{} inputs", inputs.len());
     assert!(read >= 5, "the seeds are valid EXRs: {read} read");

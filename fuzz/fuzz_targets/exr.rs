@@ -1,5 +1,6 @@
 //! Any bytes, written to a scratch file and read with `piaf_metrics::read_exr`, the
-//! reader of reference EXRs (`metrics`, `sweep --reference`): an image or an
+//! reader of reference EXRs (`metrics`, `sweep --reference`), and with
+//! `piaf_metrics::read_exr_band`, the reader of `piaf stitch`'s bands: an image or an
 //! `ImageError`, never a panic or an allocation the header alone asks for.
 //! `tests/badinput.rs` replays the corpus the same way.
 
@@ -18,4 +19,5 @@ fn scratch() -> &'static PathBuf {
 fuzz_target!(|data: &[u8]| {
     std::fs::write(scratch(), data).expect("writing the scratch file");
     let _ = piaf_metrics::read_exr(scratch());
+    let _ = piaf_metrics::read_exr_band(scratch());
 });
