@@ -294,6 +294,21 @@ fn reading_commands_take_an_archive() {
     let a = piaf(&["inspect", &p("c.capture"), "--verify", "--json"]);
     let b = piaf(&["inspect", &p("c.piafz"), "--verify", "--json"]);
     assert!(a.status.success() && b.status.success(), "{}", stderr(&b));
+    // The archive's own prelude is shown beside the capture it decodes to.
+    let json = |o: &std::process::Output| -> serde_json::Value {
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let (a, b) = (json(&a), json(&b));
+    assert!(a["archive"].is_null());
+    assert_eq!(b["archive"]["precision"], "exact");
+    assert_eq!(b["archive"]["capture_len"], b["format"]["file_len"]);
+    assert_eq!(
+        b["archive"]["archive_len"],
+        std::fs::metadata(p("c.piafz")).unwrap().len()
+    );
+    assert_eq!(a["statistics"], b["statistics"]);
+    let text = stdout(&piaf(&["inspect", &p("c.piafz")]));
+    assert!(text.starts_with("archive      1."), "{text}");
     let o = piaf(&["compare", &p("c.capture"), &p("c.piafz")]);
     assert!(o.status.success(), "{}", stderr(&o));
     // An archive is never replaced in place by a capture.

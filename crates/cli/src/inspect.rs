@@ -47,6 +47,28 @@ fn to_text(i: &Inspection) -> String {
     let (h, p, s, verified) = (&i.header, &i.format, &i.statistics, i.verified);
     let mut o = String::new();
     let v3 = |v: [f32; 3]| format!("({}, {}, {})", v[0], v[1], v[2]);
+    if let Some(a) = &i.archive {
+        let mut what = vec![a.precision.clone()];
+        if a.sums_left_out {
+            what.push("SUMS left out".into());
+        }
+        if a.values_rounded > 0 {
+            what.push(format!(
+                "{} cluster values rounded, largest relative error {:.2e}",
+                a.values_rounded, a.max_relative_error
+            ));
+        }
+        let _ = writeln!(
+            o,
+            "archive      {}.{}, {} bytes of a {}-byte capture ({:.1} %; {})",
+            a.major,
+            a.minor,
+            a.archive_len,
+            a.capture_len,
+            percent(a.archive_len, a.capture_len),
+            what.join(", ")
+        );
+    }
     let _ = writeln!(o, "capture      {}", i.path);
     let _ = writeln!(
         o,

@@ -271,10 +271,7 @@ fn archive(
 ) -> anyhow::Result<()> {
     let options = piaf::ArchiveOptions {
         keep_sums,
-        precision: match precision {
-            "f16" => piaf::Precision::F16,
-            _ => piaf::Precision::Exact,
-        },
+        precision: piaf::precision_from_name(precision)?,
         level,
     };
     let a = piaf::archive(capture, out, &options, read)?;

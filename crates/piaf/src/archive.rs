@@ -16,6 +16,24 @@ use crate::outputs::{FileKind, OutputSet};
 
 pub use piaf_archive::Precision;
 
+/// The precisions by name, as the command line (`--precision`) and Python
+/// (`precision=`) spell them.
+pub const PRECISION_NAMES: [(&str, Precision); 2] =
+    [("exact", Precision::Exact), ("f16", Precision::F16)];
+
+/// The precision named `name` (one of [`PRECISION_NAMES`]).
+pub fn precision_from_name(name: &str) -> Result<Precision> {
+    PRECISION_NAMES
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|&(_, p)| p)
+        .ok_or_else(|| {
+            Error::parameter(format!(
+                "unknown precision {name:?}: expected \"exact\" or \"f16\""
+            ))
+        })
+}
+
 /// What `archive` wrote.
 #[derive(Debug, Clone)]
 pub struct Archived {

@@ -8,7 +8,7 @@ use serde::Serialize;
 use serde_json::Value;
 
 use crate::error::{Context, Error, Result};
-use crate::open::ReadMode;
+use crate::open::{ReadMode, read_archive, starts_as_archive};
 
 /// The format version and size of a capture file.
 #[derive(Debug, Clone, Serialize)]
@@ -33,9 +33,45 @@ pub struct SectionSummary {
     pub tag: String,
 }
 
+/// What an archive's prelude says (`formats/archive.md`), when the file inspected is an
+/// archive rather than a capture.
+#[derive(Debug, Clone, Serialize)]
+pub struct ArchiveInfo {
+    pub archive_len: u64,
+    pub capture_len: u64,
+    pub major: u16,
+    /// The largest relative error of a rounded value (0 when exact).
+    pub max_relative_error: f32,
+    pub minor: u16,
+    /// `exact` or `f16`.
+    pub precision: String,
+    /// Whether `SUMS` (which resuming and merging need) was left out.
+    pub sums_left_out: bool,
+    /// Cluster values rounded (0 when exact).
+    pub values_rounded: u64,
+}
+
+impl ArchiveInfo {
+    pub fn of(s: &piaf_archive::ArchiveSummary) -> Self {
+        Self {
+            archive_len: s.archive_len,
+            capture_len: s.capture_len,
+            major: s.major,
+            max_relative_error: s.loss.max_relative_error,
+            minor: s.minor,
+            precision: s.precision.name().to_string(),
+            sums_left_out: s.sections_left_out,
+            values_rounded: s.loss.values_rounded,
+        }
+    }
+}
+
 /// What `piaf inspect` shows. Fields are in alphabetical order, as the JSON has them.
 #[derive(Debug, Clone, Serialize)]
 pub struct Inspection {
+    /// The archive's own description when the file is an archive (the rest describes
+    /// the capture it decodes to); `None` for a capture.
+    pub archive: Option<ArchiveInfo>,
     pub format: FormatVersion,
     pub header: CaptureHeader,
     /// The capture's path, as text (lossy where it is not UTF-8).
@@ -48,11 +84,22 @@ pub struct Inspection {
 
 /// Opens the capture at `path` (verifying it first when `verify`) and describes it.
 pub fn inspect(path: &Path, verify: bool, read: ReadMode) -> Result<Inspection> {
+    let archive = if starts_as_archive(path) {
+        Some(ArchiveInfo::of(&piaf_archive::summarize(
+            &read_archive(path)?,
+            path,
+        )?))
+    } else {
+        None
+    };
     let capture = read.open(path, false).context("opening the capture")?;
     if verify {
         capture.verify().context("verifying the capture")?;
     }
-    describe(&capture, verify)
+    Ok(Inspection {
+        archive,
+        ..describe(&capture, verify)?
+    })
 }
 
 /// What `piaf inspect` shows of an already open capture; `verified` says whether the
@@ -62,6 +109,7 @@ pub fn describe(capture: &Capture, verified: bool) -> Result<Inspection> {
     let statistics = CaptureStatistics::try_of(capture).context("reading the cluster index")?;
     let p = capture.prelude();
     Ok(Inspection {
+        archive: None,
         format: FormatVersion {
             file_len: p.file_len,
             flags: p.flags,

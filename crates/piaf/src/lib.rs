@@ -27,7 +27,8 @@ mod render;
 mod scenes;
 
 pub use archive::{
-    ArchiveCheck, Archived, Precision, Unarchived, archive, check_archive, unarchive,
+    ArchiveCheck, Archived, PRECISION_NAMES, Precision, Unarchived, archive, check_archive,
+    precision_from_name, unarchive,
 };
 pub use band::{Band, band_halo, filter_band, filter_band_file, parse_rows, stitch, stitch_files};
 pub use error::{Context, Error, ErrorKind, Result};
@@ -42,8 +43,8 @@ pub use harness::{
 };
 pub use image::{read_exr, write_exr};
 pub use inspect::{
-    Comparison, FormatVersion, HeaderDifference, Inspection, LayerDifference, RadianceDifference,
-    SectionSummary, compare, describe, inspect, section_table,
+    ArchiveInfo, Comparison, FormatVersion, HeaderDifference, Inspection, LayerDifference,
+    RadianceDifference, SectionSummary, compare, describe, inspect, section_table,
 };
 pub use measure::{
     Measurement, Merged, NamedImage, measure, measure_pixels, merge, write_error_map,

@@ -25,6 +25,8 @@ fn _piaf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(operations::open, m)?)?;
     m.add_function(wrap_pyfunction!(operations::render, m)?)?;
     m.add_function(wrap_pyfunction!(operations::merge, m)?)?;
+    m.add_function(wrap_pyfunction!(operations::archive, m)?)?;
+    m.add_function(wrap_pyfunction!(operations::unarchive, m)?)?;
     m.add_function(wrap_pyfunction!(operations::metrics, m)?)?;
     m.add_function(wrap_pyfunction!(operations::read_exr, m)?)?;
     m.add_function(wrap_pyfunction!(operations::write_exr, m)?)?;

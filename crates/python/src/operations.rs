@@ -123,6 +123,57 @@ pub fn merge(
     .py()
 }
 
+/// Archives the capture (or archive) at `capture` into `out` (`formats/archive.md`),
+/// as `piaf archive` does: checked by decoding before it is written. `precision`:
+/// "exact" (every bit) or "f16" (cluster sums and bounds rounded to 11 significant
+/// bits); `keep_sums` keeps `SUMS`, which resuming and merging need; `level`: zstd's,
+/// 1..=22. Returns what `piaf inspect --json` shows as "archive" for it. `piaf.open`
+/// opens an archive as the capture it holds. Releases the GIL.
+#[pyfunction]
+#[pyo3(signature = (
+    capture, out, *,
+    precision = piaf::ArchiveOptions::default().precision.name(),
+    keep_sums = piaf::ArchiveOptions::default().keep_sums,
+    level = piaf::ArchiveOptions::default().level,
+    in_memory = false,
+))]
+pub fn archive<'py>(
+    py: Python<'py>,
+    capture: PathBuf,
+    out: PathBuf,
+    precision: &str,
+    keep_sums: bool,
+    level: i32,
+    in_memory: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let options = piaf::ArchiveOptions {
+        keep_sums,
+        precision: piaf::precision_from_name(precision).py()?,
+        level,
+    };
+    let archived = py
+        .detach(|| piaf::archive(&capture, &out, &options, read_mode(in_memory)))
+        .py()?;
+    to_python(py, &piaf::ArchiveInfo::of(&archived.summary))
+}
+
+/// Decodes the archive `archive` into the capture `out`, as `piaf unarchive` does, and
+/// returns it opened. Releases the GIL.
+#[pyfunction]
+#[pyo3(signature = (archive, out, in_memory = false))]
+pub fn unarchive(
+    py: Python<'_>,
+    archive: PathBuf,
+    out: PathBuf,
+    in_memory: bool,
+) -> PyResult<PyCapture> {
+    py.detach(|| {
+        piaf::unarchive(&archive, &out)?;
+        PyCapture::open(&out, read_mode(in_memory))
+    })
+    .py()
+}
+
 /// An image argument: an EXR path, or an array of shape (height, width, 3).
 fn image_argument(
     image: &Bound<'_, PyAny>,

@@ -119,3 +119,23 @@ def test_exr_round_trip(tmp_path):
     assert np.array_equal(piaf.read_exr(tmp_path / "a.exr"), image)
     piaf.write_exr(tmp_path / "b.exr", image.astype(np.float64)[:, ::-1])  # converted
     assert np.array_equal(piaf.read_exr(tmp_path / "b.exr"), image[:, ::-1])
+
+
+def test_archive_and_unarchive_equal_the_command_line(capture_path, cli, tmp_path):
+    info = piaf.archive(capture_path, tmp_path / "py.piafz", precision="f16", keep_sums=True)
+    p = cli("archive", capture_path, "--precision", "f16", "--keep-sums", "--out", tmp_path / "cli.piafz")
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "py.piafz").read_bytes() == (tmp_path / "cli.piafz").read_bytes()
+    p = cli("inspect", "--json", tmp_path / "cli.piafz")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["archive"] == info
+    assert info["precision"] == "f16" and not info["sums_left_out"]
+    assert info["archive_len"] == (tmp_path / "py.piafz").stat().st_size
+    # An archive opens as the capture it holds; unarchive writes that capture.
+    back = piaf.unarchive(tmp_path / "py.piafz", tmp_path / "back.capture")
+    opened = piaf.open(tmp_path / "py.piafz")
+    assert back.statistics() == opened.statistics()
+    assert np.array_equal(back.clusters, opened.clusters)
+    with pytest.raises(piaf.ParameterError, match="precision"):
+        piaf.archive(capture_path, tmp_path / "x.piafz", precision="f8")
+    assert not (tmp_path / "x.piafz").exists()

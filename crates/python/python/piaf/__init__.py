@@ -29,11 +29,13 @@ from ._piaf import (
     ResourceError,
     UnavailableError,
     __version__,
+    archive,
     merge,
     metrics,
     open,
     read_exr,
     render,
+    unarchive,
     write_exr,
 )
 
@@ -53,10 +55,12 @@ __all__ = [
     "ResourceError",
     "UnavailableError",
     "__version__",
+    "archive",
     "merge",
     "metrics",
     "open",
     "read_exr",
     "render",
+    "unarchive",
     "write_exr",
 ]

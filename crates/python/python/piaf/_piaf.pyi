@@ -245,6 +245,21 @@ def render(
 def merge(captures: Sequence[_Path], out: _Path, in_memory: bool = False) -> Capture:
     """Merges renders of one scene with different seeds into out."""
 
+def archive(
+    capture: _Path,
+    out: _Path,
+    *,
+    precision: str = ...,
+    keep_sums: bool = ...,
+    level: int = ...,
+    in_memory: bool = False,
+) -> dict[str, Any]:
+    """Archives capture into out, checked by decoding ("exact" or "f16"); returns what
+    `piaf inspect --json` shows as "archive". `open` opens archives too."""
+
+def unarchive(archive: _Path, out: _Path, in_memory: bool = False) -> Capture:
+    """Decodes an archive into the capture out and returns it opened."""
+
 def metrics(test: _Image, reference: _Image) -> dict[str, Any]:
     """relMSE, SMAPE, PSNR, SSIM, HDR-FLIP: the dict `piaf metrics --json` prints."""
 
