@@ -76,11 +76,12 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
     check_rows(&rows, height)?;
     let start = Instant::now();
     let around = |margin: u32| rows.start.saturating_sub(margin)..(rows.end + margin).min(height);
+    // The copied rows are encoded, then dropped before the bytes are opened: two copies
+    // of the band at most, not three.
     let band_of = |capture: &Capture, rows: Range<u32>| -> Result<Capture> {
-        let copy = capture
-            .rows(rows)
-            .context("reading the band's rows of the capture")?;
-        Capture::from_data(&copy).context("reading the band's rows of the capture")
+        let what = "reading the band's rows of the capture";
+        let bytes = capture.rows(rows).context(what)?.to_bytes().context(what)?;
+        Capture::from_bytes(&bytes).context(what)
     };
     // Noise removal on the rows the filter's windows reach, from their own halo; then
     // the filter on those rows alone (their outlier bits copied with them).
