@@ -634,3 +634,62 @@ fn filter_rows_and_stitch_give_the_whole_filter_bit_for_bit() {
     );
     assert!(!dir.path().join("mixed.exr").exists());
 }
+
+/// A glossy highlight next to a pixel that saw none in that layer (`spheres`, 256², 16
+/// spp: the largest errors were such pixels, lit by a neighbour's one-bounce highlight
+/// of f̂_s ≈ 100 that their own 16 samples missed). p's own samples of every layer say
+/// its BSDF is dim (f̂_s = 1/π on a diffuse first layer), so the neighbour's highlight,
+/// which lies in a gap of p's, is weighed with that f̂_s, not with its own: p stays
+/// near its path-traced value. Before (gap f̂_s unbounded where the layer held no lit
+/// sample of p) p took 5 × its own value.
+#[test]
+fn a_neighbours_glossy_highlight_does_not_light_a_pixel_that_missed_it() {
+    let (w, h, spp) = (5u32, 5u32, 16u32);
+    let mut header = CaptureHeader::with_paper_defaults(w, h);
+    header.layers.truncate(2);
+    header.samples_per_pixel = spp;
+    let mut b = CaptureBuilder::new(header);
+    let glossy = (2usize, 2usize); // the pixel whose second layer saw the highlight
+    for y in 0..h as usize {
+        for x in 0..w as usize {
+            let p = y * w as usize + x;
+            // Layer 0: diffuse, lit, R = I · T / π.
+            let direct: Vec<_> = (0..spp)
+                .map(|i| {
+                    let irr = 1.0 + 0.01 * i as f32;
+                    ([irr / std::f32::consts::PI; 3], [irr; 3])
+                })
+                .collect();
+            // Layer 1: black, but for two samples of a highlight (f̂_s ≈ 150) at `glossy`.
+            let mut bounce: Vec<_> = vec![([0.0f32; 3], [0.0f32; 3]); spp as usize];
+            if (x, y) == glossy {
+                bounce[3] = ([360.0; 3], [2.4; 3]);
+                bounce[9] = ([380.0; 3], [2.5; 3]);
+            }
+            let mut radiance = [0.0f32; 3];
+            for (r, _) in direct.iter().chain(&bounce) {
+                for ch in 0..3 {
+                    radiance[ch] += r[ch] / spp as f32;
+                }
+            }
+            b.set_clusters(0, p, &cluster(&direct));
+            b.set_clusters(1, p, &cluster(&bounce));
+            for layer in 0..2 {
+                let i = b.pixel_layer_idx(layer, p);
+                b.texture[i] = [1.0; 3];
+            }
+            b.radiance[p] = radiance;
+            b.sample_count[p] = spp;
+            b.depth[p] = 1.0;
+            b.normal[p] = [0.0, 0.0, 1.0];
+        }
+    }
+    let c = Capture::from_data(&b.build().unwrap()).unwrap();
+    let image = filter(&c, Method::Poisson, &FilterParams::paper()).unwrap();
+    let neighbour = 2 * w as usize + 3; // (3, 2), next to the highlight
+    let (got, path_traced) = (lum(image[neighbour]), lum(c.radiance()[neighbour]));
+    assert!(
+        got < 1.5 * path_traced,
+        "the neighbour of the highlight: filtered {got}, path traced {path_traced}"
+    );
+}

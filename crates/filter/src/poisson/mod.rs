@@ -40,7 +40,7 @@ use crate::geometry::{Geometry, LaneWindow};
 use crate::params::{FilterError, FilterParams, Mixing};
 use crate::simd::Instructions;
 use bands::{LANES, LaneBands};
-use layer::Layer;
+use layer::{Layer, f_s_over_layers};
 use stripe::Stripe;
 use target::Target;
 pub use weights::PoissonFilter;
@@ -122,6 +122,10 @@ fn run(
         })
         .collect();
     let (emission, sample_count) = (capture.emission(), capture.sample_count());
+    let f_s_pixel: Vec<f32> = (0..w * ht)
+        .into_par_iter()
+        .map(|p| f_s_over_layers(&layers, p))
+        .collect();
     let win = params.window_px as usize;
     let half = win / 2;
     let context = Context {
@@ -132,6 +136,7 @@ fn run(
         geometry: &geometry,
         lane_window: &LaneWindow::new(half, BLOCK_COLUMNS, &params.geometry),
         sample_count,
+        f_s_pixel: &f_s_pixel,
         mixing: params.mixing,
         instructions: Instructions::detect(),
     };
@@ -174,6 +179,8 @@ struct Context<'a> {
     geometry: &'a Geometry<'a>,
     lane_window: &'a LaneWindow,
     sample_count: &'a [u32],
+    /// Each pixel's f̂_s over its samples of every layer (`layer::f_s_over_layers`).
+    f_s_pixel: &'a [f32],
     mixing: Mixing,
     instructions: Instructions,
 }
@@ -206,6 +213,7 @@ fn filter_pixels(
         geometry,
         lane_window,
         sample_count,
+        f_s_pixel,
         mixing,
         instructions,
     } = *context;
@@ -215,7 +223,8 @@ fn filter_pixels(
     geometry.lane_window((x0, y), (w, ht), lane_window, &mut s.lane_geometry);
     for (l, layer) in layers.iter().enumerate() {
         for (t, target) in s.targets.iter_mut().enumerate() {
-            target.start(layer, pixel(t), poisson);
+            let f_s_other_layers = pixel(t).map_or(0.0, |p| f_s_pixel[p]);
+            target.start(layer, pixel(t), f_s_other_layers, poisson);
         }
         s.lanes.set(std::array::from_fn(|t| &s.targets[t].bands));
         let caps = f32x4::new(std::array::from_fn(|t| s.targets[t].f_s_cap));
@@ -291,6 +300,12 @@ mod tests {
         let lit = |i: [f32; 3], t: [f32; 3]| luminance([i[0] * t[0], i[1] * t[1], i[2] * t[2]]);
         let f_s = |r: f32, l: f32| if l > BLACK { r / l } else { 0.0 };
         let add = |a: &mut [f32; 3], b: [f32; 3]| (0..3).for_each(|ch| a[ch] += b[ch]);
+        let all_layers: Vec<Layer> = (0..h.n_layers())
+            .map(|l| Layer {
+                clusters: capture.layer_clusters(l),
+                texture: capture.texture_of_layer(l),
+            })
+            .collect();
         let mut image = vec![[0.0f32; 3]; w * ht];
         for (p, out) in image.iter_mut().enumerate() {
             let (x, y) = ((p % w) as i32, (p / w) as i32);
@@ -321,8 +336,11 @@ mod tests {
                     add(&mut all_i, b.3);
                 }
                 let f_s_all = f_s(luminance(all_r), lit(all_i, t_p));
+                let f_s_other_layers = f_s_over_layers(&all_layers, p);
                 let cap = if f_s_all > 0.0 {
                     f_s_all
+                } else if f_s_other_layers > 0.0 {
+                    f_s_other_layers
                 } else {
                     f32::INFINITY
                 };

@@ -25,7 +25,8 @@ pub(super) struct Target {
     pub n_p: [u32; SLOT_INDEX],
     /// Whether every N_p is inside the weight table.
     pub in_table: bool,
-    /// p's f̂_s over all its samples, the bound of a gap's f̂_s; +∞ where p has none.
+    /// p's f̂_s over all its samples, the bound of a gap's f̂_s; where p has no lit
+    /// sample in the layer, its f̂_s over every layer's samples; +∞ where it has none.
     pub f_s_cap: f32,
     /// Per slot: Σ W·f·Î and Σ W·N over the window, f = 1 in p's bands (p's f̂_s is
     /// applied in `finish`) and the gap's f̂_s in gaps.
@@ -59,7 +60,13 @@ impl Target {
     /// `None` (a lane past the image's edge), no bands. p's clusters are sorted and
     /// disjoint; past the cap (max_clusters may be up to 255) the brightest share the
     /// last band.
-    pub fn start(&mut self, layer: &Layer, p: Option<usize>, poisson: &PoissonFilter) {
+    pub fn start(
+        &mut self,
+        layer: &Layer,
+        p: Option<usize>,
+        f_s_other_layers: f32,
+        poisson: &PoissonFilter,
+    ) {
         self.bands.clear();
         let mut n_p = [0u32; SLOTS];
         self.texture = p.map_or([0.0; 3], |p| layer.texture[p]);
@@ -90,6 +97,8 @@ impl Target {
         let f_s_p_all = f_s_of(luminance(all_r), lit(all_i));
         self.f_s_cap = if f_s_p_all > 0.0 {
             f_s_p_all
+        } else if f_s_other_layers > 0.0 {
+            f_s_other_layers
         } else {
             f32::INFINITY
         };
