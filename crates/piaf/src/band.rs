@@ -57,15 +57,20 @@ impl Band {
 /// window, and as much again for noise removal's when it runs.
 pub fn band_halo(request: &FilterRequest) -> Result<u32> {
     let (_, rejection) = request.check()?;
-    let half = request.sigma / 2;
-    Ok(if rejection.is_some() { 2 * half } else { half })
+    Ok(halo(request.sigma, rejection.is_some()))
+}
+
+fn halo(sigma: u32, with_noise_removal: bool) -> u32 {
+    let half = sigma / 2;
+    if with_noise_removal { 2 * half } else { half }
 }
 
 /// The rows `rows` of `request`'s image of `capture`, reading only those rows and their
 /// halo ([`band_halo`]). The capture is only read. Checks the invariants of the rows it
 /// reads (the checksums cover whole sections, which a band does not read).
 pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>) -> Result<Band> {
-    let halo = band_halo(request)?;
+    let (params, rejection) = request.check()?;
+    let halo = halo(request.sigma, rejection.is_some());
     if request.method == FilterMethod::Oidn {
         return Err(Error::parameter(
             "OIDN filters the whole image at once (its network sees every pixel) and has no bands: filter without --rows",
@@ -87,7 +92,7 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
     // the filter on those rows alone (their outlier bits copied with them).
     let read = around(halo);
     let mut copy = band_of(capture, read.clone())?;
-    let rejection = remove_noise(&mut copy, request)?;
+    let rejection = remove_noise(&mut copy, rejection)?;
     let filtered_rows = around(request.sigma / 2);
     let first = filtered_rows.start - read.start;
     let copy = band_of(&copy, first..first + filtered_rows.len() as u32)?;
@@ -96,13 +101,12 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
         energy_keep: false,
         ..*request
     };
-    let whole = filter_after_noise_removal(&copy, &without_energy, rejection)?;
+    let whole = filter_after_noise_removal(&copy, &without_energy, &params, rejection)?;
     let w = width as usize;
     let band = (rows.start - filtered_rows.start) as usize * w
         ..(rows.end - filtered_rows.start) as usize * w;
     let rejected =
         keep_energy.then(|| piaf_filter::rejected_radiance(&copy)[band.clone()].to_vec());
-    let prelude = capture.prelude();
     let rejection = whole
         .rejection
         .map_or("none".to_string(), |r| format!("d={}", r.params.density));
@@ -113,9 +117,8 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
         image: whole.image[band].to_vec(),
         rejected,
         source: format!(
-            "capture {:08x}{:08x}; {} sigma={} mu={} mixing={:?}; noise removal {rejection}; energy {}",
-            prelude.header_crc32,
-            prelude.table_crc32,
+            "{}; {} sigma={} mu={} mixing={:?}; noise removal {rejection}; energy {}",
+            capture_id(capture),
             request.method.name(),
             request.sigma,
             request.mu,
@@ -124,6 +127,13 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
         ),
         filter_seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+/// What names `capture` in a band's source: its header and section-table checksums
+/// (through the table, every section's).
+fn capture_id(capture: &Capture) -> String {
+    let p = capture.prelude();
+    format!("capture {:08x}{:08x}", p.header_crc32, p.table_crc32)
 }
 
 fn check_rows(rows: &Range<u32>, height: u32) -> Result<()> {
@@ -263,15 +273,11 @@ pub fn stitch_files(
         outputs.plan("--png", &p.path, FileKind::Png)?;
     }
     let capture = read.open(path, false).context("opening the capture")?;
-    let prelude = capture.prelude();
-    let capture_id = format!(
-        "capture {:08x}{:08x};",
-        prelude.header_crc32, prelude.table_crc32
-    );
+    let source_prefix = format!("{};", capture_id(&capture));
     let mut read_bands = Vec::with_capacity(bands.len());
     for file in bands {
         let b = piaf_metrics::read_exr_band(file)?;
-        if !b.source.starts_with(&capture_id) {
+        if !b.source.starts_with(&source_prefix) {
             return Err(Error::input(format!(
                 "{} is not a band of {}: it is a band of {:?}",
                 file.display(),

@@ -211,42 +211,35 @@ impl FilterRequest {
 
 /// Filters an opened capture (its outlier bits are set, or cleared, on the way).
 pub fn filter_capture(capture: &mut Capture, request: &FilterRequest) -> Result<Filtered> {
-    let rejection = remove_noise(capture, request)?;
-    filter_after_noise_removal(capture, request, rejection)
+    let (params, rejection) = request.check()?;
+    let rejection = remove_noise(capture, rejection)?;
+    filter_after_noise_removal(capture, request, &params, rejection)
 }
 
-/// The noise removal `request` asks for: sets the outlier bits of `capture`, or clears
-/// them when it asks for none.
+/// Noise removal with `rejection` (the checked parameters of a request): sets the outlier
+/// bits of `capture`, or clears them when there is none.
 pub(crate) fn remove_noise(
     capture: &mut Capture,
-    request: &FilterRequest,
+    rejection: Option<RejectionParams>,
 ) -> Result<Option<RejectionRun>> {
-    let (_, rejection) = request.check()?;
-    let start = Instant::now();
-    Ok(match rejection {
-        Some(r) => {
-            let report = piaf_rejection::reject(capture, &r)?;
-            Some(RejectionRun {
-                params: r,
-                report,
-                seconds: start.elapsed().as_secs_f64(),
-            })
-        }
+    match rejection {
+        Some(r) => reject_capture(capture, &r).map(Some),
         None => {
             piaf_rejection::clear(capture)?;
-            None
+            Ok(None)
         }
-    })
+    }
 }
 
-/// The filter of `request` on a capture whose outlier bits [`remove_noise`] has set
-/// (`rejection` is what it did), then the energy step.
+/// The filter of `request` (`params`, its checked filter parameters) on a capture whose
+/// outlier bits [`remove_noise`] has set (`rejection` is what it did), then the energy
+/// step.
 pub(crate) fn filter_after_noise_removal(
     capture: &Capture,
     request: &FilterRequest,
+    params: &FilterParams,
     rejection: Option<RejectionRun>,
 ) -> Result<Filtered> {
-    let (params, _) = request.check()?;
     let t = Instant::now();
     let h = capture.header().clone();
     let keep_energy = rejection.is_some() && request.energy_keep;
@@ -286,7 +279,7 @@ pub(crate) fn filter_after_noise_removal(
             } else {
                 format!("{name} (σ = {}, µ = {}{mixing})", request.sigma, request.mu)
             };
-            (piaf_filter::filter(capture, filter, &params)?, description)
+            (piaf_filter::filter(capture, filter, params)?, description)
         }
     };
     let energy = if keep_energy {

@@ -8,7 +8,7 @@ use serde::Serialize;
 use serde_json::Value;
 
 use crate::error::{Context, Error, Result};
-use crate::open::{ReadMode, read_archive, starts_as_archive};
+use crate::open::{ReadMode, decode_archive, read_archive, starts_as_archive};
 
 /// The format version and size of a capture file.
 #[derive(Debug, Clone, Serialize)]
@@ -84,15 +84,18 @@ pub struct Inspection {
 
 /// Opens the capture at `path` (verifying it first when `verify`) and describes it.
 pub fn inspect(path: &Path, verify: bool, read: ReadMode) -> Result<Inspection> {
-    let archive = if starts_as_archive(path) {
-        Some(ArchiveInfo::of(&piaf_archive::summarize(
-            &read_archive(path)?,
-            path,
-        )?))
+    // An archive is read once: its prelude described, its capture decoded.
+    let (capture, archive) = if starts_as_archive(path) {
+        let bytes = read_archive(path)?;
+        let summary = piaf_archive::summarize(&bytes, path)?;
+        (
+            decode_archive(&bytes, path),
+            Some(ArchiveInfo::of(&summary)),
+        )
     } else {
-        None
+        (read.open(path, false), None)
     };
-    let capture = read.open(path, false).context("opening the capture")?;
+    let capture = capture.context("opening the capture")?;
     if verify {
         capture.verify().context("verifying the capture")?;
     }

@@ -45,9 +45,13 @@ impl ReadMode {
 
 /// Opens an archive as a capture in memory, named after the archive.
 fn open_archive(path: &Path) -> Result<Capture> {
-    let bytes = read_archive(path)?;
+    decode_archive(&read_archive(path)?, path)
+}
+
+/// The capture in the bytes of the archive at `path`, in memory, named after it.
+pub(crate) fn decode_archive(bytes: &[u8], path: &Path) -> Result<Capture> {
     Ok(piaf_archive::decode_capture(
-        &bytes,
+        bytes,
         &archive_limits(),
         path,
     )?)
