@@ -635,19 +635,10 @@ impl Walk<'_> {
         let material = match primitive.material().index() {
             Some(i) => (self.material_base + i) as u32,
             None => *self.default_material.get_or_insert_with(|| {
-                parts.warnings.push(format!(
+                parts.add_default_material(format!(
                     "{}: {what} has no material; using grey diffuse 0.5",
                     path.display()
-                ));
-                parts.materials.push(Material {
-                    name: "default".into(),
-                    kind: MaterialKind::Diffuse {
-                        kd: Vec3::splat(0.5),
-                        texture: None,
-                    },
-                    emission: Vec3::ZERO,
-                });
-                parts.materials.len() as u32 - 1
+                ))
             }),
         };
         let accessor_error = |problem: String| scene_error(path, format!("{what}: {problem}"));

@@ -28,6 +28,23 @@ pub(super) struct SceneParts {
     pub dropped: usize,
 }
 
+impl SceneParts {
+    /// Adds the grey diffuse (Kd 0.5) material a mesh without one gets, with `warning`
+    /// saying so; returns its index. OBJ and glTF meshes share it.
+    pub fn add_default_material(&mut self, warning: String) -> u32 {
+        self.warnings.push(warning);
+        self.materials.push(Material {
+            name: "default".into(),
+            kind: MaterialKind::Diffuse {
+                kd: Vec3::splat(0.5),
+                texture: None,
+            },
+            emission: Vec3::ZERO,
+        });
+        self.materials.len() as u32 - 1
+    }
+}
+
 /// Adds the materials and triangles of `obj` to `parts`, and every file it reads (the OBJ,
 /// its MTL files, their textures, in that order) to `hasher`.
 pub(super) fn load_obj(
@@ -57,7 +74,13 @@ pub(super) fn load_obj(
     for model in &models {
         let material = match model.mesh.material_id {
             Some(id) if id < obj_materials.len() => material_base + id as u32,
-            _ => *default_material.get_or_insert_with(|| add_default_material(obj, model, parts)),
+            _ => *default_material.get_or_insert_with(|| {
+                parts.add_default_material(format!(
+                    "{}: object {:?} has no material; using grey diffuse Kd 0.5",
+                    obj.display(),
+                    model.name
+                ))
+            }),
         };
         add_triangles(obj, model, material, parts)?;
     }
@@ -162,23 +185,6 @@ fn load_texture(
 
 /// Adds the grey diffuse material of the objects of an OBJ that name none, with a
 /// warning naming the first such object; returns its index.
-fn add_default_material(obj: &Path, model: &tobj::Model, parts: &mut SceneParts) -> u32 {
-    parts.warnings.push(format!(
-        "{}: object {:?} has no material; using grey diffuse Kd 0.5",
-        obj.display(),
-        model.name
-    ));
-    parts.materials.push(Material {
-        name: "default".into(),
-        kind: MaterialKind::Diffuse {
-            kd: Vec3::splat(0.5),
-            texture: None,
-        },
-        emission: Vec3::ZERO,
-    });
-    parts.materials.len() as u32 - 1
-}
-
 /// Adds the triangles of `model`'s mesh, of `material`, to `parts`: every vertex in range
 /// and finite; degenerate triangles counted and left out; shading normals only where
 /// all three are usable and the material is not emissive; UVs where the mesh has them.
