@@ -25,7 +25,6 @@ and moves bytes.
 """
 
 import argparse
-import functools
 import os
 import sys
 import tempfile
@@ -121,7 +120,6 @@ def _remote_functions():
     return Progress, render_part, merge_parts
 
 
-@functools.lru_cache(maxsize=None)
 def _filter_task():
     import ray
 
