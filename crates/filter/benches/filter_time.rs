@@ -2,8 +2,8 @@
 //! took (issue targets on 2 cores: filtering ≤ 2 s per megapixel, rejection ≤ 0.2 s).
 //!
 //! ```sh
-//! cargo run --release -p piaf-cli -- render spheres --width 1024 --height 1024 --spp 16 --out /tmp/spheres-1k.capture
-//! cargo bench -p piaf-filter --bench filter_time -- /tmp/spheres-1k.capture
+//! cargo run --release -p piaf-cli -- render spheres --width 1024 --height 1024 --spp 16 --out out/spheres-1k.capture
+//! cargo bench -p piaf-filter --bench filter_time -- out/spheres-1k.capture
 //! ```
 //! Without a path it uses a pseudo-random 1024 × 1024 capture (less realistic clusters).
 
