@@ -348,7 +348,19 @@ fn reject_writes_a_new_capture_with_outlier_bits_and_leaves_the_input_alone() {
     assert_eq!(o.status.code(), Some(2), "--out or --in-place is required");
     let o = piaf(&["reject", input.to_str().unwrap(), "--in-place"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    Capture::open(&input).unwrap().verify().unwrap();
+    let c = Capture::open(&input).unwrap();
+    c.verify().unwrap();
+    // Without --density, d is the capture's 8 samples per pixel (clamped to 4..=16).
+    let density = c.header().metadata.get("rejection.density").cloned();
+    assert_eq!(density.as_deref(), Some("8"));
+    let default = piaf_rejection::RejectionParams {
+        window_px: 11,
+        ..piaf_rejection::RejectionParams::for_samples(8)
+    };
+    // `out` holds the same clusters; find_outliers ignores their flags.
+    let fresh = piaf_rejection::find_outliers(&Capture::open(&out).unwrap(), &default).unwrap();
+    let bits: Vec<bool> = c.clusters().iter().map(|k| k.is_outlier()).collect();
+    assert_eq!(bits, fresh);
 }
 
 #[test]

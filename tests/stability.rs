@@ -57,7 +57,7 @@ fn every_method_is_finite_keeps_energy_and_piaf_beats_no_filter_on_every_failure
     }
     for case in &cases {
         let pt = get(case, "path tracing")["rel_mse"].as_f64().unwrap();
-        let piaf = get(case, "Poisson + rejection (d = 4)")["rel_mse"]
+        let piaf = get(case, "Poisson + rejection")["rel_mse"]
             .as_f64()
             .unwrap();
         eprintln!("{case}: relMSE piaf {piaf:.5}, unfiltered {pt:.5}");

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::{Args, ValueEnum};
-use piaf::{FilterMethod, FilterRequest, Mixing, RejectionParams, SweepRequest};
+use piaf::{FilterMethod, FilterRequest, Mixing, SweepRequest};
 
 use crate::print::print_stdout;
 
@@ -67,7 +67,8 @@ pub struct FilterArgs {
     pub method: MethodArg,
     #[command(flatten)]
     pub window: WindowArgs,
-    /// Density threshold d of the noise removal [default: 4]. With --method oidn, noise
+    /// Density threshold d of the noise removal [default: the capture's samples per
+    /// pixel, clamped to 4..=16; docs/filter.md]. With --method oidn, noise
     /// removal runs only when this is given: OIDN alone measured better overall
     /// (docs/filter.md, "Noise removal in front of OIDN").
     #[arg(long, conflicts_with = "no_rejection")]
@@ -208,9 +209,10 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
 pub struct RejectArgs {
     /// The capture to run noise removal on.
     pub capture: PathBuf,
-    /// Density threshold d.
-    #[arg(long, default_value_t = RejectionParams::paper().density)]
-    pub density: u32,
+    /// Density threshold d [default: the capture's samples per pixel, clamped to
+    /// 4..=16].
+    #[arg(long)]
+    pub density: Option<u32>,
     #[command(flatten)]
     pub window: WindowArgs,
     /// The new capture, with outlier bits set.
@@ -228,9 +230,9 @@ pub struct RejectArgs {
 }
 
 pub fn run_reject(a: &RejectArgs, read: piaf::ReadMode) -> Result<()> {
-    let params = piaf::rejection_params(a.density, a.window.mu, a.window.sigma)?;
     let out = if a.in_place { None } else { a.out.as_deref() };
-    let run = piaf::reject_file(&a.capture, &params, out, read)?;
+    let window = (a.window.mu, a.window.sigma);
+    let run = piaf::reject_file(&a.capture, a.density, window, out, read)?;
     let report = run.report;
     eprintln!(
         "piaf: {} of {} samples ({:.3} %), {} of {} clusters flagged; wrote {}",

@@ -388,7 +388,7 @@ fn results_markdown(results: &[SceneResult], plan: &Plan, quick: bool, minutes: 
     );
     let _ = writeln!(
         md,
-        "**Metrics**: relMSE = mean over pixels and channels of (x − r)² / (r² + 0.01); HDR-FLIP = the mean of NVIDIA's FLIP over ACES exposures (`crates/metrics`). **Methods**: path tracing alone (timed without clustering); the paper's cross-bilateral filter; piaf's Poisson filter without and with noise removal (d = 4, µ = 0.5, σ = 11); Intel Open Image Denoise 2.5.1 (`RT` filter, HDR, with the capture's albedo and normal; its time is the plain trace plus its own) alone and after piaf's noise removal (on the image without the outlier clusters; its time adds the clustered trace and the noise removal), when built with the `oidn` feature. Every capture is seed 1; references are plain path tracing at {} spp, seed 1000003.\n",
+        "**Metrics**: relMSE = mean over pixels and channels of (x − r)² / (r² + 0.01); HDR-FLIP = the mean of NVIDIA's FLIP over ACES exposures (`crates/metrics`). **Methods**: path tracing alone (timed without clustering); the paper's cross-bilateral filter; piaf's Poisson filter without and with noise removal (d = the capture's samples per pixel clamped to 4..16, µ = 0.5, σ = 11); Intel Open Image Denoise 2.5.1 (`RT` filter, HDR, with the capture's albedo and normal; its time is the plain trace plus its own) alone and after piaf's noise removal (on the image without the outlier clusters; its time adds the clustered trace and the noise removal), when built with the `oidn` feature. Every capture is seed 1; references are plain path tracing at {} spp, seed 1000003.\n",
         plan.reference_spp
     );
     for r in results {

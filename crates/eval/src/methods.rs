@@ -18,8 +18,8 @@ pub enum Method {
     CrossBilateral,
     /// piaf's Poisson filter without noise removal.
     PoissonAlone,
-    /// piaf's Poisson filter after noise removal (d = 4), with the energy step: what
-    /// `piaf filter` gives.
+    /// piaf's Poisson filter after noise removal (its default d, the capture's samples
+    /// per pixel clamped to 4..=16), with the energy step: what `piaf filter` gives.
     Piaf,
     /// Intel Open Image Denoise on the path-traced image (when built with `oidn`).
     Oidn,
@@ -44,7 +44,7 @@ impl Method {
             Method::PathTracing => "path tracing",
             Method::CrossBilateral => "cross-bilateral",
             Method::PoissonAlone => "Poisson, no rejection",
-            Method::Piaf => "Poisson + rejection (d = 4)",
+            Method::Piaf => "Poisson + rejection",
             Method::Oidn => "OIDN",
             Method::RejectionOidn => "rejection + OIDN",
         }
@@ -98,7 +98,8 @@ pub fn run_methods(capture: &mut Capture, image: &[[f32; 3]]) -> Result<Vec<Meth
     runs.push(run(Method::CrossBilateral, cb?, 0.0, cb_s));
     let (raw, raw_s) = time(|| filter(capture, Filter::Poisson, &params));
     runs.push(run(Method::PoissonAlone, raw?, 0.0, raw_s));
-    let (rejected, rej_s) = time(|| reject(capture, &RejectionParams::paper()));
+    let rejection = RejectionParams::for_samples(capture.header().samples_per_pixel);
+    let (rejected, rej_s) = time(|| reject(capture, &rejection));
     rejected?;
     // What `piaf filter` gives users: the energy step follows noise removal.
     let (piaf, piaf_s) = time(|| {

@@ -56,7 +56,8 @@ impl Band {
 /// The rows above and below a band that its filter reads: σ / 2 for the filter's
 /// window, and as much again for noise removal's when it runs.
 pub fn band_halo(request: &FilterRequest) -> Result<u32> {
-    let (_, rejection) = request.check()?;
+    // The density does not change the halo, only whether noise removal runs.
+    let (_, rejection) = request.check(1)?;
     Ok(halo(request.sigma, rejection.is_some()))
 }
 
@@ -69,7 +70,7 @@ fn halo(sigma: u32, with_noise_removal: bool) -> u32 {
 /// halo ([`band_halo`]). The capture is only read. Checks the invariants of the rows it
 /// reads (the checksums cover whole sections, which a band does not read).
 pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>) -> Result<Band> {
-    let (params, rejection) = request.check()?;
+    let (params, rejection) = request.check(capture.header().samples_per_pixel)?;
     let halo = halo(request.sigma, rejection.is_some());
     if request.method == FilterMethod::Oidn {
         return Err(Error::parameter(

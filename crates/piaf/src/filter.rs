@@ -110,8 +110,9 @@ pub struct FilterRequest {
     pub sigma: u32,
     /// Luminance similarity µ, a fraction.
     pub mu: f32,
-    /// Density threshold d of the noise removal; `None` is the default (4), except with
-    /// OIDN, which runs alone unless a density is given.
+    /// Density threshold d of the noise removal; `None` is the default, the capture's
+    /// samples per pixel clamped to 4..=16 (`piaf_rejection::default_density`), except
+    /// with OIDN, which runs alone unless a density is given.
     pub density: Option<u32>,
     /// How the Poisson filter mixes the luminance bands.
     pub mixing: Mixing,
@@ -183,8 +184,15 @@ pub struct Filtered {
 }
 
 impl FilterRequest {
-    /// Checks every parameter; the noise removal's, when it runs.
-    pub fn check(&self) -> Result<(FilterParams, Option<RejectionParams>)> {
+    /// Checks every parameter before a capture is open. Only the density's default
+    /// depends on the capture, and every default is valid.
+    pub fn validate(&self) -> Result<()> {
+        self.check(1).map(|_| ())
+    }
+
+    /// Checks every parameter; the noise removal's, when it runs, whose default density
+    /// is the one for a capture of `samples_per_pixel`.
+    pub fn check(&self, samples_per_pixel: u32) -> Result<(FilterParams, Option<RejectionParams>)> {
         if self.method == FilterMethod::Oidn && !piaf_filter::OIDN_AVAILABLE {
             return Err(Error::new(
                 ErrorKind::Unavailable,
@@ -197,7 +205,9 @@ impl FilterRequest {
             ..filter_params(self.mu, self.sigma)?
         };
         params.check()?;
-        let density = self.density.unwrap_or(RejectionParams::paper().density);
+        let density = self
+            .density
+            .unwrap_or_else(|| piaf_rejection::default_density(samples_per_pixel));
         let checked = rejection_params(density, self.mu, self.sigma)?;
         let rejection = match (self.rejection, self.method, self.density) {
             (false, _, _) | (true, FilterMethod::Oidn, None) => None,
@@ -211,7 +221,7 @@ impl FilterRequest {
 
 /// Filters an opened capture (its outlier bits are set, or cleared, on the way).
 pub fn filter_capture(capture: &mut Capture, request: &FilterRequest) -> Result<Filtered> {
-    let (params, rejection) = request.check()?;
+    let (params, rejection) = request.check(capture.header().samples_per_pixel)?;
     let rejection = remove_noise(capture, rejection)?;
     filter_after_noise_removal(capture, request, &params, rejection)
 }
@@ -318,7 +328,7 @@ pub fn filter_file(
     read: ReadMode,
 ) -> Result<Filtered> {
     // Every parameter and output is checked before any work.
-    request.check()?;
+    request.validate()?;
     if let Some(p) = preview {
         check_exposure(p.exposure)?;
     }
@@ -352,15 +362,19 @@ pub fn reject_capture(capture: &mut Capture, params: &RejectionParams) -> Result
     })
 }
 
-/// `piaf reject`: noise removal written into a new capture (or over `path` when `out` is
-/// `None`), with the parameters in its metadata.
+/// `piaf reject`: noise removal with `density` (`None`: the default for the capture's
+/// samples per pixel, `piaf_rejection::default_density`), `mu` and `sigma`, written into
+/// a new capture (or over `path` when `out` is `None`), with the parameters in its
+/// metadata.
 pub fn reject_file(
     path: &Path,
-    params: &RejectionParams,
+    density: Option<u32>,
+    (mu, sigma): (f32, u32),
     out: Option<&Path>,
     read: ReadMode,
 ) -> Result<RejectionRun> {
-    params.check()?;
+    // Checked before any work; every default density is valid.
+    rejection_params(density.unwrap_or(1), mu, sigma)?;
     let mut outputs = OutputSet::new(&[path]);
     let out = match out {
         Some(out) => {
@@ -373,6 +387,12 @@ pub fn reject_file(
         }
     };
     let mut capture = open_verified(path, read)?;
+    let spp = capture.header().samples_per_pixel;
+    let params = &rejection_params(
+        density.unwrap_or_else(|| piaf_rejection::default_density(spp)),
+        mu,
+        sigma,
+    )?;
     let RejectionRun {
         report, seconds, ..
     } = reject_capture(&mut capture, params)?;

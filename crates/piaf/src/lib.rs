@@ -60,5 +60,5 @@ pub use piaf_archive::{ArchiveOptions, ArchiveSummary, StreamSummary};
 /// The types of the libraries below that appear in the parameters above.
 pub use piaf_filter::{Mixing, OIDN_AVAILABLE};
 pub use piaf_format::{Capture, CaptureStatistics, ClusterStatistics, SUMS_TAG};
-pub use piaf_rejection::RejectionParams;
+pub use piaf_rejection::{RejectionParams, default_density};
 pub use piaf_tracer::{ClusterParams, Estimator, GradientDifference, LightSampling};

@@ -368,7 +368,7 @@ impl PyCapture {
     /// Noise removal, then the filter: the image as a new (height, width, 3) float32
     /// array, what `piaf filter` writes with the same options. Defaults are the
     /// library's, `piaf.FILTER_DEFAULTS` (the paper's setting with the consistent
-    /// mixing; density None: the noise removal's default d). `method`:
+    /// mixing; density None: the capture's samples per pixel clamped to 4..16). `method`:
     /// "poisson", "cross-bilateral", "oidn" (builds with the `oidn` feature) or "none";
     /// `mixing`: "consistent" or "paper"; `mixture_prior`: τ, replacing `mixing`. The
     /// capture's own arrays are not changed. Releases the GIL while it runs.
@@ -406,7 +406,7 @@ impl PyCapture {
             energy_keep,
         )?;
         // Parameters before the working copy, whose verification reads the whole file.
-        request.check().py()?;
+        request.validate().py()?;
         let filtered = py
             .detach(|| self.with_work(|c| piaf::filter_capture(c, &request)))
             .py()?;
@@ -503,20 +503,23 @@ impl PyCapture {
 
     /// Noise removal alone, as `piaf reject` runs it: the outlier flag it sets on every
     /// cluster, a (n_clusters,) bool array aligned with `clusters`. Defaults are the
-    /// library's, `piaf.REJECTION_DEFAULTS` (the paper's). The capture's own
-    /// arrays are not changed. Releases the GIL while it runs.
+    /// library's, `piaf.REJECTION_DEFAULTS` (density None: the capture's samples per
+    /// pixel clamped to 4..16). The capture's own arrays are not changed. Releases the
+    /// GIL while it runs.
     #[pyo3(signature = (
-        density = RejectionParams::paper().density,
+        density = None,
         sigma = RejectionParams::paper().window_px,
         mu = RejectionParams::paper().mu,
     ))]
     fn reject<'py>(
         &self,
         py: Python<'py>,
-        density: u32,
+        density: Option<u32>,
         sigma: u32,
         mu: f32,
     ) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        let spp = self.inner.header().samples_per_pixel;
+        let density = density.unwrap_or_else(|| piaf::default_density(spp));
         let params = piaf::rejection_params(density, mu, sigma).py()?;
         let mask = py
             .detach(|| {

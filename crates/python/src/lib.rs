@@ -52,7 +52,8 @@ fn _piaf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("FILTER_DEFAULTS", filter)?;
     let r = RejectionParams::paper();
     let rejection = PyDict::new(py);
-    rejection.set_item("density", r.density)?;
+    // None: the capture's default, piaf::default_density.
+    rejection.set_item("density", None::<u32>)?;
     rejection.set_item("sigma", r.window_px)?;
     rejection.set_item("mu", r.mu)?;
     m.add("REJECTION_DEFAULTS", rejection)?;

@@ -12,7 +12,8 @@
 use piaf_format::{Capture, CaptureError, ClusterStatistics, overlap};
 use rayon::prelude::*;
 
-/// Parameters of noise removal (paper defaults: d = 4, µ = 0.5, σ = 11).
+/// Parameters of noise removal (paper defaults: d = 4, µ = 0.5, σ = 11; piaf's default
+/// d follows the capture's sample count, [`default_density`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RejectionParams {
     /// Density threshold d: a cluster needs this many similar samples (≥ 0; 0 flags
@@ -24,12 +25,36 @@ pub struct RejectionParams {
     pub window_px: u32,
 }
 
+/// The density threshold piaf uses unless told: the capture's samples per pixel, clamped
+/// to the paper's d = 4 from below and to 16 from above (docs/filter.md, "The density
+/// threshold").
+///
+/// Why it grows with n: d is the number of similar samples a bright feature needs in the
+/// window before it is trusted. With a fixed d = 4, a few one-sample caustic paths in
+/// adjacent pixels support each other once n is 8 or more and are spread by the filter,
+/// so the error of `water` rose from 4 to 16 spp. Up to 16 the threshold keeps pace with
+/// the samples a real feature gathers; above it is fixed, so the rejected share of a
+/// feature still falls as n grows and the estimator stays consistent. At 1–4 spp it is
+/// the paper's d = 4.
+pub fn default_density(samples_per_pixel: u32) -> u32 {
+    samples_per_pixel.clamp(4, 16)
+}
+
 impl RejectionParams {
     pub fn paper() -> Self {
         Self {
             density: 4,
             mu: 0.5,
             window_px: 11,
+        }
+    }
+
+    /// The paper's µ and σ with piaf's default d for a capture of `samples_per_pixel`
+    /// ([`default_density`]).
+    pub fn for_samples(samples_per_pixel: u32) -> Self {
+        Self {
+            density: default_density(samples_per_pixel),
+            ..Self::paper()
         }
     }
 
@@ -234,6 +259,16 @@ pub fn clear(capture: &mut Capture) -> Result<(), RejectionError> {
 mod tests {
     use super::*;
     use piaf_format::{CaptureBuilder, CaptureHeader};
+
+    #[test]
+    fn the_default_density_is_the_sample_count_clamped_to_4_to_16() {
+        let d: Vec<u32> = [1, 2, 4, 8, 12, 16, 17, 256, u32::MAX]
+            .map(default_density)
+            .to_vec();
+        assert_eq!(d, [4, 4, 4, 8, 12, 16, 16, 16, 16]);
+        assert_eq!(RejectionParams::for_samples(64).density, 16);
+        assert_eq!(RejectionParams::for_samples(1).mu, 0.5);
+    }
 
     fn grey(n: u32, l: f32) -> ClusterStatistics {
         ClusterStatistics::from_parts([l * n as f32; 3], [l * n as f32; 3], l, l, n, false).unwrap()

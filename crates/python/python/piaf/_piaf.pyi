@@ -50,11 +50,12 @@ MIXINGS: Final[list[str]]
 """The names of the Poisson filter's mixings."""
 
 FILTER_DEFAULTS: Final[dict[str, Any]]
-"""Capture.filter's defaults, from piaf::FilterRequest::default() (density None: 4, or
-no noise removal in front of OIDN)."""
+"""Capture.filter's defaults, from piaf::FilterRequest::default() (density None: the
+capture's samples per pixel clamped to 4..16, or no noise removal in front of OIDN)."""
 
 REJECTION_DEFAULTS: Final[dict[str, Any]]
-"""Capture.reject's defaults, from piaf::RejectionParams::paper()."""
+"""Capture.reject's defaults, from piaf::RejectionParams::paper() (density None: the
+capture's samples per pixel clamped to 4..16, piaf::default_density)."""
 
 class Error(Exception):
     """Every error of piaf; its message is what the command line prints."""
@@ -218,7 +219,7 @@ class Capture:
         """The image bands of `filter_band` make together (every row once, any order):
         `filter`'s image, bit for bit."""
     def reject(
-        self, density: int = ..., sigma: int = ..., mu: float = ...
+        self, density: Optional[int] = ..., sigma: int = ..., mu: float = ...
     ) -> npt.NDArray[np.bool_]:
         """Noise removal alone: the (n_clusters,) outlier flags it sets. Releases the
         GIL."""
