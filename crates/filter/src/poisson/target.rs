@@ -201,10 +201,13 @@ impl Target {
     }
 }
 
-/// τ_c of [`Target::with_own_colour`], in samples: measured on `bars` at 128²
-/// (docs/filter.md), relMSE at 16 / 256 spp 0.0260 / 0.0070 without, 0.0280 / 0.0045
-/// with 16, 0.0261 / 0.0044 with 32, 0.0256 / 0.0044 with 64.
-pub(super) const COLOUR_PRIOR: f32 = 32.0;
+/// τ_c of [`Target::with_own_colour`], in samples: measured on `bars` at 256² with the
+/// default density (docs/filter.md, "The colour of a band"), relMSE at 16 / 64 / 256 spp
+/// 0.0132 / 0.0074 / 0.0033 with 32, 0.0122 / 0.0065 / 0.0030 with 64, 0.0119 / 0.0061 /
+/// 0.0027 with 128, 0.0118 / 0.0060 / 0.0026 with 256; the other scenes move by less than
+/// 1 % between 32 and 256. 128 rather than more because own colour keeps coloured shadow
+/// edges: FLIP at 256 spp 0.0531, 0.0536, 0.0544, 0.0555.
+pub(super) const COLOUR_PRIOR: f32 = 128.0;
 
 fn add(acc: &mut [f32; 3], v: [f32; 3]) {
     for (a, v) in acc.iter_mut().zip(v) {
