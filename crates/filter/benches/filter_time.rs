@@ -46,9 +46,11 @@ fn main() {
         rayon::current_num_threads()
     );
     let (mut rejection, mut poisson, mut cross) = (vec![], vec![], vec![]);
+    // The default noise removal: d from the capture's sample count.
+    let rejection_params = RejectionParams::for_samples(h.samples_per_pixel);
     for _ in 0..3 {
         let t = Instant::now();
-        reject(&mut capture, &RejectionParams::paper()).expect("rejection");
+        reject(&mut capture, &rejection_params).expect("rejection");
         rejection.push(t.elapsed().as_secs_f64());
         let t = Instant::now();
         std::hint::black_box(

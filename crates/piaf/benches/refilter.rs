@@ -11,8 +11,8 @@
 //! ```
 //!
 //! Each capture is rendered here first (not timed). "piaf" is what `piaf filter` runs
-//! after opening: noise removal (d = 4), the Poisson filter (σ = 11, consistent mixing)
-//! and the energy step; "OIDN" is `piaf_filter::oidn` on the path-traced image with the
+//! after opening: noise removal (the default d), the Poisson filter (σ = 11, consistent
+//! mixing) and the energy step; "OIDN" is `piaf_filter::oidn` on the path-traced image with the
 //! capture's albedo and normal (as `piaf filter --method oidn`: its CPU device and RT
 //! filter made at each call). Medians of three after one warm-up call of each.
 
