@@ -69,6 +69,14 @@ def test_reject_equals_the_command_line(capture_path, cli, tmp_path):
     assert np.array_equal(piaf.open(capture_path).reject(), piaf.open(capture_path).reject(
         **piaf.REJECTION_DEFAULTS
     ))
+    # Without a density both take the capture's default d (its spp clamped to 4..16).
+    default = tmp_path / "default.capture"
+    assert cli("reject", capture_path, "--out", default).returncode == 0
+    assert np.array_equal(piaf.open(capture_path).reject(), piaf.open(default).outliers)
+    spp = piaf.open(capture_path).samples_per_pixel
+    assert np.array_equal(
+        piaf.open(capture_path).reject(), piaf.open(capture_path).reject(density=min(max(spp, 4), 16))
+    )
 
 
 def test_render_and_merge_equal_the_command_line(scene, cli, tmp_path):
