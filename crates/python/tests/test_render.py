@@ -30,6 +30,12 @@ def test_an_exception_from_progress_stops_after_the_pass(scene, tmp_path):
 
 
 def test_ctrl_c_stops_the_render_and_keeps_the_samples_done(scene, tmp_path):
+    # Python's own Ctrl-C handler, installed anew (signal.signal also resets the
+    # process's C-level handler): in one full run after the Ray tests the signal never
+    # reached the render, which went on to its 100000 spp; the cause was not found, and
+    # this test is about piaf, not about what an earlier test's library left behind.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
     timer.start()
     try:
@@ -37,6 +43,7 @@ def test_ctrl_c_stops_the_render_and_keeps_the_samples_done(scene, tmp_path):
             piaf.render(scene, tmp_path / "c.capture", spp=100000, width=64, height=64)
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     cap = piaf.open(tmp_path / "c.capture")
     assert 0 < cap.samples_per_pixel < 100000
     cap.verify()
