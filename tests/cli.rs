@@ -415,7 +415,8 @@ fn filter_parameters_out_of_range_are_refused_before_work() {
 
 /// `filter --method oidn` without the `oidn` feature: exit 1 before any work, with an
 /// error that names the feature and how to build with it. With the feature: an image,
-/// from the path-traced image, or with --density from the image without outliers.
+/// from the path-traced image, or with --density from the image without outliers and,
+/// unless --no-energy-keep, their energy spread back over it.
 #[test]
 fn filter_method_oidn_needs_the_oidn_feature() {
     let dir = temp_dir();
@@ -437,16 +438,31 @@ fn filter_method_oidn_needs_the_oidn_feature() {
         piaf(&args)
     };
     if piaf_filter::OIDN_AVAILABLE {
-        for (extra, input) in [
-            (&[][..], "OIDN on the path-traced image"),
+        // With noise removal the energy step spreads the rejected energy over OIDN's
+        // input, unless --no-energy-keep.
+        let spread = "their energy spread back first";
+        for (extra, input, spreads) in [
+            (&[][..], "OIDN on the path-traced image", false),
             (
                 &["--density", "4"][..],
                 "OIDN on the image without outliers",
+                true,
+            ),
+            (
+                &["--density", "4", "--no-energy-keep"][..],
+                "OIDN on the image without outliers",
+                false,
             ),
         ] {
             let o = filter(extra);
             assert!(o.status.success(), "{extra:?}: {}", stderr(&o));
             assert!(stderr(&o).contains(input), "{extra:?}: {}", stderr(&o));
+            assert_eq!(
+                stderr(&o).contains(spread),
+                spreads,
+                "{extra:?}: {}",
+                stderr(&o)
+            );
             assert!(std::fs::metadata(&out).unwrap().len() > 16 * 16 * 3);
             std::fs::remove_file(&out).unwrap();
         }

@@ -23,8 +23,8 @@ pub enum Method {
     Piaf,
     /// Intel Open Image Denoise on the path-traced image (when built with `oidn`).
     Oidn,
-    /// OIDN on the image without the outlier clusters piaf's noise removal flags, with
-    /// the energy step.
+    /// OIDN on the image without the outlier clusters piaf's noise removal flags, their
+    /// energy spread back over it first (the energy step).
     RejectionOidn,
 }
 
@@ -111,12 +111,12 @@ pub fn run_methods(capture: &mut Capture, image: &[[f32; 3]]) -> Result<Vec<Meth
         let (denoised, oidn_s) = time(|| piaf_filter::oidn(capture, image));
         runs.push(run(Method::Oidn, denoised?, 0.0, oidn_s));
         // The capture's outlier bits are still those of the noise removal above; the
-        // energy step follows it, as for piaf's filter.
+        // energy step spreads what it rejected over OIDN's input, as `piaf filter
+        // --method oidn --density d` does.
         let (denoised, oidn_s) = time(|| {
-            let mut image =
-                piaf_filter::oidn(capture, &piaf_filter::image_without_outliers(capture))?;
-            keep_energy(capture, &mut image, &EnergyParams::default())?;
-            Ok::<_, piaf_filter::FilterError>(image)
+            let mut input = piaf_filter::image_without_outliers(capture);
+            keep_energy(capture, &mut input, &EnergyParams::default())?;
+            piaf_filter::oidn(capture, &input)
         });
         runs.push(run(Method::RejectionOidn, denoised?, rej_s, oidn_s));
     }

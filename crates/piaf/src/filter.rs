@@ -253,11 +253,12 @@ pub(crate) fn filter_after_noise_removal(
     let t = Instant::now();
     let h = capture.header().clone();
     let keep_energy = rejection.is_some() && request.energy_keep;
+    let mut energy = None;
     let (mut image, description) = match request.method {
         FilterMethod::Oidn => {
             // Without noise removal the image without outliers would be the path-traced
             // image to rounding; the capture holds the exact one.
-            let (color, input) = if rejection.is_some() {
+            let (mut color, input) = if rejection.is_some() {
                 (
                     piaf_filter::image_without_outliers(capture),
                     "the image without outliers",
@@ -265,9 +266,21 @@ pub(crate) fn filter_after_noise_removal(
             } else {
                 (capture.radiance().to_vec(), "the path-traced image")
             };
+            // The energy step before OIDN, not after: OIDN then denoises the spread
+            // energy with the rest (docs/filter.md, "Noise removal in front of OIDN").
+            let spread = if keep_energy {
+                energy = Some(piaf_filter::keep_energy(
+                    capture,
+                    &mut color,
+                    &EnergyParams::default(),
+                )?);
+                ", their energy spread back first"
+            } else {
+                ""
+            };
             (
                 piaf_filter::oidn(capture, &color)?,
-                format!("OIDN on {input}"),
+                format!("OIDN on {input}{spread}"),
             )
         }
         method => {
@@ -292,15 +305,13 @@ pub(crate) fn filter_after_noise_removal(
             (piaf_filter::filter(capture, filter, params)?, description)
         }
     };
-    let energy = if keep_energy {
-        Some(piaf_filter::keep_energy(
+    if keep_energy && request.method != FilterMethod::Oidn {
+        energy = Some(piaf_filter::keep_energy(
             capture,
             &mut image,
             &EnergyParams::default(),
-        )?)
-    } else {
-        None
-    };
+        )?);
+    }
     Ok(Filtered {
         width: h.width,
         height: h.height,
