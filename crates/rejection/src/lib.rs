@@ -187,6 +187,13 @@ pub fn find_outliers(
 
 /// Alg. 1 lines 12–18: adds the counts of every overlapping cluster (Eqn. 7) of every
 /// other pixel in the window, stopping once `density` reaches d.
+///
+/// A layer's clusters are stored pixel after pixel, so each window row's clusters are
+/// one run of the cluster array (the centre row's two, either side of the pixel's own):
+/// the walk reads them in the same order as pixel by pixel, with no index lookup per
+/// pixel (the cluster index was checked by `find_outliers`). Where the walk stops does
+/// not change what is flagged: once d is reached the cluster and every dimmer one are
+/// accepted, and a walk that fails has counted the whole window.
 #[allow(clippy::too_many_arguments)]
 fn neighbours_reach_density(
     capture: &Capture,
@@ -199,20 +206,33 @@ fn neighbours_reach_density(
     density: &mut u64,
 ) -> bool {
     let clusters = capture.clusters();
-    for qy in y.saturating_sub(half)..(y + half + 1).min(h) {
-        for qx in x.saturating_sub(half)..(x + half + 1).min(w) {
-            // Reading: the pixel's own clusters are already counted (line 8).
-            if (qx, qy) == (x, y) {
-                continue;
-            }
-            for cp in &clusters[capture.cluster_range(layer, qy * w + qx)] {
-                if overlap((cp.min, cp.max), (c.min, c.max), params.mu) > 0.0 {
-                    *density += cp.n_samples() as u64;
-                    if *density >= params.density as u64 {
-                        return true;
-                    }
+    let index = &capture.cluster_index()[layer * w * h..];
+    let start_of = |pixel: usize| index[pixel] as usize;
+    let d = params.density as u64;
+    let mut reaches = |run: &[ClusterStatistics]| {
+        for cp in run {
+            if overlap((cp.min, cp.max), (c.min, c.max), params.mu) > 0.0 {
+                *density += cp.n_samples() as u64;
+                if *density >= d {
+                    return true;
                 }
             }
+        }
+        false
+    };
+    let (x0, x1) = (x.saturating_sub(half), (x + half + 1).min(w));
+    for qy in y.saturating_sub(half)..(y + half + 1).min(h) {
+        let row = qy * w;
+        let (first, end) = (start_of(row + x0), start_of(row + x1));
+        // Reading: the pixel's own clusters are already counted (line 8).
+        let found = if qy == y {
+            let (own, own_end) = (start_of(row + x), start_of(row + x + 1));
+            reaches(&clusters[first..own]) || reaches(&clusters[own_end..end])
+        } else {
+            reaches(&clusters[first..end])
+        };
+        if found {
+            return true;
         }
     }
     false
@@ -416,6 +436,82 @@ mod tests {
         )
         .unwrap();
         assert_eq!(r.n_outlier_clusters, 0);
+    }
+
+    /// Algorithm 1 walked pixel by pixel, each neighbour's clusters looked up on their
+    /// own: what `find_outliers` computed before its walk read window rows as runs.
+    fn outliers_pixel_by_pixel(capture: &Capture, params: &RejectionParams) -> Vec<bool> {
+        let h = capture.header();
+        let (w, ht) = (h.width as usize, h.height as usize);
+        let half = (params.window_px / 2) as usize;
+        let clusters = capture.clusters();
+        let mut flags = vec![false; clusters.len()];
+        for pixel in 0..w * ht {
+            let (x, y) = (pixel % w, pixel / w);
+            let mut l_max = 0.0f32;
+            for layer in 0..h.n_layers() {
+                let range = capture.cluster_range(layer, pixel);
+                let mut density = 0u64;
+                'clusters: for k in range.clone().rev() {
+                    let c = &clusters[k];
+                    density += c.n_samples() as u64;
+                    if density >= params.density as u64 || c.min <= l_max {
+                        l_max = l_max.max(c.max);
+                        break;
+                    }
+                    for qy in y.saturating_sub(half)..(y + half + 1).min(ht) {
+                        for qx in x.saturating_sub(half)..(x + half + 1).min(w) {
+                            if (qx, qy) == (x, y) {
+                                continue;
+                            }
+                            for cp in &clusters[capture.cluster_range(layer, qy * w + qx)] {
+                                if overlap((cp.min, cp.max), (c.min, c.max), params.mu) > 0.0 {
+                                    density += cp.n_samples() as u64;
+                                    if density >= params.density as u64 {
+                                        break 'clusters;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    flags[k] = true;
+                }
+            }
+        }
+        flags
+    }
+
+    #[test]
+    fn window_rows_read_as_runs_flag_what_the_pixel_by_pixel_walk_flags() {
+        let mut flagged = 0;
+        for (seed, (w, h)) in [(1, (13, 9)), (2, (1, 7)), (3, (8, 1)), (4, (20, 20))] {
+            let mut data = piaf_format::random_capture(w, h, 3, 6, 16, seed);
+            // Bright clusters, some alone, some beside others, so that walks fail and
+            // succeed at every place in the window.
+            for (i, c) in data.clusters.iter_mut().enumerate() {
+                if i % 7 == 0 {
+                    let scale = if i % 3 == 0 { 40.0 } else { 9.0 };
+                    c.min *= scale;
+                    c.max *= scale;
+                }
+            }
+            let c = Capture::from_data(&data).unwrap();
+            for density in [0, 1, 4, 16, 64, 1000] {
+                for window_px in [1, 3, 5, 11, 31] {
+                    for mu in [0.1, 0.5, 2.0] {
+                        let params = RejectionParams {
+                            density,
+                            mu,
+                            window_px,
+                        };
+                        let fast = find_outliers(&c, &params).unwrap();
+                        assert_eq!(fast, outliers_pixel_by_pixel(&c, &params), "{params:?}");
+                        flagged += fast.iter().filter(|&&f| f).count();
+                    }
+                }
+            }
+        }
+        assert!(flagged > 100, "the cases flag something: {flagged}");
     }
 
     #[test]
