@@ -16,7 +16,9 @@ use proptest::prelude::*;
 use crate::support::{piaf, repo_root, stderr, stdout, temp_dir};
 
 /// Written by archive format 1.0; must keep decoding to its capture and filtering to its
-/// image. `UPDATE_GOLDEN=1` rewrites both (review the diff like code).
+/// image. `UPDATE_GOLDEN=1` rewrites the image, after a deliberate change of the filter
+/// (review the diff like code); the archive stays as format 1.0 wrote it (today's encoder
+/// gives other bytes for the same capture), unless `UPDATE_GOLDEN=archive`.
 const GOLDEN: &str = "tests/data/random-8x8-v1.0.piafz";
 /// The default Poisson filter's image of the golden archive's capture after noise
 /// removal: 8 × 8 RGB, f32 little-endian.
@@ -162,9 +164,11 @@ fn every_truncation_and_byte_flip_of_an_archive_is_an_error() {
 fn the_golden_archive_decodes_and_filters_to_its_stored_image() {
     let golden = repo_root().join(GOLDEN);
     let image_path = repo_root().join(GOLDEN_IMAGE);
-    if std::env::var_os("UPDATE_GOLDEN").is_some() {
-        let archive = encode_data(&golden_capture(), &ArchiveOptions::default()).unwrap();
-        std::fs::write(&golden, &archive).unwrap();
+    if let Some(update) = std::env::var_os("UPDATE_GOLDEN") {
+        if update == "archive" {
+            let archive = encode_data(&golden_capture(), &ArchiveOptions::default()).unwrap();
+            std::fs::write(&golden, &archive).unwrap();
+        }
         let image = filtered(Capture::from_data(&golden_capture()).unwrap());
         let bytes: Vec<u8> = image
             .iter()
