@@ -82,9 +82,10 @@ pub struct Inspection {
     pub verified: bool,
 }
 
-/// Opens the capture at `path` (verifying it first when `verify`) and describes it.
-pub fn inspect(path: &Path, verify: bool, read: ReadMode) -> Result<Inspection> {
-    // An archive is read once: its prelude described, its capture decoded.
+/// Opens the capture at `path` read-only, as `read.open` does, and, when the file is an
+/// archive, what its prelude says. An archive is read once: its prelude described, its
+/// capture decoded.
+pub fn open_described(path: &Path, read: ReadMode) -> Result<(Capture, Option<ArchiveInfo>)> {
     let (capture, archive) = if starts_as_archive(path) {
         let bytes = read_archive(path)?;
         let summary = piaf_archive::summarize(&bytes, path)?;
@@ -95,7 +96,12 @@ pub fn inspect(path: &Path, verify: bool, read: ReadMode) -> Result<Inspection> 
     } else {
         (read.open(path, false), None)
     };
-    let capture = capture.context("opening the capture")?;
+    Ok((capture.context("opening the capture")?, archive))
+}
+
+/// Opens the capture at `path` (verifying it first when `verify`) and describes it.
+pub fn inspect(path: &Path, verify: bool, read: ReadMode) -> Result<Inspection> {
+    let (capture, archive) = open_described(path, read)?;
     if verify {
         capture.verify().context("verifying the capture")?;
     }

@@ -44,7 +44,7 @@ pub use harness::{
 pub use image::{read_exr, write_exr};
 pub use inspect::{
     ArchiveInfo, Comparison, FormatVersion, HeaderDifference, Inspection, LayerDifference,
-    RadianceDifference, SectionSummary, compare, describe, inspect, section_table,
+    RadianceDifference, SectionSummary, compare, describe, inspect, open_described, section_table,
 };
 pub use measure::{
     Measurement, Merged, NamedImage, measure, measure_pixels, merge, write_error_map,

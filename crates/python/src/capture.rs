@@ -20,6 +20,8 @@ use crate::json::to_python;
 #[pyclass(frozen, module = "piaf", name = "Capture")]
 pub struct PyCapture {
     inner: piaf::Capture,
+    /// What the archive's prelude said, when `inner` was decoded from one.
+    archive: Option<piaf::ArchiveInfo>,
     read: ReadMode,
     /// The writable copy noise removal sets outlier bits in, made at the first `filter`
     /// or `reject` and reused by the next (as `piaf sweep` reuses one mapping).
@@ -29,10 +31,10 @@ pub struct PyCapture {
 impl PyCapture {
     /// Opens `path` read-only; `read` also decides how the working copy is read.
     pub fn open(path: &std::path::Path, read: ReadMode) -> piaf::Result<Self> {
-        use piaf::Context;
-        let inner = read.open(path, false).context("opening the capture")?;
+        let (inner, archive) = piaf::open_described(path, read)?;
         Ok(Self {
             inner,
+            archive,
             read,
             work: Mutex::new(None),
         })
@@ -362,6 +364,10 @@ impl PyCapture {
             self.verify(py)?;
         }
         let inspection = py.detach(|| piaf::describe(&self.inner, verify)).py()?;
+        let inspection = piaf::Inspection {
+            archive: self.archive.clone(),
+            ..inspection
+        };
         to_python(py, &inspection)
     }
 

@@ -144,6 +144,10 @@ def test_archive_and_unarchive_equal_the_command_line(capture_path, cli, tmp_pat
     opened = piaf.open(tmp_path / "py.piafz")
     assert back.statistics() == opened.statistics()
     assert np.array_equal(back.clusters, opened.clusters)
+    # Capture.inspect() of an archive describes its prelude, as `piaf inspect` does; of
+    # a capture, there is none.
+    assert opened.inspect()["archive"] == info
+    assert back.inspect()["archive"] is None
     with pytest.raises(piaf.ParameterError, match="precision"):
         piaf.archive(capture_path, tmp_path / "x.piafz", precision="f8")
     assert not (tmp_path / "x.piafz").exists()
