@@ -113,12 +113,10 @@ pub fn run_methods(capture: &mut Capture, image: &[[f32; 3]]) -> Result<Vec<Meth
         // The capture's outlier bits are still those of the noise removal above; the
         // energy step spreads what it rejected over OIDN's input, as `piaf filter
         // --method oidn --density d` does.
-        let (denoised, oidn_s) = time(|| {
-            let mut input = piaf_filter::image_without_outliers(capture);
-            keep_energy(capture, &mut input, &EnergyParams::default())?;
-            piaf_filter::oidn(capture, &input)
-        });
-        runs.push(run(Method::RejectionOidn, denoised?, rej_s, oidn_s));
+        let energy = EnergyParams::default();
+        let (denoised, oidn_s) =
+            time(|| piaf_filter::oidn_without_outliers(capture, Some(&energy)));
+        runs.push(run(Method::RejectionOidn, denoised?.0, rej_s, oidn_s));
     }
     Ok(runs)
 }

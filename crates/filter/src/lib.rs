@@ -27,7 +27,7 @@ mod simd;
 pub use cross_bilateral::{albedo, cross_bilateral};
 pub use energy::{EnergyParams, EnergyReport, keep_energy, rejected_radiance, spread_rejected};
 pub use geometry::GeometryParams;
-pub use oidn::{OIDN_AVAILABLE, oidn, oidn_denoise};
+pub use oidn::{OIDN_AVAILABLE, oidn, oidn_denoise, oidn_without_outliers};
 pub use outliers::image_without_outliers;
 pub use params::{FilterError, FilterParams, Method, Mixing};
 pub use poisson::{PoissonFilter, poisson_filter, poisson_filter_layer};

@@ -3,6 +3,8 @@
 //! buffers. Behind the `oidn` feature; without it `oidn_denoise` says so.
 
 use crate::cross_bilateral::albedo;
+use crate::energy::{EnergyParams, EnergyReport, keep_energy};
+use crate::outliers::image_without_outliers;
 use crate::params::FilterError;
 
 /// Open Image Denoise on `color` (the capture's path-traced image, or the image without
@@ -21,6 +23,22 @@ pub fn oidn(
         capture.normal(),
     )
     .map_err(FilterError::Oidn)
+}
+
+/// Open Image Denoise after noise removal: on the image without the capture's outlier
+/// clusters, with their energy spread back over it first when `energy` is given (the
+/// energy step before OIDN, not after: OIDN then denoises the spread energy with the
+/// rest; docs/filter.md, "Noise removal in front of OIDN").
+pub fn oidn_without_outliers(
+    capture: &piaf_format::Capture,
+    energy: Option<&EnergyParams>,
+) -> Result<(Vec<[f32; 3]>, Option<EnergyReport>), FilterError> {
+    let mut color = image_without_outliers(capture);
+    let report = match energy {
+        Some(params) => Some(keep_energy(capture, &mut color, params)?),
+        None => None,
+    };
+    Ok((oidn(capture, &color)?, report))
 }
 
 /// Whether this build includes Open Image Denoise.

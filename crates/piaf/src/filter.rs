@@ -252,36 +252,25 @@ pub(crate) fn filter_after_noise_removal(
 ) -> Result<Filtered> {
     let t = Instant::now();
     let h = capture.header().clone();
-    let keep_energy = rejection.is_some() && request.energy_keep;
-    let mut energy = None;
-    let (mut image, description) = match request.method {
+    let energy_params = EnergyParams::default();
+    let energy_step = (rejection.is_some() && request.energy_keep).then_some(&energy_params);
+    let (image, energy, description) = match request.method {
+        // Without noise removal the image without outliers would be the path-traced
+        // image to rounding; the capture holds the exact one.
+        FilterMethod::Oidn if rejection.is_none() => (
+            piaf_filter::oidn(capture, capture.radiance())?,
+            None,
+            "OIDN on the path-traced image".to_string(),
+        ),
         FilterMethod::Oidn => {
-            // Without noise removal the image without outliers would be the path-traced
-            // image to rounding; the capture holds the exact one.
-            let (mut color, input) = if rejection.is_some() {
-                (
-                    piaf_filter::image_without_outliers(capture),
-                    "the image without outliers",
-                )
-            } else {
-                (capture.radiance().to_vec(), "the path-traced image")
-            };
-            // The energy step before OIDN, not after: OIDN then denoises the spread
-            // energy with the rest (docs/filter.md, "Noise removal in front of OIDN").
-            let spread = if keep_energy {
-                energy = Some(piaf_filter::keep_energy(
-                    capture,
-                    &mut color,
-                    &EnergyParams::default(),
-                )?);
+            let (image, energy) = piaf_filter::oidn_without_outliers(capture, energy_step)?;
+            let spread = if energy.is_some() {
                 ", their energy spread back first"
             } else {
                 ""
             };
-            (
-                piaf_filter::oidn(capture, &color)?,
-                format!("OIDN on {input}{spread}"),
-            )
+            let description = format!("OIDN on the image without outliers{spread}");
+            (image, energy, description)
         }
         method => {
             let (filter, name) = match method {
@@ -302,16 +291,14 @@ pub(crate) fn filter_after_noise_removal(
             } else {
                 format!("{name} (σ = {}, µ = {}{mixing})", request.sigma, request.mu)
             };
-            (piaf_filter::filter(capture, filter, params)?, description)
+            let mut image = piaf_filter::filter(capture, filter, params)?;
+            let energy = match energy_step {
+                Some(p) => Some(piaf_filter::keep_energy(capture, &mut image, p)?),
+                None => None,
+            };
+            (image, energy, description)
         }
     };
-    if keep_energy && request.method != FilterMethod::Oidn {
-        energy = Some(piaf_filter::keep_energy(
-            capture,
-            &mut image,
-            &EnergyParams::default(),
-        )?);
-    }
     Ok(Filtered {
         width: h.width,
         height: h.height,
