@@ -151,6 +151,18 @@ pub fn rejection_params(density: u32, mu: f32, sigma: u32) -> Result<RejectionPa
     Ok(p)
 }
 
+/// [`rejection_params`] for a capture of `samples_per_pixel`: `density`, or where it is
+/// `None` the default d for that capture (`piaf_rejection::default_density`).
+pub fn rejection_params_for(
+    density: Option<u32>,
+    mu: f32,
+    sigma: u32,
+    samples_per_pixel: u32,
+) -> Result<RejectionParams> {
+    let density = density.unwrap_or_else(|| piaf_rejection::default_density(samples_per_pixel));
+    rejection_params(density, mu, sigma)
+}
+
 /// The filter's parameters for a window σ and µ, checked.
 pub fn filter_params(mu: f32, sigma: u32) -> Result<FilterParams> {
     let p = FilterParams {
@@ -205,10 +217,7 @@ impl FilterRequest {
             ..filter_params(self.mu, self.sigma)?
         };
         params.check()?;
-        let density = self
-            .density
-            .unwrap_or_else(|| piaf_rejection::default_density(samples_per_pixel));
-        let checked = rejection_params(density, self.mu, self.sigma)?;
+        let checked = rejection_params_for(self.density, self.mu, self.sigma, samples_per_pixel)?;
         let rejection = match (self.rejection, self.method, self.density) {
             (false, _, _) | (true, FilterMethod::Oidn, None) => None,
             (true, FilterMethod::Poisson | FilterMethod::Oidn, _) => Some(checked),
@@ -372,7 +381,7 @@ pub fn reject_file(
     read: ReadMode,
 ) -> Result<RejectionRun> {
     // Checked before any work; every default density is valid.
-    rejection_params(density.unwrap_or(1), mu, sigma)?;
+    rejection_params_for(density, mu, sigma, 1)?;
     let mut outputs = OutputSet::new(&[path]);
     let out = match out {
         Some(out) => {
@@ -385,12 +394,7 @@ pub fn reject_file(
         }
     };
     let mut capture = open_verified(path, read)?;
-    let spp = capture.header().samples_per_pixel;
-    let params = &rejection_params(
-        density.unwrap_or_else(|| piaf_rejection::default_density(spp)),
-        mu,
-        sigma,
-    )?;
+    let params = &rejection_params_for(density, mu, sigma, capture.header().samples_per_pixel)?;
     let RejectionRun {
         report, seconds, ..
     } = reject_capture(&mut capture, params)?;

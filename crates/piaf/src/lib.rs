@@ -36,7 +36,7 @@ pub use export::{Exported, export};
 pub use filter::{
     FilterMethod, FilterRequest, Filtered, MIXING_NAMES, Preview, RejectionRun, SweepRequest,
     SweepSummary, filter_capture, filter_file, filter_params, mixing_from_name, mixing_name,
-    reject_capture, reject_file, rejection_params, sweep_file,
+    reject_capture, reject_file, rejection_params, rejection_params_for, sweep_file,
 };
 pub use harness::{
     EvalOptions, Log, Outcome, Quiet, ReferenceRecord, ReferenceRequest, eval, reference, stability,

@@ -525,8 +525,7 @@ impl PyCapture {
         mu: f32,
     ) -> PyResult<Bound<'py, PyArray1<bool>>> {
         let spp = self.inner.header().samples_per_pixel;
-        let density = density.unwrap_or_else(|| piaf::default_density(spp));
-        let params = piaf::rejection_params(density, mu, sigma).py()?;
+        let params = piaf::rejection_params_for(density, mu, sigma, spp).py()?;
         let mask = py
             .detach(|| {
                 self.with_work(|c| {
