@@ -53,6 +53,7 @@ fn render_bundled(name: &str, spp: u32) -> CaptureData {
         .unwrap()
         .capture
         .expect("a render keeps its clusters")
+        .to_data()
 }
 
 #[test]

@@ -408,7 +408,7 @@ fn poisson_filter_on_rendered_bars_and_spheres_at_16_spp() {
         let noisy = render(&scene, &s, &RenderControl::default()).unwrap();
         (s.spp, s.seed, s.clusters) = (1024, 2, None);
         let reference = render(&scene, &s, &RenderControl::default()).unwrap().image;
-        let mut c = Capture::from_data(noisy.capture.as_ref().unwrap()).unwrap();
+        let mut c = Capture::from_parts(&noisy.capture.as_ref().unwrap().parts()).unwrap();
         reject(&mut c, &RejectionParams::paper()).unwrap();
         let err = |m: Method| {
             piaf_metrics::rel_mse(
@@ -458,7 +458,7 @@ fn the_default_filter_converges_on_cornell() {
     let errors = [16, 64, 256].map(|spp| {
         (s.spp, s.seed) = (spp, 1);
         let noisy = render(&scene, &s, &RenderControl::default()).unwrap();
-        let mut c = Capture::from_data(noisy.capture.as_ref().unwrap()).unwrap();
+        let mut c = Capture::from_parts(&noisy.capture.as_ref().unwrap().parts()).unwrap();
         reject(&mut c, &RejectionParams::paper()).unwrap();
         let filtered = filter(&c, Method::Poisson, &FilterParams::paper()).unwrap();
         let err = |image: &[[f32; 3]]| piaf_metrics::rel_mse(image, &reference, 0.01);

@@ -44,7 +44,7 @@ fn white_furnace_gives_le_over_one_minus_albedo() {
     );
 
     // Layers: emission Le, then a·Le, a²·Le and Σ_{k≥3} a^k·Le.
-    let capture = Capture::from_data(out.capture.as_ref().unwrap()).unwrap();
+    let capture = Capture::from_parts(&out.capture.as_ref().unwrap().parts()).unwrap();
     capture.verify().unwrap();
     assert!(
         capture
@@ -151,7 +151,7 @@ fn layer_energy_sums_to_the_path_traced_pixel() {
     s.path.max_depth = 8;
     s.spp = 10; // not a multiple of the batch: the last pass is short
     let out = render(&scene, &s, &RenderControl::default()).unwrap();
-    let c = Capture::from_data(out.capture.as_ref().unwrap()).unwrap();
+    let c = Capture::from_parts(&out.capture.as_ref().unwrap().parts()).unwrap();
     c.verify().unwrap(); // includes: counts of every pixel layer sum to its samples
     for pixel in 0..c.header().n_pixels() {
         assert_eq!(c.sample_count()[pixel], 10);
@@ -212,14 +212,18 @@ fn same_seed_gives_the_same_capture_with_one_or_two_threads() {
             .num_threads(threads)
             .build()
             .unwrap();
-        let mut data = pool.install(|| run(&scene, 8, 7)).capture.unwrap();
+        let mut data = pool
+            .install(|| run(&scene, 8, 7))
+            .capture
+            .unwrap()
+            .to_data();
         // Timings and host facts may differ; every section must not.
         data.header.timings.clear();
         data.header.metadata.remove("threads");
         runs.push(data);
     }
     assert_eq!(runs[0], runs[1]);
-    let other_seed = run(&scene, 8, 8).capture.unwrap();
+    let other_seed = run(&scene, 8, 8).capture.unwrap().to_data();
     assert_ne!(other_seed.clusters, runs[0].clusters);
 }
 
@@ -271,7 +275,7 @@ fn bundled_scenes_load_and_render_at_4_spp() {
         let mut s = RenderSettings::defaults_for(&scene);
         (s.width, s.height, s.spp) = (16, 16, 4);
         let out = render(&scene, &s, &RenderControl::default()).unwrap();
-        let c = Capture::from_data(out.capture.as_ref().unwrap()).unwrap();
+        let c = Capture::from_parts(&out.capture.as_ref().unwrap().parts()).unwrap();
         c.verify().unwrap();
         let mean: f64 = out.image.iter().map(|&p| lum(p)).sum::<f64>() / 256.0;
         assert!(mean > 0.0 && mean.is_finite(), "{name}: mean {mean}");

@@ -183,9 +183,9 @@ fn evaluate_scene(
             &settings_for(scene, plan, spp, true),
             &RenderControl::default(),
         )?;
-        let data = out.capture.expect("clustering was on");
-        let capture_bytes = data.to_bytes()?.len() as u64;
-        let mut capture = Capture::from_data(&data)?;
+        let bytes = out.capture.expect("clustering was on").to_bytes()?;
+        let capture_bytes = bytes.len() as u64;
+        let mut capture = Capture::from_bytes(&bytes)?;
         let runs = run_methods(&mut capture, &out.image)?;
         for run in &runs {
             let (rel_mse, flip) = errors(&run.image, &reference, w, h);

@@ -150,7 +150,8 @@ pub fn stability(size: u32, reference_spp: u32, out: &Path, log: &dyn Log) -> Re
         let mut settings = RenderSettings::defaults_for(&scene);
         (settings.width, settings.height, settings.spp, settings.seed) = (size, size, case.spp, 1);
         let rendered = render(&scene, &settings, &RenderControl::default())?;
-        let mut capture = Capture::from_data(&rendered.capture.expect("clustering is on"))?;
+        let mut capture =
+            Capture::from_parts(&rendered.capture.expect("clustering is on").parts())?;
         for run in run_methods(&mut capture, &rendered.image)? {
             outcomes.push(outcome(case, run.method, &run.image, &reference));
         }

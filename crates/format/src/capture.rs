@@ -16,7 +16,7 @@ use bytemuck::Pod;
 use memmap2::{Mmap, MmapMut, MmapOptions};
 
 use crate::cluster::ClusterStatistics;
-use crate::data::{CaptureData, ExtraSection};
+use crate::data::{CaptureData, CaptureParts, ExtraSection};
 use crate::error::{CaptureError, Problem};
 use crate::header::{self, CaptureHeader, MAX_HEADER_BYTES};
 use crate::invariants::{Views, check_cluster_index, check_index_ends, check_invariants};
@@ -142,7 +142,12 @@ impl Capture {
 
     /// Encodes `data` and opens the result in memory.
     pub fn from_data(data: &CaptureData) -> Result<Capture, CaptureError> {
-        Self::from_bytes(&data.to_bytes()?)
+        Self::from_parts(&data.parts())
+    }
+
+    /// Encodes `parts` and opens the result in memory.
+    pub fn from_parts(parts: &CaptureParts<'_>) -> Result<Capture, CaptureError> {
+        Self::from_bytes(&parts.to_bytes()?)
     }
 
     fn validate(path: PathBuf, backing: Backing) -> Result<Capture, CaptureError> {
@@ -296,7 +301,7 @@ impl Capture {
                     tag: e.tag,
                     element_type: e.element_type,
                     element_size: e.element_size,
-                    bytes: &bytes[e.offset as usize..(e.offset + e.length) as usize],
+                    pieces: vec![&bytes[e.offset as usize..(e.offset + e.length) as usize]],
                 }),
         );
         refs
@@ -341,7 +346,7 @@ impl Capture {
         Views {
             header,
             cluster_index: self.cluster_index(),
-            clusters: self.clusters(),
+            clusters: vec![self.clusters()],
             sample_count: self.sample_count(),
             depth: self.depth(),
             normal: self.normal(),

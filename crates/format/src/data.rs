@@ -57,8 +57,60 @@ impl CaptureData {
         &self.clusters[start..end]
     }
 
+    /// Every section borrowed, to be written or verified.
+    pub fn parts(&self) -> CaptureParts<'_> {
+        CaptureParts {
+            header: &self.header,
+            cluster_index: &self.cluster_index,
+            clusters: vec![&self.clusters],
+            depth: &self.depth,
+            normal: &self.normal,
+            texture: &self.texture,
+            emission: &self.emission,
+            radiance: &self.radiance,
+            sample_count: &self.sample_count,
+            extra_sections: self.extra_sections.iter().collect(),
+        }
+    }
+
+    /// [`CaptureParts::check_consistent`] of this data.
+    pub fn check_consistent(&self) -> Result<(), String> {
+        self.parts().check_consistent()
+    }
+
+    /// [`CaptureParts::verify`] of this data.
+    pub fn verify(&self) -> Result<(), String> {
+        self.parts().verify()
+    }
+}
+
+/// A capture about to be written, every section borrowed: from a [`CaptureData`], or
+/// from where a writer keeps it, so that writing needs no second copy. The cluster
+/// section is given as consecutive pieces (a render keeps one per layer and image row);
+/// the file holds them one after the other.
+#[derive(Debug, Clone)]
+pub struct CaptureParts<'a> {
+    pub header: &'a CaptureHeader,
+    /// CSR offsets into the concatenated `clusters`, layer-major.
+    pub cluster_index: &'a [u32],
+    pub clusters: Vec<&'a [ClusterStatistics]>,
+    pub depth: &'a [f32],
+    pub normal: &'a [[f32; 3]],
+    pub texture: &'a [[f32; 3]],
+    pub emission: &'a [[f32; 3]],
+    pub radiance: &'a [[f32; 3]],
+    pub sample_count: &'a [u32],
+    pub extra_sections: Vec<&'a ExtraSection>,
+}
+
+impl CaptureParts<'_> {
+    /// Clusters in all pieces.
+    pub fn n_clusters(&self) -> usize {
+        self.clusters.iter().map(|p| p.len()).sum()
+    }
+
     /// Checks that every buffer has the length the header implies and that the cluster
-    /// index is a valid CSR index, so the data can be written as a valid capture.
+    /// index is a valid CSR index, so the parts can be written as a valid capture.
     pub fn check_consistent(&self) -> Result<(), String> {
         self.header.check().map_err(|e| e.to_string())?;
         let pixels = self.header.n_pixels();
@@ -78,29 +130,50 @@ impl CaptureData {
             }
         }
         crate::invariants::check_cluster_index(
-            &self.cluster_index,
-            self.clusters.len(),
+            self.cluster_index,
+            self.n_clusters(),
             self.header.max_clusters,
         )
     }
 
-    /// What [`Capture::verify`](crate::capture::Capture::verify) checks, on data about to
-    /// be written (but no checksums: the writer computes them): the buffer lengths, the
-    /// cluster index and invariants 2–5 of the spec. Writers call it before the rename, so that piaf never leaves a
-    /// capture under its final name that its own `--verify` would reject.
+    /// What [`Capture::verify`](crate::capture::Capture::verify) checks, on parts about
+    /// to be written (but no checksums: the writer computes them): the buffer lengths,
+    /// the cluster index and invariants 2–5 of the spec. Writers call it before the
+    /// rename, so that piaf never leaves a capture under its final name that its own
+    /// `--verify` would reject.
     pub fn verify(&self) -> Result<(), String> {
         self.check_consistent()?;
         check_invariants(&Views {
-            header: &self.header,
-            cluster_index: &self.cluster_index,
-            clusters: &self.clusters,
-            sample_count: &self.sample_count,
-            depth: &self.depth,
-            normal: &self.normal,
-            texture: &self.texture,
-            emission: &self.emission,
-            radiance: &self.radiance,
+            header: self.header,
+            cluster_index: self.cluster_index,
+            clusters: self.clusters.clone(),
+            sample_count: self.sample_count,
+            depth: self.depth,
+            normal: self.normal,
+            texture: self.texture,
+            emission: self.emission,
+            radiance: self.radiance,
         })
+    }
+
+    /// An owned copy, the pieces of the cluster section joined.
+    pub fn to_data(&self) -> CaptureData {
+        let mut clusters = Vec::with_capacity(self.n_clusters());
+        self.clusters
+            .iter()
+            .for_each(|p| clusters.extend_from_slice(p));
+        CaptureData {
+            header: self.header.clone(),
+            cluster_index: self.cluster_index.to_vec(),
+            clusters,
+            depth: self.depth.to_vec(),
+            normal: self.normal.to_vec(),
+            texture: self.texture.to_vec(),
+            emission: self.emission.to_vec(),
+            radiance: self.radiance.to_vec(),
+            sample_count: self.sample_count.to_vec(),
+            extra_sections: self.extra_sections.iter().map(|&e| e.clone()).collect(),
+        }
     }
 }
 

@@ -44,7 +44,8 @@ pub(crate) fn check_cluster_index(
 pub(crate) struct Views<'a> {
     pub header: &'a CaptureHeader,
     pub cluster_index: &'a [u32],
-    pub clusters: &'a [ClusterStatistics],
+    /// The cluster section in consecutive pieces.
+    pub clusters: Vec<&'a [ClusterStatistics]>,
     pub sample_count: &'a [u32],
     pub depth: &'a [f32],
     pub normal: &'a [[f32; 3]],
@@ -62,13 +63,16 @@ pub(crate) fn check_invariants(v: &Views<'_>) -> Result<(), String> {
     let n_pixels = header.n_pixels();
     let at = |pixel: usize| format!("pixel ({}, {})", pixel % width, pixel / width);
     let spp = v.sample_count;
+    // The pixel layers' clusters follow each other in index order (a valid CSR index
+    // starting at 0), so one walk through the pieces meets them in turn.
+    let mut walk = v.clusters.iter().flat_map(|p| p.iter());
     for layer in 0..header.n_layers() {
         for (pixel, &n_pixel) in spp.iter().enumerate() {
             let i = layer * n_pixels + pixel;
-            let clusters =
-                &v.clusters[v.cluster_index[i] as usize..v.cluster_index[i + 1] as usize];
+            let n = (v.cluster_index[i + 1] - v.cluster_index[i]) as usize;
             let mut total: u64 = 0;
-            for (k, c) in clusters.iter().enumerate() {
+            let mut previous_max = None;
+            for (k, c) in walk.by_ref().take(n).enumerate() {
                 let finite = c
                     .radiance
                     .iter()
@@ -85,15 +89,17 @@ pub(crate) fn check_invariants(v: &Views<'_>) -> Result<(), String> {
                         c.max
                     ));
                 }
-                if k > 0 && clusters[k - 1].max > c.min {
+                if let Some(max) = previous_max
+                    && max > c.min
+                {
                     return Err(format!(
-                        "{} layer {layer}: clusters {} and {k} are not sorted by luminance ({} > {})",
+                        "{} layer {layer}: clusters {} and {k} are not sorted by luminance ({max} > {})",
                         at(pixel),
                         k - 1,
-                        clusters[k - 1].max,
                         c.min
                     ));
                 }
+                previous_max = Some(c.max);
                 total += c.n_samples() as u64;
             }
             if total != n_pixel as u64 {

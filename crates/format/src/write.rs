@@ -7,7 +7,7 @@
 use std::io::{self, Write};
 use std::path::Path;
 
-use crate::data::CaptureData;
+use crate::data::{CaptureData, CaptureParts};
 use crate::error::{CaptureError, Problem};
 use crate::header::{self, CaptureHeader};
 use crate::layout::{
@@ -16,45 +16,61 @@ use crate::layout::{
 };
 use crate::staged::StagedFile;
 
-/// One section's bytes, borrowed from wherever they live (owned data or a mapping).
-#[derive(Debug, Clone, Copy)]
+/// One section's bytes, borrowed from wherever they live (owned data, a mapping, or a
+/// render's rows), as consecutive pieces that the file holds one after the other.
+#[derive(Debug, Clone)]
 pub(crate) struct SectionRef<'a> {
     pub tag: [u8; 8],
     pub element_type: u32,
     pub element_size: u32,
-    pub bytes: &'a [u8],
+    pub pieces: Vec<&'a [u8]>,
 }
 
 impl<'a> SectionRef<'a> {
     pub fn known(kind: SectionKind, bytes: &'a [u8]) -> Self {
+        Self::known_in_pieces(kind, vec![bytes])
+    }
+
+    pub fn known_in_pieces(kind: SectionKind, pieces: Vec<&'a [u8]>) -> Self {
         let ty: ElementType = kind.element_type();
         Self {
             tag: kind.tag(),
             element_type: ty.code(),
             element_size: ty.size(),
-            bytes,
+            pieces,
         }
+    }
+
+    fn len(&self) -> u64 {
+        self.pieces.iter().map(|p| p.len() as u64).sum()
+    }
+
+    fn crc32(&self) -> u32 {
+        let mut crc = crc32fast::Hasher::new();
+        self.pieces.iter().for_each(|p| crc.update(p));
+        crc.finalize()
     }
 }
 
-/// The sections of `data` in the order the spec lists them, then any extra sections.
-pub(crate) fn sections_of(data: &CaptureData) -> Vec<SectionRef<'_>> {
+/// The sections of `parts` in the order the spec lists them, then any extra sections.
+pub(crate) fn sections_of<'a>(parts: &CaptureParts<'a>) -> Vec<SectionRef<'a>> {
     use bytemuck::cast_slice;
+    let clusters = parts.clusters.iter().map(|p| cast_slice(p)).collect();
     let mut s = vec![
-        SectionRef::known(SectionKind::ClusterIndex, cast_slice(&data.cluster_index)),
-        SectionRef::known(SectionKind::Clusters, cast_slice(&data.clusters)),
-        SectionRef::known(SectionKind::Depth, cast_slice(&data.depth)),
-        SectionRef::known(SectionKind::Normal, cast_slice(&data.normal)),
-        SectionRef::known(SectionKind::Texture, cast_slice(&data.texture)),
-        SectionRef::known(SectionKind::Emission, cast_slice(&data.emission)),
-        SectionRef::known(SectionKind::Radiance, cast_slice(&data.radiance)),
-        SectionRef::known(SectionKind::SampleCount, cast_slice(&data.sample_count)),
+        SectionRef::known(SectionKind::ClusterIndex, cast_slice(parts.cluster_index)),
+        SectionRef::known_in_pieces(SectionKind::Clusters, clusters),
+        SectionRef::known(SectionKind::Depth, cast_slice(parts.depth)),
+        SectionRef::known(SectionKind::Normal, cast_slice(parts.normal)),
+        SectionRef::known(SectionKind::Texture, cast_slice(parts.texture)),
+        SectionRef::known(SectionKind::Emission, cast_slice(parts.emission)),
+        SectionRef::known(SectionKind::Radiance, cast_slice(parts.radiance)),
+        SectionRef::known(SectionKind::SampleCount, cast_slice(parts.sample_count)),
     ];
-    s.extend(data.extra_sections.iter().map(|e| SectionRef {
+    s.extend(parts.extra_sections.iter().map(|e| SectionRef {
         tag: e.tag,
         element_type: e.element_type,
         element_size: e.element_size,
-        bytes: &e.bytes,
+        pieces: vec![&e.bytes[..]],
     }));
     s
 }
@@ -74,8 +90,8 @@ pub(crate) fn encode(
     let mut pos = align_up(table_offset + table_len);
     let mut file_len = table_offset + table_len;
     for s in sections {
-        debug_assert_eq!(s.bytes.len() % s.element_size.max(1) as usize, 0);
-        let length = s.bytes.len() as u64;
+        let length = s.len();
+        debug_assert_eq!(length % s.element_size.max(1) as u64, 0);
         entries.push(SectionEntry {
             tag: s.tag,
             element_type: s.element_type,
@@ -83,7 +99,7 @@ pub(crate) fn encode(
             element_count: length / s.element_size.max(1) as u64,
             offset: pos,
             length,
-            crc32: crc32fast::hash(s.bytes),
+            crc32: s.crc32(),
         });
         file_len = pos + length;
         pos = align_up(file_len);
@@ -103,18 +119,21 @@ pub(crate) fn encode(
     };
 
     let mut at = 0u64;
-    let mut put = |w: &mut dyn Write, offset: u64, bytes: &[u8]| -> io::Result<()> {
+    let mut put = |w: &mut dyn Write, offset: u64, pieces: &[&[u8]]| -> io::Result<()> {
         debug_assert!(offset >= at, "sections are laid out in increasing order");
         io::copy(&mut io::repeat(0).take(offset - at), w)?;
-        w.write_all(bytes)?;
-        at = offset + bytes.len() as u64;
+        at = offset;
+        for p in pieces {
+            w.write_all(p)?;
+            at += p.len() as u64;
+        }
         Ok(())
     };
-    put(w, 0, &prelude.encode())?;
-    put(w, header_offset, &header_bytes)?;
-    put(w, table_offset, &table)?;
+    put(w, 0, &[&prelude.encode()])?;
+    put(w, header_offset, &[&header_bytes])?;
+    put(w, table_offset, &[&table])?;
     for (e, s) in entries.iter().zip(sections) {
-        put(w, e.offset, s.bytes)?;
+        put(w, e.offset, &s.pieces)?;
     }
     Ok(file_len)
 }
@@ -140,43 +159,49 @@ pub(crate) fn stage(
     Ok(staged)
 }
 
-/// [`stage`], then commit.
-pub(crate) fn write_atomically(
-    path: &Path,
-    header: &CaptureHeader,
-    sections: &[SectionRef<'_>],
-) -> Result<(), CaptureError> {
-    stage(path, header, sections)?
-        .commit()
-        .map_err(|e| CaptureError::new(path, Problem::Io(e)))
+impl CaptureParts<'_> {
+    /// The capture as bytes, exactly as [`CaptureParts::write_atomic`] writes it.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, CaptureError> {
+        self.check_consistent()
+            .map_err(|e| CaptureError::new(Path::new("<memory>"), Problem::Inconsistent(e)))?;
+        let mut out = Vec::new();
+        encode(self.header, &sections_of(self), &mut out).expect("writing to a Vec cannot fail");
+        Ok(out)
+    }
+
+    /// Verifies the parts ([`CaptureParts::verify`]: what `--verify` would check of the
+    /// file), then writes them to `path` atomically. A capture that breaks an invariant
+    /// is refused before anything is written, so no earlier file of that name is
+    /// replaced by one that its own verify rejects.
+    pub fn write_atomic(&self, path: &Path) -> Result<(), CaptureError> {
+        self.stage(path)?
+            .commit()
+            .map_err(|e| CaptureError::new(path, Problem::Io(e)))
+    }
+
+    /// Verifies the parts like [`CaptureParts::write_atomic`], then stages them for
+    /// `path` (see [`StagedFile`]): nothing at `path` changes until the staged file is
+    /// committed, and nothing is staged that `--verify` would reject.
+    pub fn stage(&self, path: &Path) -> Result<StagedFile, CaptureError> {
+        self.verify()
+            .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e)))?;
+        stage(path, self.header, &sections_of(self))
+    }
 }
 
 impl CaptureData {
     /// The capture as bytes, exactly as [`CaptureData::write_atomic`] writes it.
     pub fn to_bytes(&self) -> Result<Vec<u8>, CaptureError> {
-        self.check_consistent()
-            .map_err(|e| CaptureError::new(Path::new("<memory>"), Problem::Inconsistent(e)))?;
-        let mut out = Vec::new();
-        encode(&self.header, &sections_of(self), &mut out).expect("writing to a Vec cannot fail");
-        Ok(out)
+        self.parts().to_bytes()
     }
 
-    /// Verifies the data ([`CaptureData::verify`]: what `--verify` would check of the
-    /// file), then writes it to `path` atomically. A capture that breaks an invariant is
-    /// refused before anything is written, so no earlier file of that name is replaced
-    /// by one that its own verify rejects.
+    /// [`CaptureParts::write_atomic`] of this data.
     pub fn write_atomic(&self, path: &Path) -> Result<(), CaptureError> {
-        self.verify()
-            .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e)))?;
-        write_atomically(path, &self.header, &sections_of(self))
+        self.parts().write_atomic(path)
     }
 
-    /// Verifies the data like [`CaptureData::write_atomic`], then stages it for `path`
-    /// (see [`StagedFile`]): nothing at `path` changes until the staged file is
-    /// committed, and nothing is staged that `--verify` would reject.
+    /// [`CaptureParts::stage`] of this data.
     pub fn stage(&self, path: &Path) -> Result<StagedFile, CaptureError> {
-        self.verify()
-            .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e)))?;
-        stage(path, &self.header, &sections_of(self))
+        self.parts().stage(path)
     }
 }

@@ -49,7 +49,8 @@ fn capture_of(scene: &str, size: u32, spp: u32) -> Capture {
     let mut s = RenderSettings::defaults_for(&scene);
     (s.width, s.height, s.spp, s.seed) = (size, size, spp, 1);
     let rendered = render(&scene, &s, &RenderControl::default()).expect("rendering");
-    Capture::from_data(rendered.capture.as_ref().expect("a capture")).expect("a valid capture")
+    Capture::from_parts(&rendered.capture.as_ref().expect("a capture").parts())
+        .expect("a valid capture")
 }
 
 struct Row {

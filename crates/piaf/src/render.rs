@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use piaf_format::CaptureData;
+use piaf_format::CaptureParts;
 use piaf_tracer::{
     Checkpoint, ClusterParams, Estimator, LightSampling, RenderControl, RenderSettings,
     RenderState, Scene, check_fits_in_memory, check_scene_fits_in_memory, render_from,
@@ -318,7 +318,7 @@ impl RenderJob {
             mut outputs,
         } = self;
         let start_spp = state.spp_done();
-        let write_checkpoint = |capture: &CaptureData| {
+        let write_checkpoint = |capture: &CaptureParts<'_>| {
             let written = capture
                 .write_atomic(&paths.capture)
                 .map(|()| capture.header.samples_per_pixel)
@@ -343,16 +343,12 @@ impl RenderJob {
             ));
         }
         if let Some(capture) = &rendered.capture {
-            let mut compact;
-            let capture = if writing.keep_sums {
+            let mut capture = capture.parts();
+            if !writing.keep_sums {
                 capture
-            } else {
-                compact = capture.clone();
-                compact
                     .extra_sections
                     .retain(|s| s.tag != piaf_format::SUMS_TAG);
-                &compact
-            };
+            }
             outputs.stage_file(
                 capture
                     .stage(&paths.capture)

@@ -3,12 +3,14 @@
 //! estimation and MIS, splits each light contribution into path-vertex layers (R_v and
 //! I_v, Eqns. 4–5), clusters them per pixel layer (Eqn. 6) and returns a capture.
 //!
-//! It writes no files itself: the caller stores the returned `CaptureData` and image.
+//! It writes no files itself: the caller stores the returned capture
+//! ([`RenderedCapture`]) and image.
 
 #![forbid(unsafe_code)]
 
 pub mod bsdf;
 pub mod camera;
+mod cluster_rows;
 pub mod clusters;
 pub mod integrator;
 mod limits;
@@ -31,7 +33,8 @@ pub use locate::{
 };
 pub use merge::{MergeError, merge_captures};
 pub use render::{
-    Checkpoint, RenderControl, RenderOutput, RenderState, TRACER_REVISION, render, render_from,
+    Checkpoint, RenderControl, RenderOutput, RenderState, RenderedCapture, TRACER_REVISION, render,
+    render_from,
 };
 pub use resume::{ResumeError, resume_settings, settings_from_header};
 pub use scene::{Scene, SceneError, SceneFile};

@@ -9,8 +9,9 @@
 
 use piaf_format::{Capture, CaptureData, ClusterStatistics, CountOverflow, SUMS_TAG, StageTiming};
 
+use crate::cluster_rows::ClusterRows;
 use crate::clusters::merge_to;
-use crate::render::build_capture;
+use crate::render::RenderedCapture;
 use crate::resume::{ResumeError, settings_from_header};
 use crate::sums::{PixelSums, decode_sums};
 
@@ -138,48 +139,41 @@ pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> 
     }
 
     // One pixel layer at a time in a scratch buffer with room for every capture's
-    // clusters; the arena keeps only the `max_clusters` left after merging down. (An
-    // arena of the scratch size for every pixel layer grew with the number of captures:
-    // a hundred captures of 255 clusters asked for 25 500 slots per pixel layer.)
+    // clusters; the rows keep only the `max_clusters` left after merging down. (Room of
+    // the scratch size for every pixel layer grew with the number of captures: a hundred
+    // captures of 255 clusters asked for 25 500 slots per pixel layer.)
     let cap = max_clusters * captures.len();
     let mut items = vec![ClusterStatistics::default(); cap];
-    let mut lens = vec![0u16; n_pixels * n_layers];
-    let mut arena = vec![ClusterStatistics::default(); n_pixels * n_layers * max_clusters];
-    for layer in 0..n_layers {
-        let views: Vec<_> = captures.iter().map(|c| c.layer_clusters(layer)).collect();
-        for p in 0..n_pixels {
-            let slot = p * n_layers + layer;
-            let items = &mut items[..];
-            let mut len = 0;
-            for view in &views {
-                for c in view.of(p) {
-                    let mut c = *c;
-                    c.set_outlier(false);
-                    absorb(items, &mut len, c, params.mu).map_err(|_| {
-                        MergeError::CountOverflow {
-                            x: (p % h.width as usize) as u32,
-                            y: (p / h.width as usize) as u32,
-                            layer,
-                        }
-                    })?;
-                }
+    let views: Vec<Vec<_>> = (0..n_layers)
+        .map(|layer| captures.iter().map(|c| c.layer_clusters(layer)).collect())
+        .collect();
+    let (w, rows) = (h.width as usize, h.height as usize);
+    let clusters = ClusterRows::from_fn(w, rows, n_layers, |layer, p, out| {
+        let overflow = || MergeError::CountOverflow {
+            x: (p % w) as u32,
+            y: (p / w) as u32,
+            layer,
+        };
+        let items = &mut items[..];
+        let mut len = 0;
+        for view in &views[layer] {
+            for c in view.of(p) {
+                let mut c = *c;
+                c.set_outlier(false);
+                absorb(items, &mut len, c, params.mu).map_err(|_| overflow())?;
             }
-            // Eqn. 6 merges pairs until `max_clusters` are left, which overflows a count
-            // if the pixel layer holds more samples than 31 bits (cluster counts that
-            // disagree with SPP, in a capture that was not verified).
-            let n: u64 = items[..len].iter().map(|c| c.n_samples() as u64).sum();
-            if n > ClusterStatistics::MAX_SAMPLES as u64 {
-                return Err(MergeError::CountOverflow {
-                    x: (p % h.width as usize) as u32,
-                    y: (p / h.width as usize) as u32,
-                    layer,
-                });
-            }
-            merge_to(items, &mut len, max_clusters, params.phi, params.gradient);
-            arena[slot * max_clusters..slot * max_clusters + len].copy_from_slice(&items[..len]);
-            lens[slot] = len as u16;
         }
-    }
+        // Eqn. 6 merges pairs until `max_clusters` are left, which overflows a count
+        // if the pixel layer holds more samples than 31 bits (cluster counts that
+        // disagree with SPP, in a capture that was not verified).
+        let n: u64 = items[..len].iter().map(|c| c.n_samples() as u64).sum();
+        if n > ClusterStatistics::MAX_SAMPLES as u64 {
+            return Err(overflow());
+        }
+        merge_to(items, &mut len, max_clusters, params.phi, params.gradient);
+        out.extend_from_slice(&items[..len]);
+        Ok(())
+    })?;
 
     let mut header = h.clone();
     header.samples_per_pixel = total as u32;
@@ -198,7 +192,7 @@ pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> 
         .insert("merged seeds".into(), seed_list.join(", "));
     let rays: u64 = sums.iter().map(|s| s.n_rays).sum();
     header.metadata.insert("rays".into(), rays.to_string());
-    let merged = build_capture(header, &sums, &lens, &arena, max_clusters);
+    let merged = RenderedCapture::new(header, &sums, clusters).to_data();
     // f32 cluster sums can overflow when clusters join; such a capture is refused here
     // rather than by the writer, with the reason.
     merged.verify().map_err(MergeError::Inconsistent)?;

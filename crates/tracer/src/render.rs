@@ -12,12 +12,13 @@ use std::time::{Duration, Instant};
 
 use glam::Vec3;
 use piaf_format::{
-    CameraRecord, CaptureData, CaptureHeader, ClusterStatistics, LayerDescription, SceneIdentity,
-    StageTiming,
+    CameraRecord, CaptureData, CaptureError, CaptureHeader, CaptureParts, ExtraSection,
+    LayerDescription, SceneIdentity, StageTiming, StagedFile,
 };
 use rayon::prelude::*;
 
 use crate::camera::{Camera, CameraSpec};
+use crate::cluster_rows::{ClusterRows, PixelClusters};
 use crate::clusters::{add_sample, merge_to};
 use crate::integrator::trace_path;
 use crate::sampler::SampleStream;
@@ -45,14 +46,14 @@ pub struct RenderControl<'a> {
 /// See [`RenderControl::checkpoint`].
 pub struct Checkpoint<'a> {
     pub every: Duration,
-    pub write: &'a dyn Fn(&CaptureData),
+    pub write: &'a dyn Fn(&CaptureParts<'_>),
 }
 
 /// The result of a render.
 #[derive(Debug, Clone)]
 pub struct RenderOutput {
     /// The capture, when clustering was on.
-    pub capture: Option<CaptureData>,
+    pub capture: Option<RenderedCapture>,
     /// Mean path-traced radiance per pixel, row 0 at the top.
     pub image: Vec<[f32; 3]>,
     pub width: u32,
@@ -69,11 +70,8 @@ pub struct RenderOutput {
 #[derive(Debug, Clone)]
 pub struct RenderState {
     pub(crate) sums: Vec<PixelSums>,
-    /// Clusters in use per pixel layer (pixel-major: pixel × n_layers + layer).
-    pub(crate) lens: Vec<u16>,
-    /// `cap` cluster slots per pixel layer, same order as `lens`.
-    pub(crate) arena: Vec<ClusterStatistics>,
-    pub(crate) cap: usize,
+    /// Every pixel layer's clusters (none without clustering).
+    pub(crate) clusters: ClusterRows,
     /// Samples per pixel done.
     pub(crate) done: u32,
     /// Tracing time of the runs before this one.
@@ -83,15 +81,10 @@ pub struct RenderState {
 impl RenderState {
     /// Nothing traced yet. `settings` must have passed [`RenderSettings::check`].
     pub fn new(settings: &RenderSettings) -> Self {
-        let n_pixels = settings.width as usize * settings.height as usize;
-        let n_layers = settings.path.n_layers;
-        // Without clustering one unused slot per pixel layer keeps the row chunks aligned.
-        let cap = settings.clusters.map_or(1, |c| c.capacity());
+        let (w, h) = (settings.width as usize, settings.height as usize);
         Self {
-            sums: vec![PixelSums::default(); n_pixels],
-            lens: vec![0; n_pixels * n_layers],
-            arena: vec![ClusterStatistics::default(); n_pixels * n_layers * cap],
-            cap,
+            sums: vec![PixelSums::default(); w * h],
+            clusters: ClusterRows::new(w, h, settings.path.n_layers),
             done: 0,
             earlier_seconds: 0.0,
         }
@@ -147,13 +140,11 @@ pub fn render_from(
     let batch = settings.clusters.map_or(4, |c| c.batch) as u32;
     let RenderState {
         mut sums,
-        mut lens,
-        mut arena,
-        cap,
+        mut clusters,
         mut done,
         earlier_seconds,
     } = state;
-    if sums.len() != w * h || lens.len() != w * h * n_layers || arena.len() != lens.len() * cap {
+    if sums.len() != w * h || !clusters.matches(w, h, n_layers) {
         return Err(SettingsError(
             "the render state does not match the image size and layers".into(),
         ));
@@ -174,13 +165,12 @@ pub fn render_from(
         }
         let pass = batch.min(settings.spp - done);
         let samples = done..done + pass;
-        let row_arena = w * n_layers * cap;
         sums.par_chunks_mut(w)
-            .zip(lens.par_chunks_mut(w * n_layers))
-            .zip(arena.par_chunks_mut(row_arena))
+            .zip(clusters.rows_mut().par_iter_mut())
             .enumerate()
-            .for_each(|(row, ((row_sums, row_lens), row_clusters))| {
-                for (col, acc) in row_sums.iter_mut().enumerate() {
+            .for_each(|(row, (row_sums, row_clusters))| {
+                let mut trace_pixel = |col: usize, mut clusters: Option<&mut PixelClusters<'_>>| {
+                    let acc = &mut row_sums[col];
                     let pixel_idx = row * w + col;
                     for sample_idx in samples.clone() {
                         let mut rng =
@@ -203,32 +193,32 @@ pub fn render_from(
                         }
                         acc.n_samples += 1;
                         acc.n_rays += path.n_rays as u64;
-                        if let Some(c) = &settings.clusters {
+                        if let (Some(c), Some(pixel)) = (&settings.clusters, clusters.as_mut()) {
                             for layer in 0..n_layers {
-                                let slot = col * n_layers + layer;
-                                let items = &mut row_clusters[slot * cap..(slot + 1) * cap];
-                                let mut len = row_lens[slot] as usize;
+                                let (items, len) = pixel.layer(layer);
                                 add_sample(
                                     items,
-                                    &mut len,
+                                    len,
                                     path.radiance[layer].to_array(),
                                     path.irradiance[layer].to_array(),
                                     c.mu,
                                 );
-                                row_lens[slot] = len as u16;
                             }
                         }
                     }
-                    if let Some(c) = &settings.clusters {
+                    if let (Some(c), Some(pixel)) = (&settings.clusters, clusters) {
                         // Eqn. 6 merges, once per batch.
                         for layer in 0..n_layers {
-                            let slot = col * n_layers + layer;
-                            let items = &mut row_clusters[slot * cap..(slot + 1) * cap];
-                            let mut len = row_lens[slot] as usize;
-                            merge_to(items, &mut len, c.max_clusters, c.phi, c.gradient);
-                            row_lens[slot] = len as u16;
+                            let (items, len) = pixel.layer(layer);
+                            merge_to(items, len, c.max_clusters, c.phi, c.gradient);
                         }
                     }
+                };
+                match &settings.clusters {
+                    Some(c) => {
+                        row_clusters.pass(c.capacity(), |col, pixel| trace_pixel(col, Some(pixel)))
+                    }
+                    None => (0..w).for_each(|col| trace_pixel(col, None)),
                 }
             });
         done += pass;
@@ -242,7 +232,8 @@ pub fn render_from(
         {
             let seconds = earlier_seconds + start.elapsed().as_secs_f64();
             let header = capture_header(scene, settings, done, seconds, &sums);
-            (checkpoint.write)(&build_capture(header, &sums, &lens, &arena, cap));
+            let sections = Sections::new(&sums, &clusters, n_layers);
+            (checkpoint.write)(&sections.parts(&header, &clusters));
             last_checkpoint = Instant::now();
         }
     }
@@ -255,7 +246,7 @@ pub fn render_from(
 
     let capture = settings.clusters.map(|_| {
         let header = capture_header(scene, settings, done, trace_seconds, &sums);
-        build_capture(header, &sums, &lens, &arena, cap)
+        RenderedCapture::new(header, &sums, clusters)
     });
     Ok(RenderOutput {
         capture,
@@ -358,39 +349,91 @@ fn layer_descriptions(n_layers: usize) -> Vec<LayerDescription> {
         .collect()
 }
 
-pub(crate) fn build_capture(
+/// A render's capture, its clusters kept where the render left them (per layer and
+/// row, see [`ClusterRows`]) and the other sections built from the sums: written
+/// without joining the clusters into one buffer, so a render does not hold its clusters
+/// twice. [`RenderedCapture::to_data`] makes the usual owned copy.
+#[derive(Debug, Clone)]
+pub struct RenderedCapture {
     header: CaptureHeader,
-    sums: &[PixelSums],
-    lens: &[u16],
-    arena: &[ClusterStatistics],
-    cap: usize,
-) -> CaptureData {
-    let n_pixels = sums.len();
-    let n_layers = header.n_layers();
-    let mut cluster_index = Vec::with_capacity(n_pixels * n_layers + 1);
-    let mut clusters = Vec::new();
-    let mut texture = Vec::with_capacity(n_pixels * n_layers);
-    cluster_index.push(0u32);
-    for layer in 0..n_layers {
-        for (pixel, s) in sums.iter().enumerate() {
-            let slot = pixel * n_layers + layer;
-            clusters.extend_from_slice(&arena[slot * cap..slot * cap + lens[slot] as usize]);
-            cluster_index.push(clusters.len() as u32);
-            texture.push(mean3(s.texture[layer], s.n_texture[layer]));
-        }
+    clusters: ClusterRows,
+    sections: Sections,
+}
+
+impl RenderedCapture {
+    pub(crate) fn new(header: CaptureHeader, sums: &[PixelSums], clusters: ClusterRows) -> Self {
+        let sections = Sections::new(sums, &clusters, header.n_layers());
+        let capture = Self {
+            header,
+            clusters,
+            sections,
+        };
+        debug_assert!(
+            capture.parts().check_consistent().is_ok(),
+            "the tracer builds consistent captures"
+        );
+        capture
     }
-    let normal = sums
-        .iter()
-        .map(|s| {
-            let n = Vec3::from_array(mean3(s.normal, s.n_hits)).normalize_or_zero();
-            n.to_array()
-        })
-        .collect();
-    let data = CaptureData {
-        header,
-        cluster_index,
-        clusters,
-        depth: sums
+
+    pub fn header(&self) -> &CaptureHeader {
+        &self.header
+    }
+
+    /// Every section, borrowed: what is written.
+    pub fn parts(&self) -> CaptureParts<'_> {
+        self.sections.parts(&self.header, &self.clusters)
+    }
+
+    /// An owned copy of every section.
+    pub fn to_data(&self) -> CaptureData {
+        self.parts().to_data()
+    }
+
+    /// [`CaptureParts::to_bytes`].
+    pub fn to_bytes(&self) -> Result<Vec<u8>, CaptureError> {
+        self.parts().to_bytes()
+    }
+
+    /// [`CaptureParts::write_atomic`].
+    pub fn write_atomic(&self, path: &std::path::Path) -> Result<(), CaptureError> {
+        self.parts().write_atomic(path)
+    }
+
+    /// [`CaptureParts::stage`].
+    pub fn stage(&self, path: &std::path::Path) -> Result<StagedFile, CaptureError> {
+        self.parts().stage(path)
+    }
+}
+
+/// A capture's sections other than its clusters, from the render's sums.
+#[derive(Debug, Clone)]
+struct Sections {
+    cluster_index: Vec<u32>,
+    depth: Vec<f32>,
+    normal: Vec<[f32; 3]>,
+    texture: Vec<[f32; 3]>,
+    emission: Vec<[f32; 3]>,
+    radiance: Vec<[f32; 3]>,
+    sample_count: Vec<u32>,
+    sums: ExtraSection,
+}
+
+impl Sections {
+    fn new(sums: &[PixelSums], clusters: &ClusterRows, n_layers: usize) -> Self {
+        let texture = (0..n_layers)
+            .flat_map(|layer| {
+                sums.iter()
+                    .map(move |s| mean3(s.texture[layer], s.n_texture[layer]))
+            })
+            .collect();
+        let normal = sums
+            .iter()
+            .map(|s| {
+                let n = Vec3::from_array(mean3(s.normal, s.n_hits)).normalize_or_zero();
+                n.to_array()
+            })
+            .collect();
+        let depth = sums
             .iter()
             .map(|s| {
                 if s.n_hits == 0 {
@@ -399,23 +442,41 @@ pub(crate) fn build_capture(
                     (s.depth / s.n_hits as f64) as f32
                 }
             })
-            .collect(),
-        normal,
-        texture,
-        emission: sums
-            .iter()
-            .map(|s| mean3(s.emission, s.n_samples))
-            .collect(),
-        radiance: sums
-            .iter()
-            .map(|s| mean3(s.radiance, s.n_samples))
-            .collect(),
-        sample_count: sums.iter().map(|s| s.n_samples).collect(),
-        extra_sections: vec![sums_section(sums, n_layers)],
-    };
-    debug_assert!(
-        data.check_consistent().is_ok(),
-        "the tracer builds consistent captures"
-    );
-    data
+            .collect();
+        Self {
+            cluster_index: clusters.cluster_index(),
+            depth,
+            normal,
+            texture,
+            emission: sums
+                .iter()
+                .map(|s| mean3(s.emission, s.n_samples))
+                .collect(),
+            radiance: sums
+                .iter()
+                .map(|s| mean3(s.radiance, s.n_samples))
+                .collect(),
+            sample_count: sums.iter().map(|s| s.n_samples).collect(),
+            sums: sums_section(sums, n_layers),
+        }
+    }
+
+    fn parts<'a>(
+        &'a self,
+        header: &'a CaptureHeader,
+        clusters: &'a ClusterRows,
+    ) -> CaptureParts<'a> {
+        CaptureParts {
+            header,
+            cluster_index: &self.cluster_index,
+            clusters: clusters.pieces(),
+            depth: &self.depth,
+            normal: &self.normal,
+            texture: &self.texture,
+            emission: &self.emission,
+            radiance: &self.radiance,
+            sample_count: &self.sample_count,
+            extra_sections: vec![&self.sums],
+        }
+    }
 }

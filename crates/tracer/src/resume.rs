@@ -8,6 +8,7 @@
 
 use piaf_format::{Capture, CaptureHeader, SUMS_TAG};
 
+use crate::cluster_rows::ClusterRows;
 use crate::clusters::{ClusterParams, GradientDifference};
 use crate::integrator::{Estimator, LightSampling, PathSettings};
 use crate::render::RenderState;
@@ -104,7 +105,7 @@ impl RenderState {
         let h = capture.header();
         let settings = resume_settings(capture)?;
         let bytes = capture.extra_section(SUMS_TAG).ok_or(ResumeError::NoSums)?;
-        let (n_pixels, n_layers) = (h.n_pixels(), h.n_layers());
+        let n_layers = h.n_layers();
         // Also checks every pixel's samples in SUMS and SPP against the header's.
         let sums = decode_sums(bytes, h, capture.sample_count()).map_err(ResumeError::BadSums)?;
         let done = h.samples_per_pixel;
@@ -114,7 +115,6 @@ impl RenderState {
         let params = settings
             .clusters
             .expect("captures are traced with clusters");
-        let cap = params.capacity();
         let mut state = RenderState::new(&settings);
         state.sums = sums;
         state.done = done;
@@ -124,24 +124,24 @@ impl RenderState {
             .filter(|t| t.stage == "trace")
             .map(|t| t.seconds)
             .sum();
-        for layer in 0..n_layers {
-            let view = capture.layer_clusters(layer);
-            for p in 0..n_pixels {
-                let clusters = view.of(p);
-                if clusters.len() > params.max_clusters {
-                    return Err(ResumeError::BadSums(format!(
-                        "pixel {p} layer {layer} has {} clusters, more than {}",
-                        clusters.len(),
-                        params.max_clusters
-                    )));
-                }
-                let slot = p * n_layers + layer;
-                let items = &mut state.arena[slot * cap..slot * cap + clusters.len()];
-                items.copy_from_slice(clusters);
-                items.iter_mut().for_each(|c| c.set_outlier(false));
-                state.lens[slot] = clusters.len() as u16;
+        let views: Vec<_> = (0..n_layers).map(|l| capture.layer_clusters(l)).collect();
+        let (w, rows) = (h.width as usize, h.height as usize);
+        state.clusters = ClusterRows::from_fn(w, rows, n_layers, |layer, p, out| {
+            let clusters = views[layer].of(p);
+            if clusters.len() > params.max_clusters {
+                return Err(ResumeError::BadSums(format!(
+                    "pixel {p} layer {layer} has {} clusters, more than {}",
+                    clusters.len(),
+                    params.max_clusters
+                )));
             }
-        }
+            out.extend(clusters.iter().map(|c| {
+                let mut c = *c;
+                c.set_outlier(false);
+                c
+            }));
+            Ok(())
+        })?;
         Ok((settings, state))
     }
 }

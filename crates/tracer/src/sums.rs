@@ -33,25 +33,26 @@ pub fn sums_per_pixel(n_layers: usize) -> usize {
 /// texture (3) and the count of samples that contributed to it; all f64 (the counts
 /// are integers, exact in f64).
 pub(crate) fn sums_section(sums: &[PixelSums], n_layers: usize) -> ExtraSection {
-    let mut values = Vec::with_capacity(sums.len() * sums_per_pixel(n_layers));
+    let mut bytes = Vec::with_capacity(sums.len() * sums_per_pixel(n_layers) * 8);
+    let mut put = |v: f64| bytes.extend_from_slice(&v.to_le_bytes());
     for s in sums {
-        values.extend_from_slice(&s.radiance);
-        values.extend_from_slice(&s.emission);
-        values.push(s.depth);
-        values.extend_from_slice(&s.normal);
-        values.push(s.n_hits as f64);
-        values.push(s.n_samples as f64);
-        values.push(s.n_rays as f64);
+        s.radiance.iter().for_each(|&v| put(v));
+        s.emission.iter().for_each(|&v| put(v));
+        put(s.depth);
+        s.normal.iter().for_each(|&v| put(v));
+        put(s.n_hits as f64);
+        put(s.n_samples as f64);
+        put(s.n_rays as f64);
         for layer in 0..n_layers {
-            values.extend_from_slice(&s.texture[layer]);
-            values.push(s.n_texture[layer] as f64);
+            s.texture[layer].iter().for_each(|&v| put(v));
+            put(s.n_texture[layer] as f64);
         }
     }
     ExtraSection {
         tag: SUMS_TAG,
         element_type: piaf_format::ElementType::F64.code(),
         element_size: 8,
-        bytes: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        bytes,
     }
 }
 
