@@ -21,6 +21,26 @@ pub struct ExtraSection {
     pub bytes: Vec<u8>,
 }
 
+/// A section this build does not interpret, borrowed (see [`CaptureParts`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExtraSectionRef<'a> {
+    pub tag: [u8; 8],
+    pub element_type: u32,
+    pub element_size: u32,
+    pub bytes: &'a [u8],
+}
+
+impl ExtraSection {
+    pub fn borrowed(&self) -> ExtraSectionRef<'_> {
+        ExtraSectionRef {
+            tag: self.tag,
+            element_type: self.element_type,
+            element_size: self.element_size,
+            bytes: &self.bytes,
+        }
+    }
+}
+
 /// A whole capture in memory, every section as a vector.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CaptureData {
@@ -69,7 +89,11 @@ impl CaptureData {
             emission: &self.emission,
             radiance: &self.radiance,
             sample_count: &self.sample_count,
-            extra_sections: self.extra_sections.iter().collect(),
+            extra_sections: self
+                .extra_sections
+                .iter()
+                .map(ExtraSection::borrowed)
+                .collect(),
         }
     }
 
@@ -100,7 +124,7 @@ pub struct CaptureParts<'a> {
     pub emission: &'a [[f32; 3]],
     pub radiance: &'a [[f32; 3]],
     pub sample_count: &'a [u32],
-    pub extra_sections: Vec<&'a ExtraSection>,
+    pub extra_sections: Vec<ExtraSectionRef<'a>>,
 }
 
 impl CaptureParts<'_> {
@@ -172,7 +196,16 @@ impl CaptureParts<'_> {
             emission: self.emission.to_vec(),
             radiance: self.radiance.to_vec(),
             sample_count: self.sample_count.to_vec(),
-            extra_sections: self.extra_sections.iter().map(|&e| e.clone()).collect(),
+            extra_sections: self
+                .extra_sections
+                .iter()
+                .map(|e| ExtraSection {
+                    tag: e.tag,
+                    element_type: e.element_type,
+                    element_size: e.element_size,
+                    bytes: e.bytes.to_vec(),
+                })
+                .collect(),
         }
     }
 }

@@ -22,7 +22,7 @@ mod write;
 
 pub use capture::{Capture, LayerClusters, OpenMode};
 pub use cluster::{ClusterStatistics, CountOverflow, luminance, overlap};
-pub use data::{CaptureBuilder, CaptureData, CaptureParts, ExtraSection};
+pub use data::{CaptureBuilder, CaptureData, CaptureParts, ExtraSection, ExtraSectionRef};
 pub use error::{CaptureError, Problem};
 pub use example::{random_capture, tiny_capture};
 pub use header::{

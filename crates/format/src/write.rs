@@ -70,7 +70,7 @@ pub(crate) fn sections_of<'a>(parts: &CaptureParts<'a>) -> Vec<SectionRef<'a>> {
         tag: e.tag,
         element_type: e.element_type,
         element_size: e.element_size,
-        pieces: vec![&e.bytes[..]],
+        pieces: vec![e.bytes],
     }));
     s
 }

@@ -114,6 +114,22 @@ impl ClusterRows {
             .collect()
     }
 
+    /// Bytes of cluster storage allocated (what the rows' vectors reserve).
+    #[cfg(test)]
+    pub fn heap_bytes(&self) -> usize {
+        let cluster = std::mem::size_of::<ClusterStatistics>();
+        self.rows
+            .iter()
+            .map(|r| {
+                2 * r.lens.capacity()
+                    + r.clusters
+                        .iter()
+                        .map(|c| c.capacity() * cluster)
+                        .sum::<usize>()
+            })
+            .sum()
+    }
+
     /// Clusters held.
     #[cfg(test)]
     pub fn len(&self) -> usize {

@@ -13,7 +13,7 @@ use crate::cluster_rows::ClusterRows;
 use crate::clusters::merge_to;
 use crate::render::RenderedCapture;
 use crate::resume::{ResumeError, settings_from_header};
-use crate::sums::{PixelSums, decode_sums};
+use crate::sums::{ImageSums, decode_sums};
 
 /// Why captures cannot be merged.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -117,7 +117,7 @@ pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> 
         .clusters
         .expect("captures are traced with clusters");
     let max_clusters = params.max_clusters;
-    let mut sums = vec![PixelSums::default(); n_pixels];
+    let mut sums = ImageSums::new(n_pixels, n_layers);
     for (i, c) in captures.iter().enumerate() {
         let bytes = c.extra_section(SUMS_TAG).ok_or(MergeError::Capture {
             index: i + 1,
@@ -133,9 +133,7 @@ pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> 
             .map_err(|e| as_error(ResumeError::BadSums(e)))?;
         c.check_cluster_index()
             .map_err(|e| as_error(ResumeError::Damaged(e.problem.to_string())))?;
-        for (s, m) in sums.iter_mut().zip(&more) {
-            add_sums(s, m, n_layers);
-        }
+        sums.add(&more);
     }
 
     // One pixel layer at a time in a scratch buffer with room for every capture's
@@ -190,31 +188,13 @@ pub fn merge_captures(captures: &[&Capture]) -> Result<CaptureData, MergeError> 
     header
         .metadata
         .insert("merged seeds".into(), seed_list.join(", "));
-    let rays: u64 = sums.iter().map(|s| s.n_rays).sum();
+    let rays = sums.total_rays();
     header.metadata.insert("rays".into(), rays.to_string());
-    let merged = RenderedCapture::new(header, &sums, clusters).to_data();
+    let merged = RenderedCapture::new(header, sums, clusters).to_data();
     // f32 cluster sums can overflow when clusters join; such a capture is refused here
     // rather than by the writer, with the reason.
     merged.verify().map_err(MergeError::Inconsistent)?;
     Ok(merged)
-}
-
-fn add_sums(s: &mut PixelSums, m: &PixelSums, n_layers: usize) {
-    for ch in 0..3 {
-        s.radiance[ch] += m.radiance[ch];
-        s.emission[ch] += m.emission[ch];
-        s.normal[ch] += m.normal[ch];
-    }
-    s.depth += m.depth;
-    s.n_hits += m.n_hits;
-    s.n_samples += m.n_samples;
-    s.n_rays += m.n_rays;
-    for layer in 0..n_layers {
-        for ch in 0..3 {
-            s.texture[layer][ch] += m.texture[layer][ch];
-        }
-        s.n_texture[layer] += m.n_texture[layer];
-    }
 }
 
 /// Adds cluster `c` to the sorted, disjoint clusters `items[..*len]` as a sample joins

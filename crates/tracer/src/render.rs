@@ -12,8 +12,8 @@ use std::time::{Duration, Instant};
 
 use glam::Vec3;
 use piaf_format::{
-    CameraRecord, CaptureData, CaptureError, CaptureHeader, CaptureParts, ExtraSection,
-    LayerDescription, SceneIdentity, StageTiming, StagedFile,
+    CameraRecord, CaptureData, CaptureError, CaptureHeader, CaptureParts, LayerDescription,
+    SceneIdentity, StageTiming, StagedFile,
 };
 use rayon::prelude::*;
 
@@ -24,7 +24,7 @@ use crate::integrator::trace_path;
 use crate::sampler::SampleStream;
 use crate::scene::Scene;
 use crate::settings::{RenderSettings, SettingsError};
-use crate::sums::{PixelSums, sums_section};
+use crate::sums::{ImageSums, PixelSumsMut};
 
 /// Changes whenever the image a given scene, settings and seed produce changes (a fix in
 /// the integrator, a new sampler): cached references are keyed by it.
@@ -69,7 +69,7 @@ pub struct RenderOutput {
 /// (`RenderState::from_capture`), and continues bit for bit as if never stopped.
 #[derive(Debug, Clone)]
 pub struct RenderState {
-    pub(crate) sums: Vec<PixelSums>,
+    pub(crate) sums: ImageSums,
     /// Every pixel layer's clusters (none without clustering).
     pub(crate) clusters: ClusterRows,
     /// Samples per pixel done.
@@ -83,7 +83,7 @@ impl RenderState {
     pub fn new(settings: &RenderSettings) -> Self {
         let (w, h) = (settings.width as usize, settings.height as usize);
         Self {
-            sums: vec![PixelSums::default(); w * h],
+            sums: ImageSums::new(w * h, settings.path.n_layers),
             clusters: ClusterRows::new(w, h, settings.path.n_layers),
             done: 0,
             earlier_seconds: 0.0,
@@ -94,12 +94,6 @@ impl RenderState {
     pub fn spp_done(&self) -> u32 {
         self.done
     }
-}
-
-fn add3(acc: &mut [f64; 3], v: Vec3) {
-    acc[0] += v.x as f64;
-    acc[1] += v.y as f64;
-    acc[2] += v.z as f64;
 }
 
 fn mean3(sum: [f64; 3], n: u32) -> [f32; 3] {
@@ -144,7 +138,7 @@ pub fn render_from(
         mut done,
         earlier_seconds,
     } = state;
-    if sums.len() != w * h || !clusters.matches(w, h, n_layers) {
+    if sums.n_pixels() != w * h || !clusters.matches(w, h, n_layers) {
         return Err(SettingsError(
             "the render state does not match the image size and layers".into(),
         ));
@@ -165,12 +159,14 @@ pub fn render_from(
         }
         let pass = batch.min(settings.spp - done);
         let samples = done..done + pass;
-        sums.par_chunks_mut(w)
+        let per_pixel = sums.per_pixel();
+        sums.values_mut()
+            .par_chunks_mut(w * per_pixel)
             .zip(clusters.rows_mut().par_iter_mut())
             .enumerate()
             .for_each(|(row, (row_sums, row_clusters))| {
                 let mut trace_pixel = |col: usize, mut clusters: Option<&mut PixelClusters<'_>>| {
-                    let acc = &mut row_sums[col];
+                    let mut acc = PixelSumsMut::new(&mut row_sums[col * per_pixel..][..per_pixel]);
                     let pixel_idx = row * w + col;
                     for sample_idx in samples.clone() {
                         let mut rng =
@@ -178,21 +174,7 @@ pub fn render_from(
                         let (jx, jy) = rng.uniform2();
                         let dir = camera.direction(col as f32 + jx, row as f32 + jy);
                         let path = trace_path(scene, camera.eye, dir, &mut rng, &settings.path);
-                        add3(&mut acc.radiance, path.total());
-                        add3(&mut acc.emission, path.emission);
-                        if let Some((t, n)) = path.first_hit {
-                            acc.depth += t as f64;
-                            add3(&mut acc.normal, n);
-                            acc.n_hits += 1;
-                        }
-                        for layer in 0..n_layers {
-                            if path.contributes[layer] {
-                                add3(&mut acc.texture[layer], path.texture);
-                                acc.n_texture[layer] += 1;
-                            }
-                        }
-                        acc.n_samples += 1;
-                        acc.n_rays += path.n_rays as u64;
+                        acc.add(&path, n_layers);
                         if let (Some(c), Some(pixel)) = (&settings.clusters, clusters.as_mut()) {
                             for layer in 0..n_layers {
                                 let (items, len) = pixel.layer(layer);
@@ -233,20 +215,20 @@ pub fn render_from(
             let seconds = earlier_seconds + start.elapsed().as_secs_f64();
             let header = capture_header(scene, settings, done, seconds, &sums);
             let sections = Sections::new(&sums, &clusters, n_layers);
-            (checkpoint.write)(&sections.parts(&header, &clusters));
+            (checkpoint.write)(&sections.parts(&header, &sums, &clusters));
             last_checkpoint = Instant::now();
         }
     }
     let trace_seconds = earlier_seconds + start.elapsed().as_secs_f64();
-    let n_rays: u64 = sums.iter().map(|s| s.n_rays).sum();
+    let n_rays = sums.total_rays();
     let image: Vec<[f32; 3]> = sums
-        .iter()
-        .map(|s| mean3(s.radiance, s.n_samples))
+        .pixels()
+        .map(|s| mean3(s.radiance(), s.n_samples()))
         .collect();
 
     let capture = settings.clusters.map(|_| {
         let header = capture_header(scene, settings, done, trace_seconds, &sums);
-        RenderedCapture::new(header, &sums, clusters)
+        RenderedCapture::new(header, sums, clusters)
     });
     Ok(RenderOutput {
         capture,
@@ -275,14 +257,14 @@ fn capture_header(
     settings: &RenderSettings,
     done: u32,
     trace_seconds: f64,
-    sums: &[PixelSums],
+    sums: &ImageSums,
 ) -> CaptureHeader {
     let c = settings
         .clusters
         .expect("captures are built only with clustering on");
     let spec = camera_spec(scene, settings);
     let n_layers = settings.path.n_layers;
-    let n_rays: u64 = sums.iter().map(|s| s.n_rays).sum();
+    let n_rays = sums.total_rays();
     {
         let mut header = CaptureHeader::with_paper_defaults(settings.width, settings.height);
         header.layers = layer_descriptions(n_layers);
@@ -356,15 +338,17 @@ fn layer_descriptions(n_layers: usize) -> Vec<LayerDescription> {
 #[derive(Debug, Clone)]
 pub struct RenderedCapture {
     header: CaptureHeader,
+    sums: ImageSums,
     clusters: ClusterRows,
     sections: Sections,
 }
 
 impl RenderedCapture {
-    pub(crate) fn new(header: CaptureHeader, sums: &[PixelSums], clusters: ClusterRows) -> Self {
-        let sections = Sections::new(sums, &clusters, header.n_layers());
+    pub(crate) fn new(header: CaptureHeader, sums: ImageSums, clusters: ClusterRows) -> Self {
+        let sections = Sections::new(&sums, &clusters, header.n_layers());
         let capture = Self {
             header,
+            sums,
             clusters,
             sections,
         };
@@ -381,7 +365,8 @@ impl RenderedCapture {
 
     /// Every section, borrowed: what is written.
     pub fn parts(&self) -> CaptureParts<'_> {
-        self.sections.parts(&self.header, &self.clusters)
+        self.sections
+            .parts(&self.header, &self.sums, &self.clusters)
     }
 
     /// An owned copy of every section.
@@ -405,7 +390,8 @@ impl RenderedCapture {
     }
 }
 
-/// A capture's sections other than its clusters, from the render's sums.
+/// A capture's G-buffers, images and cluster index, from the render's sums (the
+/// clusters and the sums themselves are borrowed where the render keeps them).
 #[derive(Debug, Clone)]
 struct Sections {
     cluster_index: Vec<u32>,
@@ -415,31 +401,32 @@ struct Sections {
     emission: Vec<[f32; 3]>,
     radiance: Vec<[f32; 3]>,
     sample_count: Vec<u32>,
-    sums: ExtraSection,
 }
 
 impl Sections {
-    fn new(sums: &[PixelSums], clusters: &ClusterRows, n_layers: usize) -> Self {
+    fn new(sums: &ImageSums, clusters: &ClusterRows, n_layers: usize) -> Self {
         let texture = (0..n_layers)
             .flat_map(|layer| {
-                sums.iter()
-                    .map(move |s| mean3(s.texture[layer], s.n_texture[layer]))
+                sums.pixels().map(move |s| {
+                    let (sum, n) = s.texture(layer);
+                    mean3(sum, n)
+                })
             })
             .collect();
         let normal = sums
-            .iter()
+            .pixels()
             .map(|s| {
-                let n = Vec3::from_array(mean3(s.normal, s.n_hits)).normalize_or_zero();
+                let n = Vec3::from_array(mean3(s.normal(), s.n_hits())).normalize_or_zero();
                 n.to_array()
             })
             .collect();
         let depth = sums
-            .iter()
+            .pixels()
             .map(|s| {
-                if s.n_hits == 0 {
+                if s.n_hits() == 0 {
                     0.0
                 } else {
-                    (s.depth / s.n_hits as f64) as f32
+                    (s.depth() / s.n_hits() as f64) as f32
                 }
             })
             .collect();
@@ -449,21 +436,21 @@ impl Sections {
             normal,
             texture,
             emission: sums
-                .iter()
-                .map(|s| mean3(s.emission, s.n_samples))
+                .pixels()
+                .map(|s| mean3(s.emission(), s.n_samples()))
                 .collect(),
             radiance: sums
-                .iter()
-                .map(|s| mean3(s.radiance, s.n_samples))
+                .pixels()
+                .map(|s| mean3(s.radiance(), s.n_samples()))
                 .collect(),
-            sample_count: sums.iter().map(|s| s.n_samples).collect(),
-            sums: sums_section(sums, n_layers),
+            sample_count: sums.pixels().map(|s| s.n_samples()).collect(),
         }
     }
 
     fn parts<'a>(
         &'a self,
         header: &'a CaptureHeader,
+        sums: &'a ImageSums,
         clusters: &'a ClusterRows,
     ) -> CaptureParts<'a> {
         CaptureParts {
@@ -476,7 +463,54 @@ impl Sections {
             emission: &self.emission,
             radiance: &self.radiance,
             sample_count: &self.sample_count,
-            extra_sections: vec![&self.sums],
+            extra_sections: vec![sums.section()],
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    impl RenderedCapture {
+        /// Bytes the capture's vectors reserve.
+        fn heap_bytes(&self) -> usize {
+            let s = &self.sections;
+            let values = 8 * self.sums.n_pixels() * self.sums.per_pixel();
+            values
+                + self.clusters.heap_bytes()
+                + 4 * (s.cluster_index.capacity() + s.depth.capacity() + s.sample_count.capacity())
+                + 12 * (s.normal.capacity()
+                    + s.texture.capacity()
+                    + s.emission.capacity()
+                    + s.radiance.capacity())
+        }
+    }
+
+    /// The render keeps exactly the capture's clusters (no spare slots per pixel layer,
+    /// no slack in the rows' vectors), and what it holds at the end is within
+    /// `memory_estimate`, the bound `piaf render` checks against the memory available.
+    #[test]
+    fn a_render_holds_its_capture_once_within_the_memory_estimate() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../scenes/cornell/scene.toml");
+        let scene = Scene::from_scene_file(&path).unwrap();
+        let mut s = RenderSettings::defaults_for(&scene);
+        (s.width, s.height, s.spp) = (24, 16, 32);
+        let out = render(&scene, &s, &RenderControl::default()).unwrap();
+        let capture = out.capture.as_ref().unwrap();
+        let n_clusters = capture.parts().n_clusters();
+        let lens = 2 * 24 * 16 * s.path.n_layers;
+        assert!(
+            n_clusters > 24 * 16 * s.path.n_layers,
+            "several clusters per pixel layer"
+        );
+        assert_eq!(capture.clusters.heap_bytes(), n_clusters * 36 + lens);
+        let held = capture.heap_bytes() + 12 * out.image.capacity();
+        assert!(
+            held as u64 <= s.memory_estimate(),
+            "{held} bytes held, estimate {}",
+            s.memory_estimate()
+        );
     }
 }

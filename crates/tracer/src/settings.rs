@@ -7,7 +7,7 @@ use piaf_format::ClusterStatistics;
 use crate::clusters::ClusterParams;
 use crate::integrator::{Estimator, LightSampling, MAX_TRACE_LAYERS, PathSettings};
 use crate::scene::Scene;
-use crate::sums::{PixelSums, sums_per_pixel};
+use crate::sums::sums_per_pixel;
 
 /// Everything a render needs besides the scene.
 #[derive(Debug, Clone)]
@@ -48,26 +48,23 @@ impl RenderSettings {
         }
     }
 
-    /// An upper bound of the memory a render takes, in bytes: every pixel's sums and
-    /// cluster slots while tracing, then the capture built from them (at most
-    /// `max_clusters` per pixel layer, the G-buffers and `SUMS`) and the image.
+    /// An upper bound of the memory a render takes, in bytes: every pixel's sums (the
+    /// capture's `SUMS`, written from where they are), at most `max_clusters` clusters
+    /// and a count per pixel layer (the capture's clusters, also written in place), and
+    /// at the end the capture's other sections and the image. The work buffers of the
+    /// rows being traced (one row per thread) are left out: a few hundred bytes per
+    /// pixel of a row.
     pub fn memory_estimate(&self) -> u64 {
         let pixels = self.width as u64 * self.height as u64;
         let layers = self.path.n_layers as u64;
         let cluster = std::mem::size_of::<ClusterStatistics>() as u64;
-        let (cap, kept) = self
-            .clusters
-            .map_or((1, 0), |c| (c.capacity() as u64, c.max_clusters as u64));
-        let tracing = std::mem::size_of::<PixelSums>() as u64 + layers * (2 + cap * cluster);
-        let capture = layers * (kept * cluster + 4 + 12)
-            + 4
-            + 12
-            + 12
-            + 12
-            + 4
-            + 8 * sums_per_pixel(self.path.n_layers) as u64;
+        let kept = self.clusters.map_or(0, |c| c.max_clusters as u64);
+        let sums = 8 * sums_per_pixel(self.path.n_layers) as u64;
+        let clusters = layers * (2 + kept * cluster);
+        // Cluster index and texture per layer; depth, normal, emission, radiance, SPP.
+        let sections = layers * (4 + 12) + 4 + 12 + 12 + 12 + 4;
         let image = 12;
-        pixels * (tracing + capture + image)
+        pixels * (sums + clusters + sections + image)
     }
 
     pub fn check(&self) -> Result<(), SettingsError> {

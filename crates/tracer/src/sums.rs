@@ -3,56 +3,163 @@
 //! where the capture's f32 images are only means.
 //!
 //! Shared by the render (which adds samples to the sums and writes them), resuming and
-//! merging (which read them back); it knows none of them.
+//! merging (which read them back); it knows none of them. The sums are kept in the
+//! section's own layout, so writing them copies nothing.
 
-use piaf_format::{CaptureHeader, ClusterStatistics, ExtraSection, SUMS_TAG};
+use piaf_format::{CaptureHeader, ClusterStatistics, ExtraSectionRef, SUMS_TAG};
 
-use crate::integrator::MAX_TRACE_LAYERS;
-
-/// Per-pixel sums over the samples taken (stored exactly in the capture's `SUMS`).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub(crate) struct PixelSums {
-    pub radiance: [f64; 3],
-    pub emission: [f64; 3],
-    pub depth: f64,
-    pub normal: [f64; 3],
-    pub n_hits: u32,
-    pub texture: [[f64; 3]; MAX_TRACE_LAYERS],
-    pub n_texture: [u32; MAX_TRACE_LAYERS],
-    pub n_samples: u32,
-    pub n_rays: u64,
-}
+use crate::integrator::{MAX_TRACE_LAYERS, PathSample};
 
 /// f64 values per pixel in `SUMS` for `n_layers` layers.
 pub fn sums_per_pixel(n_layers: usize) -> usize {
     13 + 4 * n_layers
 }
 
-/// The `SUMS` section of `sums` (formats/capture.md): per pixel, in this order,
-/// radiance (3), emission (3), depth, normal (3), hits, samples, rays, then per layer
-/// texture (3) and the count of samples that contributed to it; all f64 (the counts
-/// are integers, exact in f64).
-pub(crate) fn sums_section(sums: &[PixelSums], n_layers: usize) -> ExtraSection {
-    let mut bytes = Vec::with_capacity(sums.len() * sums_per_pixel(n_layers) * 8);
-    let mut put = |v: f64| bytes.extend_from_slice(&v.to_le_bytes());
-    for s in sums {
-        s.radiance.iter().for_each(|&v| put(v));
-        s.emission.iter().for_each(|&v| put(v));
-        put(s.depth);
-        s.normal.iter().for_each(|&v| put(v));
-        put(s.n_hits as f64);
-        put(s.n_samples as f64);
-        put(s.n_rays as f64);
-        for layer in 0..n_layers {
-            s.texture[layer].iter().for_each(|&v| put(v));
-            put(s.n_texture[layer] as f64);
+// Where each sum sits among a pixel's values (formats/capture.md, `SUMS`): radiance (3),
+// emission (3), depth, normal (3), hits, samples, rays, then per layer texture (3) and
+// the count of samples that contributed to it. The counts are integers, exact in f64.
+const RADIANCE: usize = 0;
+const EMISSION: usize = 3;
+const DEPTH: usize = 6;
+const NORMAL: usize = 7;
+const HITS: usize = 10;
+const SAMPLES: usize = 11;
+const RAYS: usize = 12;
+const TEXTURE: usize = 13;
+
+/// Every pixel's sums, held exactly as the capture's `SUMS` section stores them
+/// (little-endian f64, `sums_per_pixel` per pixel), so the section is written from them
+/// without a copy.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct ImageSums {
+    n_layers: usize,
+    values: Vec<f64>,
+}
+
+/// One pixel's sums, read.
+#[derive(Clone, Copy)]
+pub(crate) struct PixelSums<'a>(&'a [f64]);
+
+/// One pixel's sums, as samples are added.
+pub(crate) struct PixelSumsMut<'a>(&'a mut [f64]);
+
+fn three(v: &[f64]) -> [f64; 3] {
+    [v[0], v[1], v[2]]
+}
+
+impl ImageSums {
+    /// No samples yet.
+    pub fn new(n_pixels: usize, n_layers: usize) -> Self {
+        Self {
+            n_layers,
+            values: vec![0.0; n_pixels * sums_per_pixel(n_layers)],
         }
     }
-    ExtraSection {
-        tag: SUMS_TAG,
-        element_type: piaf_format::ElementType::F64.code(),
-        element_size: 8,
-        bytes,
+
+    pub fn n_pixels(&self) -> usize {
+        self.values.len() / sums_per_pixel(self.n_layers)
+    }
+
+    pub fn pixels(&self) -> impl Iterator<Item = PixelSums<'_>> {
+        self.values
+            .chunks_exact(sums_per_pixel(self.n_layers))
+            .map(PixelSums)
+    }
+
+    /// f64 values per pixel.
+    pub fn per_pixel(&self) -> usize {
+        sums_per_pixel(self.n_layers)
+    }
+
+    pub fn values_mut(&mut self) -> &mut [f64] {
+        &mut self.values
+    }
+
+    /// Rays traced over every pixel.
+    pub fn total_rays(&self) -> u64 {
+        self.pixels().map(|p| p.n_rays()).sum()
+    }
+
+    /// Adds `other`'s sums (another render of the same image), pixel by pixel.
+    pub fn add(&mut self, other: &ImageSums) {
+        debug_assert_eq!(self.values.len(), other.values.len());
+        for (s, o) in self.values.iter_mut().zip(&other.values) {
+            *s += o;
+        }
+    }
+
+    /// The `SUMS` section, borrowed.
+    pub fn section(&self) -> ExtraSectionRef<'_> {
+        ExtraSectionRef {
+            tag: SUMS_TAG,
+            element_type: piaf_format::ElementType::F64.code(),
+            element_size: 8,
+            // Little-endian f64 in place: piaf builds only for little-endian hosts.
+            bytes: bytemuck::cast_slice(&self.values),
+        }
+    }
+}
+
+impl PixelSums<'_> {
+    pub fn radiance(&self) -> [f64; 3] {
+        three(&self.0[RADIANCE..])
+    }
+    pub fn emission(&self) -> [f64; 3] {
+        three(&self.0[EMISSION..])
+    }
+    pub fn depth(&self) -> f64 {
+        self.0[DEPTH]
+    }
+    pub fn normal(&self) -> [f64; 3] {
+        three(&self.0[NORMAL..])
+    }
+    pub fn n_hits(&self) -> u32 {
+        self.0[HITS] as u32
+    }
+    pub fn n_samples(&self) -> u32 {
+        self.0[SAMPLES] as u32
+    }
+    pub fn n_rays(&self) -> u64 {
+        self.0[RAYS] as u64
+    }
+    /// Σ texture of `layer` and the samples that contributed to it.
+    pub fn texture(&self, layer: usize) -> ([f64; 3], u32) {
+        let t = &self.0[TEXTURE + 4 * layer..];
+        (three(t), t[3] as u32)
+    }
+}
+
+impl<'a> PixelSumsMut<'a> {
+    /// The pixel's values, `sums_per_pixel` of them.
+    pub fn new(values: &'a mut [f64]) -> Self {
+        Self(values)
+    }
+
+    /// Adds one path's sample: its radiance and emission; depth and normal if it hit
+    /// something; its texture in each layer it contributes to.
+    pub fn add(&mut self, path: &PathSample, n_layers: usize) {
+        let v = &mut *self.0;
+        let add3 = |v: &mut [f64], x: glam::Vec3| {
+            v[0] += x.x as f64;
+            v[1] += x.y as f64;
+            v[2] += x.z as f64;
+        };
+        add3(&mut v[RADIANCE..], path.total());
+        add3(&mut v[EMISSION..], path.emission);
+        if let Some((t, n)) = path.first_hit {
+            v[DEPTH] += t as f64;
+            add3(&mut v[NORMAL..], n);
+            v[HITS] += 1.0;
+        }
+        for layer in 0..n_layers {
+            if path.contributes[layer] {
+                let t = TEXTURE + 4 * layer;
+                add3(&mut v[t..], path.texture);
+                v[t + 3] += 1.0;
+            }
+        }
+        v[SAMPLES] += 1.0;
+        v[RAYS] += path.n_rays as f64;
     }
 }
 
@@ -66,7 +173,7 @@ pub(crate) fn decode_sums(
     bytes: &[u8],
     header: &CaptureHeader,
     spp: &[u32],
-) -> Result<Vec<PixelSums>, String> {
+) -> Result<ImageSums, String> {
     let (n_pixels, n_layers) = (header.n_pixels(), header.n_layers());
     let k = sums_per_pixel(n_layers);
     if n_layers > MAX_TRACE_LAYERS || bytes.len() != n_pixels * k * 8 || spp.len() != n_pixels {
@@ -82,7 +189,6 @@ pub(crate) fn decode_sums(
         .chunks_exact(8)
         .map(|b| f64::from_le_bytes(b.try_into().expect("chunks of 8")))
         .collect();
-    let mut sums = Vec::with_capacity(n_pixels);
     for (p, v) in values.chunks_exact(k).enumerate() {
         let bad = |what: String| format!("{}: {what}", at(p));
         if let Some(i) = v.iter().position(|x| !x.is_finite()) {
@@ -132,24 +238,12 @@ pub(crate) fn decode_sums(
         if v[6] < 0.0 {
             return Err(bad(format!("Σ depth {} is negative", v[6])));
         }
-        let mut s = PixelSums {
-            radiance: [v[0], v[1], v[2]],
-            emission: [v[3], v[4], v[5]],
-            depth: v[6],
-            normal: [v[7], v[8], v[9]],
-            n_hits,
-            n_samples,
-            n_rays: count("rays", v[12], 2f64.powi(53))? as u64,
-            ..PixelSums::default()
-        };
+        count("rays", v[12], 2f64.powi(53))?;
         for layer in 0..n_layers {
             let t = &v[13 + 4 * layer..];
             let n = count("texture samples", t[3], n_samples as f64)? as u32;
             mean_fits("texture", &t[0..3], n)?;
-            s.texture[layer] = [t[0], t[1], t[2]];
-            s.n_texture[layer] = n;
         }
-        sums.push(s);
     }
-    Ok(sums)
+    Ok(ImageSums { n_layers, values })
 }
