@@ -141,21 +141,33 @@ impl ClusterRows {
     }
 }
 
+/// Buffers a pass reuses from row to row (one per thread).
+#[derive(Default)]
+pub(crate) struct PassScratch {
+    items: Vec<ClusterStatistics>,
+    lens: Vec<usize>,
+    /// The row's clusters after the pass, per layer, before they are moved into it.
+    after: Vec<Vec<ClusterStatistics>>,
+}
+
 impl ClusterRow {
     /// One pass over the row: `pixel(column, clusters)` is called for each pixel in
     /// order with its clusters in slots of `cap` per layer (room for the pass's new
     /// clusters), and the row keeps what it leaves there.
-    pub fn pass(&mut self, cap: usize, mut pixel: impl FnMut(usize, &mut PixelClusters<'_>)) {
+    pub fn pass(
+        &mut self,
+        cap: usize,
+        scratch: &mut PassScratch,
+        mut pixel: impl FnMut(usize, &mut PixelClusters<'_>),
+    ) {
         let n_layers = self.clusters.len();
         let width = self.lens.len() / n_layers.max(1);
-        let mut items = vec![ClusterStatistics::default(); n_layers * cap];
-        let mut lens = vec![0usize; n_layers];
-        let mut read = vec![0usize; n_layers];
-        let mut kept: Vec<Vec<ClusterStatistics>> = self
-            .clusters
-            .iter()
-            .map(|c| Vec::with_capacity(c.len() + width))
-            .collect();
+        let PassScratch { items, lens, after } = scratch;
+        items.resize(n_layers * cap, ClusterStatistics::default());
+        lens.resize(n_layers, 0);
+        after.resize_with(n_layers, Vec::new);
+        after.iter_mut().for_each(Vec::clear);
+        let mut read = [0usize; crate::integrator::MAX_TRACE_LAYERS];
         for x in 0..width {
             for layer in 0..n_layers {
                 let n = self.lens[layer * width + x] as usize;
@@ -164,24 +176,17 @@ impl ClusterRow {
                 read[layer] += n;
                 lens[layer] = n;
             }
-            pixel(
-                x,
-                &mut PixelClusters {
-                    items: &mut items,
-                    lens: &mut lens,
-                    cap,
-                },
-            );
+            pixel(x, &mut PixelClusters { items, lens, cap });
             for layer in 0..n_layers {
                 let n = lens[layer];
-                kept[layer].extend_from_slice(&items[layer * cap..layer * cap + n]);
+                after[layer].extend_from_slice(&items[layer * cap..layer * cap + n]);
                 self.lens[layer * width + x] = n as u16;
             }
         }
-        for (old, mut new) in self.clusters.iter_mut().zip(kept) {
-            // Exactly what the row holds: a render keeps only its clusters.
-            new.shrink_to_fit();
-            *old = new;
+        // One allocation of exactly what the row holds (a render keeps only its
+        // clusters), made before the old one is freed.
+        for (old, new) in self.clusters.iter_mut().zip(after.iter()) {
+            *old = new.to_vec();
         }
     }
 }
@@ -220,8 +225,9 @@ mod tests {
             }
         }
         // A pass that appends one cluster to layer 1 and empties layer 0 of column 1.
+        let mut scratch = PassScratch::default();
         for (y, row) in rows.rows_mut().iter_mut().enumerate() {
-            row.pass(4, |x, pixel| {
+            row.pass(4, &mut scratch, |x, pixel| {
                 let p = y * w + x;
                 let (items, len) = pixel.layer(1);
                 assert_eq!(*len, p % 3, "the pass sees the pixel's clusters");

@@ -18,7 +18,7 @@ use piaf_format::{
 use rayon::prelude::*;
 
 use crate::camera::{Camera, CameraSpec};
-use crate::cluster_rows::{ClusterRows, PixelClusters};
+use crate::cluster_rows::{ClusterRows, PassScratch, PixelClusters};
 use crate::clusters::{add_sample, merge_to};
 use crate::integrator::trace_path;
 use crate::sampler::SampleStream;
@@ -164,45 +164,56 @@ pub fn render_from(
             .par_chunks_mut(w * per_pixel)
             .zip(clusters.rows_mut().par_iter_mut())
             .enumerate()
-            .for_each(|(row, (row_sums, row_clusters))| {
-                let mut trace_pixel = |col: usize, mut clusters: Option<&mut PixelClusters<'_>>| {
-                    let mut acc = PixelSumsMut::new(&mut row_sums[col * per_pixel..][..per_pixel]);
-                    let pixel_idx = row * w + col;
-                    for sample_idx in samples.clone() {
-                        let mut rng =
-                            SampleStream::new(settings.seed, pixel_idx as u64, sample_idx as u64);
-                        let (jx, jy) = rng.uniform2();
-                        let dir = camera.direction(col as f32 + jx, row as f32 + jy);
-                        let path = trace_path(scene, camera.eye, dir, &mut rng, &settings.path);
-                        acc.add(&path, n_layers);
-                        if let (Some(c), Some(pixel)) = (&settings.clusters, clusters.as_mut()) {
-                            for layer in 0..n_layers {
-                                let (items, len) = pixel.layer(layer);
-                                add_sample(
-                                    items,
-                                    len,
-                                    path.radiance[layer].to_array(),
-                                    path.irradiance[layer].to_array(),
-                                    c.mu,
+            .for_each_init(
+                PassScratch::default,
+                |scratch, (row, (row_sums, row_clusters))| {
+                    let mut trace_pixel =
+                        |col: usize, mut clusters: Option<&mut PixelClusters<'_>>| {
+                            let mut acc =
+                                PixelSumsMut::new(&mut row_sums[col * per_pixel..][..per_pixel]);
+                            let pixel_idx = row * w + col;
+                            for sample_idx in samples.clone() {
+                                let mut rng = SampleStream::new(
+                                    settings.seed,
+                                    pixel_idx as u64,
+                                    sample_idx as u64,
                                 );
+                                let (jx, jy) = rng.uniform2();
+                                let dir = camera.direction(col as f32 + jx, row as f32 + jy);
+                                let path =
+                                    trace_path(scene, camera.eye, dir, &mut rng, &settings.path);
+                                acc.add(&path, n_layers);
+                                if let (Some(c), Some(pixel)) =
+                                    (&settings.clusters, clusters.as_mut())
+                                {
+                                    for layer in 0..n_layers {
+                                        let (items, len) = pixel.layer(layer);
+                                        add_sample(
+                                            items,
+                                            len,
+                                            path.radiance[layer].to_array(),
+                                            path.irradiance[layer].to_array(),
+                                            c.mu,
+                                        );
+                                    }
+                                }
                             }
-                        }
+                            if let (Some(c), Some(pixel)) = (&settings.clusters, clusters) {
+                                // Eqn. 6 merges, once per batch.
+                                for layer in 0..n_layers {
+                                    let (items, len) = pixel.layer(layer);
+                                    merge_to(items, len, c.max_clusters, c.phi, c.gradient);
+                                }
+                            }
+                        };
+                    match &settings.clusters {
+                        Some(c) => row_clusters.pass(c.capacity(), scratch, |col, pixel| {
+                            trace_pixel(col, Some(pixel))
+                        }),
+                        None => (0..w).for_each(|col| trace_pixel(col, None)),
                     }
-                    if let (Some(c), Some(pixel)) = (&settings.clusters, clusters) {
-                        // Eqn. 6 merges, once per batch.
-                        for layer in 0..n_layers {
-                            let (items, len) = pixel.layer(layer);
-                            merge_to(items, len, c.max_clusters, c.phi, c.gradient);
-                        }
-                    }
-                };
-                match &settings.clusters {
-                    Some(c) => {
-                        row_clusters.pass(c.capacity(), |col, pixel| trace_pixel(col, Some(pixel)))
-                    }
-                    None => (0..w).for_each(|col| trace_pixel(col, None)),
-                }
-            });
+                },
+            );
         done += pass;
         if let Some(progress) = control.progress {
             progress(done, settings.spp);
