@@ -167,6 +167,56 @@ fn interrupted_render_resumes_to_exactly_the_uninterrupted_capture() {
     assert_same_render(&stopped, &whole);
 }
 
+/// `--sampler sobol`: the capture records it, a resumed render continues it bit for bit,
+/// and its samples are not the independent sampler's.
+#[test]
+fn a_sobol_render_resumes_exactly_and_differs_from_independent_numbers() {
+    let dir = temp_dir();
+    let path = |name: &str| dir.path().join(name);
+    let sobol = |spp: u32, out: &Path| {
+        let o = piaf_at_root(&[
+            "render",
+            "cornell",
+            "--width",
+            "12",
+            "--height",
+            "12",
+            "--spp",
+            &spp.to_string(),
+            "--seed",
+            "4",
+            "--sampler",
+            "sobol",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
+    sobol(4, &path("part.capture"));
+    let part = Capture::open(&path("part.capture")).unwrap();
+    assert_eq!(
+        part.header().metadata.get("sampler").map(String::as_str),
+        Some("Sobol")
+    );
+    drop(part);
+    let o = piaf_at_root(&[
+        "render",
+        "--resume",
+        path("part.capture").to_str().unwrap(),
+        "--spp",
+        "12",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    sobol(12, &path("whole.capture"));
+    assert_same_render(&path("part.capture"), &path("whole.capture"));
+    render("cornell", 12, 12, 4, &path("independent.capture"));
+    let (a, b) = (
+        Capture::open(&path("whole.capture")).unwrap(),
+        Capture::open(&path("independent.capture")).unwrap(),
+    );
+    assert_ne!(a.radiance(), b.radiance());
+}
+
 #[test]
 fn resume_refuses_what_it_cannot_continue_exactly() {
     let dir = temp_dir();

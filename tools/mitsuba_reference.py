@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""Renders a piaf scene with Mitsuba 3 (variant scalar_rgb, `path` integrator, box pixel
-filter) under piaf's scene conventions (docs/conventions.md), as an independent check
+"""Renders a piaf scene with Mitsuba 3 (variant scalar_rgb unless `--variant`, `path`
+integrator, box pixel filter) under piaf's scene conventions (docs/conventions.md), as an independent check
 of piaf's tracer.
 
     python3 tools/mitsuba_reference.py SCENE.toml OUT.exr --spp 1024 [--width W --height H]
@@ -130,27 +130,16 @@ def bsdf_for(m, mtl_dir, mi):
     return {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": rgb(kd)}}
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("scene")
-    ap.add_argument("out")
-    ap.add_argument("--spp", type=int, default=1024)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--width", type=int)
-    ap.add_argument("--height", type=int)
-    ap.add_argument("--max-depth", type=int)
-    args = ap.parse_args()
-
-    import mitsuba as mi
-    mi.set_variant("scalar_rgb")
-
-    with open(args.scene, "rb") as f:
+def load_scene(mi, scene_path, tmp, spp, seed=0, width=None, height=None, max_depth=None):
+    """The piaf scene at `scene_path` as a Mitsuba scene of the current variant; its split
+    OBJ files are written to `tmp`, which must outlive the scene."""
+    with open(scene_path, "rb") as f:
         scene = tomllib.load(f)
-    root = os.path.dirname(os.path.abspath(args.scene))
+    root = os.path.dirname(os.path.abspath(scene_path))
     cam = scene["camera"]
-    width = args.width or cam["width"]
-    height = args.height or cam["height"]
-    max_depth = args.max_depth or cam.get("max_depth", 16)
+    width = width or cam["width"]
+    height = height or cam["height"]
+    max_depth = max_depth or cam.get("max_depth", 16)
     d = {
         "type": "scene",
         # rr_depth 3: piaf starts Russian roulette after 3 bounces (the paper's default).
@@ -162,28 +151,46 @@ def main():
             "to_world": mi.ScalarTransform4f().look_at(origin=cam["eye"], target=cam["target"], up=cam["up"]),
             "film": {"type": "hdrfilm", "width": width, "height": height, "rfilter": {"type": "box"},
                      "pixel_format": "rgb"},
-            "sampler": {"type": "independent", "sample_count": args.spp, "seed": args.seed},
+            "sampler": {"type": "independent", "sample_count": spp, "seed": seed},
         },
     }
+    k = 0
+    for obj in scene["objs"]:
+        parts, mtl = split_obj(os.path.join(root, obj), tmp)
+        mats = parse_mtl(mtl) if mtl else {}
+        mtl_dir = os.path.dirname(mtl) if mtl else root
+        for name, path, has_vn in parts:
+            m = mats.get(name, {"Kd": ["0.5", "0.5", "0.5"]})
+            # Without vn, piaf shades with the flat winding normal; Mitsuba would
+            # otherwise compute smooth vertex normals.
+            shape = {"type": "obj", "filename": path, "bsdf": bsdf_for(m, mtl_dir, mi), "face_normals": not has_vn}
+            ke = floats(m.get("Ke"), [0.0, 0.0, 0.0])
+            if max(ke) > 0:
+                shape["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": ke}}
+                # Light normals come from the winding, never from vn.
+                shape["face_normals"] = True
+            d[f"shape{k}"] = shape
+            k += 1
+    return mi.load_dict(d)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("scene")
+    ap.add_argument("out")
+    ap.add_argument("--spp", type=int, default=1024)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--width", type=int)
+    ap.add_argument("--height", type=int)
+    ap.add_argument("--max-depth", type=int)
+    ap.add_argument("--variant", default="scalar_rgb")
+    args = ap.parse_args()
+
+    import mitsuba as mi
+    mi.set_variant(args.variant)
     with tempfile.TemporaryDirectory() as tmp:
-        k = 0
-        for obj in scene["objs"]:
-            parts, mtl = split_obj(os.path.join(root, obj), tmp)
-            mats = parse_mtl(mtl) if mtl else {}
-            mtl_dir = os.path.dirname(mtl) if mtl else root
-            for name, path, has_vn in parts:
-                m = mats.get(name, {"Kd": ["0.5", "0.5", "0.5"]})
-                # Without vn, piaf shades with the flat winding normal; Mitsuba would
-                # otherwise compute smooth vertex normals.
-                shape = {"type": "obj", "filename": path, "bsdf": bsdf_for(m, mtl_dir, mi), "face_normals": not has_vn}
-                ke = floats(m.get("Ke"), [0.0, 0.0, 0.0])
-                if max(ke) > 0:
-                    shape["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": ke}}
-                    # Light normals come from the winding, never from vn.
-                    shape["face_normals"] = True
-                d[f"shape{k}"] = shape
-                k += 1
-        img = mi.render(mi.load_dict(d))
+        scene = load_scene(mi, args.scene, tmp, args.spp, args.seed, args.width, args.height, args.max_depth)
+        img = mi.render(scene)
         mi.Bitmap(img).write(args.out)
     return 0
 

@@ -10,7 +10,9 @@ use std::time::Duration;
 
 use anyhow::Result;
 use clap::{Args, ValueEnum};
-use piaf::{ClusterParams, Estimator, GradientDifference, LightSampling, RenderRequest, Writing};
+use piaf::{
+    ClusterParams, Estimator, GradientDifference, LightSampling, RenderRequest, Sampler, Writing,
+};
 
 use crate::print::tracing_bar;
 
@@ -20,6 +22,14 @@ pub enum EstimatorArg {
     NeeMis,
     /// BSDF sampling only (for cross-checks).
     Bsdf,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum SamplerArg {
+    /// Independent uniform numbers (the default).
+    Independent,
+    /// Owen-scrambled Sobol, seeded per pixel.
+    Sobol,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -63,7 +73,7 @@ pub struct RenderArgs {
     /// --spp samples per pixel: the result is bit for bit an uninterrupted render's.
     #[arg(long, conflicts_with_all = [
         "seed", "width", "height", "max_depth", "mu", "phi", "max_clusters", "batch",
-        "gradient", "no_clusters", "estimator", "light_sampling",
+        "gradient", "no_clusters", "estimator", "light_sampling", "sampler",
     ])]
     pub resume: Option<PathBuf>,
     /// Write the capture to --out every so often while rendering, atomically, so that a
@@ -111,6 +121,11 @@ pub struct RenderArgs {
     /// How next event estimation picks lights.
     #[arg(long, value_enum, default_value_t = LightSamplingArg::One)]
     pub light_sampling: LightSamplingArg,
+    /// How samples draw their numbers: independent (the default; a pixel's band counts
+    /// are then multinomial, as the filter's weights assume) or Owen-scrambled Sobol
+    /// (stratified within each pixel).
+    #[arg(long, value_enum, default_value_t = SamplerArg::Independent)]
+    pub sampler: SamplerArg,
     /// Exposure of the PNG preview.
     #[arg(long, default_value_t = Writing::default().exposure)]
     pub exposure: f32,
@@ -151,6 +166,10 @@ impl RenderArgs {
             light_sampling: match self.light_sampling {
                 LightSamplingArg::Every => LightSampling::EveryLight,
                 LightSamplingArg::One => LightSampling::OneByPower,
+            },
+            sampler: match self.sampler {
+                SamplerArg::Independent => Sampler::Independent,
+                SamplerArg::Sobol => Sampler::Sobol,
             },
             writing: self.writing(),
             ..RenderRequest::new(scene, out)

@@ -61,4 +61,4 @@ pub use piaf_archive::{ArchiveOptions, ArchiveSummary, StreamSummary};
 pub use piaf_filter::{Mixing, OIDN_AVAILABLE};
 pub use piaf_format::{Capture, CaptureStatistics, ClusterStatistics, SUMS_TAG};
 pub use piaf_rejection::{RejectionParams, default_density};
-pub use piaf_tracer::{ClusterParams, Estimator, GradientDifference, LightSampling};
+pub use piaf_tracer::{ClusterParams, Estimator, GradientDifference, LightSampling, Sampler};

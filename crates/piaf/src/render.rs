@@ -9,7 +9,7 @@ use std::time::Duration;
 use piaf_format::CaptureParts;
 use piaf_tracer::{
     Checkpoint, ClusterParams, Estimator, LightSampling, RenderControl, RenderSettings,
-    RenderState, Scene, check_fits_in_memory, check_scene_fits_in_memory, render_from,
+    RenderState, Sampler, Scene, check_fits_in_memory, check_scene_fits_in_memory, render_from,
 };
 
 use crate::error::{Context, Error, ErrorKind, Result};
@@ -38,6 +38,8 @@ pub struct RenderRequest {
     pub clusters: Option<ClusterParams>,
     pub estimator: Estimator,
     pub light_sampling: LightSampling,
+    /// Independent numbers (the default) or Owen-scrambled Sobol.
+    pub sampler: Sampler,
     pub writing: Writing,
 }
 
@@ -95,6 +97,7 @@ impl RenderRequest {
             clusters: Some(ClusterParams::paper()),
             estimator: Estimator::NeeMis,
             light_sampling: LightSampling::OneByPower,
+            sampler: Sampler::Independent,
             writing: Writing::default(),
         }
     }
@@ -215,6 +218,7 @@ pub fn prepare_render(request: &RenderRequest) -> Result<RenderJob> {
     }
     settings.path.estimator = request.estimator;
     settings.path.light_sampling = request.light_sampling;
+    settings.sampler = request.sampler;
     settings.clusters = request.clusters;
     settings.check()?;
     check_scene_fits_in_memory(&settings, &scene).map_err(too_big)?;

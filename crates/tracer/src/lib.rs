@@ -37,6 +37,7 @@ pub use render::{
     render_from,
 };
 pub use resume::{ResumeError, resume_settings, settings_from_header};
+pub use sampler::Sampler;
 pub use scene::{Scene, SceneError, SceneFile};
 pub use settings::{RenderSettings, SettingsError};
 pub use sums::sums_per_pixel;

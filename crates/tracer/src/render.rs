@@ -173,7 +173,8 @@ pub fn render_from(
                                 PixelSumsMut::new(&mut row_sums[col * per_pixel..][..per_pixel]);
                             let pixel_idx = row * w + col;
                             for sample_idx in samples.clone() {
-                                let mut rng = SampleStream::new(
+                                let mut rng = SampleStream::of(
+                                    settings.sampler,
                                     settings.seed,
                                     pixel_idx as u64,
                                     sample_idx as u64,
@@ -313,6 +314,9 @@ fn capture_header(
             "light sampling".into(),
             format!("{:?}", settings.path.light_sampling),
         );
+        header
+            .metadata
+            .insert("sampler".into(), format!("{:?}", settings.sampler));
         header.metadata.insert("rays".into(), n_rays.to_string());
         header
             .metadata

@@ -12,6 +12,7 @@ use crate::cluster_rows::ClusterRows;
 use crate::clusters::{ClusterParams, GradientDifference};
 use crate::integrator::{Estimator, LightSampling, PathSettings};
 use crate::render::RenderState;
+use crate::sampler::Sampler;
 use crate::settings::RenderSettings;
 use crate::sums::decode_sums;
 
@@ -58,6 +59,12 @@ pub fn settings_from_header(h: &CaptureHeader) -> Result<RenderSettings, ResumeE
         "Signed" => GradientDifference::Signed,
         v => return Err(unknown("merge gradient difference", v)),
     };
+    // Captures written before the choice of sampler existed used independent numbers.
+    let sampler = match h.metadata.get("sampler").map(String::as_str) {
+        None | Some("Independent") => Sampler::Independent,
+        Some("Sobol") => Sampler::Sobol,
+        Some(v) => return Err(unknown("sampler", v)),
+    };
     let settings = RenderSettings {
         width: h.width,
         height: h.height,
@@ -77,6 +84,7 @@ pub fn settings_from_header(h: &CaptureHeader) -> Result<RenderSettings, ResumeE
             phi: h.phi,
             gradient,
         }),
+        sampler,
     };
     settings
         .check()

@@ -6,6 +6,7 @@ use piaf_format::ClusterStatistics;
 
 use crate::clusters::ClusterParams;
 use crate::integrator::{Estimator, LightSampling, MAX_TRACE_LAYERS, PathSettings};
+use crate::sampler::Sampler;
 use crate::scene::Scene;
 use crate::sums::sums_per_pixel;
 
@@ -20,6 +21,8 @@ pub struct RenderSettings {
     pub path: PathSettings,
     /// `None` traces without clustering (for benchmarks) and writes no capture.
     pub clusters: Option<ClusterParams>,
+    /// How samples draw their numbers.
+    pub sampler: Sampler,
 }
 
 /// Settings a render refuses before it starts.
@@ -45,6 +48,7 @@ impl RenderSettings {
                 light_sampling: LightSampling::OneByPower,
             },
             clusters: Some(ClusterParams::paper()),
+            sampler: Sampler::Independent,
         }
     }
 
