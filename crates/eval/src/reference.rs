@@ -41,6 +41,9 @@ pub fn reference_settings(
     settings.width = size.0.unwrap_or(settings.width);
     settings.height = size.1.unwrap_or(settings.height);
     settings.clusters = None;
+    // Converged, a reference is the same image from any unbiased sampler; independent
+    // numbers keep its remaining noise unrelated to the images measured against it.
+    settings.sampler = piaf_tracer::Sampler::Independent;
     settings
 }
 
