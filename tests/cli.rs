@@ -415,7 +415,7 @@ fn filter_parameters_out_of_range_are_refused_before_work() {
 
 /// `filter --method oidn` without the `oidn` feature: exit 1 before any work, with an
 /// error that names the feature and how to build with it. With the feature: an image,
-/// from the path-traced image, or with --density from the image without outliers and,
+/// from the path-traced image, or with --density from the image without its lone outliers and,
 /// unless --no-energy-keep, their energy spread back over it.
 #[test]
 fn filter_method_oidn_needs_the_oidn_feature() {
@@ -445,12 +445,12 @@ fn filter_method_oidn_needs_the_oidn_feature() {
             (&[][..], "OIDN on the path-traced image", false),
             (
                 &["--density", "4"][..],
-                "OIDN on the image without outliers",
+                "OIDN on the image without its lone outliers",
                 true,
             ),
             (
                 &["--density", "4", "--no-energy-keep"][..],
-                "OIDN on the image without outliers",
+                "OIDN on the image without its lone outliers",
                 false,
             ),
         ] {

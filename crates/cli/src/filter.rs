@@ -18,7 +18,8 @@ pub enum MethodArg {
     /// The paper's baseline: a cross-bilateral filter on the radiance.
     CrossBilateral,
     /// Intel Open Image Denoise on the path-traced image, with the capture's albedo and
-    /// normal; with --density, on the image without the clusters noise removal flagged.
+    /// normal; with --density, on the image without the lone outliers noise removal
+    /// flagged (flagged light that has support, such as a caustic, stays).
     /// Needs a piaf built with the `oidn` feature.
     Oidn,
     /// The path-traced image, unfiltered.
@@ -186,12 +187,19 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
             r.seconds
         );
     }
-    if let (Some(e), FilterMethod::Poisson) = (&filtered.energy, request.method) {
-        eprintln!(
+    let share = |part: f64, rejected: f64| 100.0 * part / rejected.max(f64::MIN_POSITIVE);
+    match (&filtered.energy, request.method) {
+        (Some(e), FilterMethod::Poisson) => eprintln!(
             "piaf: energy keep: mean luminance {:.5} of the outliers spread back ({:.0} % locally)",
             (e.restored_local + e.restored_wide) / filtered.image.len().max(1) as f64,
-            100.0 * e.restored_local / e.rejected.max(f64::MIN_POSITIVE)
-        );
+            share(e.restored_local, e.rejected)
+        ),
+        (Some(e), FilterMethod::Oidn) => eprintln!(
+            "piaf: {:.0} % of the outliers' light has support and stays in OIDN's input; the lone fireflies' {:.0} % is spread back",
+            share(e.restored_local, e.rejected),
+            share(e.restored_wide, e.rejected)
+        ),
+        _ => {}
     }
     eprintln!(
         "piaf: {} in {:.3} s; wrote {}{}",

@@ -23,8 +23,9 @@ pub enum Method {
     Piaf,
     /// Intel Open Image Denoise on the path-traced image (when built with `oidn`).
     Oidn,
-    /// OIDN on the image without the outlier clusters piaf's noise removal flags, their
-    /// energy spread back over it first (the energy step).
+    /// OIDN on the image without the lone outliers piaf's noise removal flags, their
+    /// energy spread back over it first (the energy step); flagged light with support
+    /// stays (`piaf_filter::oidn_input_after_noise_removal`).
     RejectionOidn,
 }
 

@@ -217,10 +217,9 @@ fn spread(
     // Widths until one box pass spans the image; past that, the even spread, which is
     // the limit of ever wider kernels.
     while box_radius(sigma) < size.0.max(size.1) && waiting.contains(&true) {
-        let reach = (2.0 * sigma).ceil() as usize;
         let mut source = vec![[0.0f64; 3]; n];
         for q in 0..n {
-            if waiting[q] && support.around(q, reach) >= params.support as f64 * energy[q] {
+            if waiting[q] && support.holds(q, energy[q], sigma, params.support) {
                 source[q] = rejected[q];
                 waiting[q] = false;
             }
@@ -253,6 +252,58 @@ fn spread(
         report.lost = left;
     }
     (added, report)
+}
+
+/// Splits `rejected` (e(p) per pixel, as [`rejected_radiance`]) into the light that has
+/// support at the narrowest spread and the rest, each as an image of the same size: a
+/// pixel's e is supported where the rejected luminance within 2 × `params.spread_px` of
+/// it (its own included) is at least `params.support` times its own, the test by which
+/// [`spread_rejected`] places light at its narrowest width. Supported light is where
+/// other rejected light lands (a caustic); the rest is lone fireflies.
+pub fn split_by_support(
+    rejected: &[[f32; 3]],
+    size: (usize, usize),
+    params: &EnergyParams,
+) -> Result<SupportSplit, FilterError> {
+    params.check()?;
+    if rejected.len() != size.0 * size.1 {
+        return Err(FilterError::Params(format!(
+            "the rejected energy has {} pixels, the image {} × {}",
+            rejected.len(),
+            size.0,
+            size.1
+        )));
+    }
+    let energy: Vec<f64> = rejected
+        .iter()
+        .map(|e| luminance_f64(&e.map(f64::from)))
+        .collect();
+    let support = Integral::of(&energy, size);
+    let sigma = params.spread_px as f64;
+    let (mut supported, mut lone) = (
+        vec![[0.0f32; 3]; energy.len()],
+        vec![[0.0f32; 3]; energy.len()],
+    );
+    for (q, e) in rejected.iter().enumerate() {
+        if energy[q] <= 0.0 {
+            continue;
+        }
+        if support.holds(q, energy[q], sigma, params.support) {
+            supported[q] = *e;
+        } else {
+            lone[q] = *e;
+        }
+    }
+    Ok(SupportSplit { supported, lone })
+}
+
+/// Rejected light split by [`split_by_support`], per pixel and channel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SupportSplit {
+    /// Where other rejected light lands around it.
+    pub supported: Vec<[f32; 3]>,
+    /// The lone fireflies.
+    pub lone: Vec<[f32; 3]>,
 }
 
 /// Scatters `source` with the blur of standard deviation `sigma` onto the pixels of
@@ -313,6 +364,12 @@ impl Integral {
             height,
             sums,
         }
+    }
+
+    /// Whether the light `energy` at `p` has support for a spread of `sigma`: the sum
+    /// within 2σ of it (its own included) is at least `support` times it.
+    fn holds(&self, p: usize, energy: f64, sigma: f64, support: f32) -> bool {
+        self.around(p, (2.0 * sigma).ceil() as usize) >= support as f64 * energy
     }
 
     /// The sum over the pixels within `reach` (Chebyshev distance) of pixel `p`.

@@ -25,9 +25,14 @@ mod poisson;
 mod simd;
 
 pub use cross_bilateral::{albedo, cross_bilateral};
-pub use energy::{EnergyParams, EnergyReport, keep_energy, rejected_radiance, spread_rejected};
+pub use energy::{
+    EnergyParams, EnergyReport, SupportSplit, keep_energy, rejected_radiance, split_by_support,
+    spread_rejected,
+};
 pub use geometry::GeometryParams;
-pub use oidn::{OIDN_AVAILABLE, oidn, oidn_denoise, oidn_without_outliers};
+pub use oidn::{
+    OIDN_AVAILABLE, oidn, oidn_denoise, oidn_input_after_noise_removal, oidn_without_outliers,
+};
 pub use outliers::image_without_outliers;
 pub use params::{FilterError, FilterParams, Method, Mixing};
 pub use poisson::{PoissonFilter, poisson_filter, poisson_filter_layer};

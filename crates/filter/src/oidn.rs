@@ -3,7 +3,11 @@
 //! buffers. Behind the `oidn` feature; without it `oidn_denoise` says so.
 
 use crate::cross_bilateral::albedo;
-use crate::energy::{EnergyParams, EnergyReport, keep_energy};
+use piaf_format::luminance;
+
+use crate::energy::{
+    EnergyParams, EnergyReport, SupportSplit, rejected_radiance, split_by_support, spread_rejected,
+};
 use crate::outliers::image_without_outliers;
 use crate::params::FilterError;
 
@@ -25,20 +29,51 @@ pub fn oidn(
     .map_err(FilterError::Oidn)
 }
 
-/// Open Image Denoise after noise removal: on the image without the capture's outlier
-/// clusters, with their energy spread back over it first when `energy` is given (the
-/// energy step before OIDN, not after: OIDN then denoises the spread energy with the
-/// rest; docs/filter.md, "Noise removal in front of OIDN").
+/// Open Image Denoise after noise removal: on [`oidn_input_after_noise_removal`].
 pub fn oidn_without_outliers(
     capture: &piaf_format::Capture,
     energy: Option<&EnergyParams>,
 ) -> Result<(Vec<[f32; 3]>, Option<EnergyReport>), FilterError> {
+    let (color, report) = oidn_input_after_noise_removal(capture, energy)?;
+    Ok((oidn(capture, &color)?, report))
+}
+
+/// What OIDN gets after noise removal: the path-traced image without its lone outlier
+/// light. A pixel's outlier light that has support ([`split_by_support`], with the widths
+/// of `energy` or the defaults) stays where it is: light like it lands around it (a
+/// caustic), and OIDN denoises it better in place than spread (docs/filter.md, "Noise
+/// removal in front of OIDN"). The lone fireflies, which OIDN turns into blotches, are
+/// taken out and, when `energy` is given, spread back over the image first (the energy
+/// step before OIDN, not after: OIDN then denoises the spread light with the rest). The
+/// report counts all of the outliers' light as rejected and the supported part as
+/// restored locally (it never left).
+pub fn oidn_input_after_noise_removal(
+    capture: &piaf_format::Capture,
+    energy: Option<&EnergyParams>,
+) -> Result<(Vec<[f32; 3]>, Option<EnergyReport>), FilterError> {
+    capture.check_cluster_index()?;
+    let h = capture.header();
+    let size = (h.width as usize, h.height as usize);
     let mut color = image_without_outliers(capture);
+    let gate = energy.copied().unwrap_or_default();
+    let SupportSplit { supported, lone } =
+        split_by_support(&rejected_radiance(capture), size, &gate)?;
+    for (c, s) in color.iter_mut().zip(&supported) {
+        if *s != [0.0; 3] {
+            *c = [0, 1, 2].map(|ch| c[ch] + s[ch]);
+        }
+    }
     let report = match energy {
-        Some(params) => Some(keep_energy(capture, &mut color, params)?),
+        Some(params) => {
+            let mut report = spread_rejected(capture, &mut color, &lone, params)?;
+            let kept: f64 = supported.iter().map(|s| luminance(*s) as f64).sum();
+            report.rejected += kept;
+            report.restored_local += kept;
+            Some(report)
+        }
         None => None,
     };
-    Ok((oidn(capture, &color)?, report))
+    Ok((color, report))
 }
 
 /// Whether this build includes Open Image Denoise.
@@ -134,5 +169,112 @@ mod tests {
         assert!(after < 0.2 * before, "{before} → {after}");
         let mean: f32 = out.iter().map(|p| p[1]).sum::<f32>() / (w * h) as f32;
         assert!((mean - 0.5).abs() < 0.05, "{mean}");
+    }
+}
+
+#[cfg(test)]
+mod input_tests {
+    use super::*;
+    use piaf_format::{Capture, random_capture};
+
+    const SIZE: (usize, usize) = (64, 48);
+
+    /// Sets the radiance of the last layer-0 cluster of pixel `p` to `value` in every
+    /// channel and flags it (or not).
+    fn set_last_cluster(capture: &mut Capture, p: usize, value: f32, outlier: bool) {
+        let range = capture.cluster_range(0, p);
+        assert!(!range.is_empty(), "the random capture has clusters at {p}");
+        let c = &mut capture.clusters_mut().unwrap()[range.end - 1];
+        c.radiance = [value; 3];
+        c.set_outlier(outlier);
+    }
+
+    /// A capture with a 5 × 5 patch of bright clusters (a caustic: each has support in
+    /// the others) and one much brighter cluster 30 px from it (a lone firefly), and the
+    /// indices of both; nothing flagged yet.
+    fn caustic_and_firefly() -> (Capture, Vec<usize>, usize) {
+        let data = random_capture(SIZE.0 as u32, SIZE.1 as u32, 3, 8, 16, 11);
+        let mut capture = Capture::from_data(&data).unwrap();
+        for c in capture.clusters_mut().unwrap() {
+            c.set_outlier(false);
+        }
+        let at = |x: usize, y: usize| y * SIZE.0 + x;
+        let patch: Vec<usize> = (10..15)
+            .flat_map(|y| (10..15).map(move |x| at(x, y)))
+            .collect();
+        let lone = at(50, 40);
+        for &p in &patch {
+            set_last_cluster(&mut capture, p, 20.0, false);
+        }
+        set_last_cluster(&mut capture, lone, 200.0, false);
+        (capture, patch, lone)
+    }
+
+    fn flag_all(capture: &mut Capture, patch: &[usize], lone: usize) {
+        for &p in patch {
+            set_last_cluster(capture, p, 20.0, true);
+        }
+        set_last_cluster(capture, lone, 200.0, true);
+    }
+
+    fn total_luminance(image: &[[f32; 3]]) -> f64 {
+        image.iter().map(|c| luminance(*c) as f64).sum()
+    }
+
+    /// OIDN keeps the caustic's flagged light where it fell and loses only the lone
+    /// firefly, which the energy step spreads back over the image.
+    #[test]
+    fn supported_outlier_light_stays_in_place_and_a_lone_firefly_is_taken_out() {
+        let (mut capture, patch, lone) = caustic_and_firefly();
+        let full = image_without_outliers(&capture);
+        flag_all(&mut capture, &patch, lone);
+
+        let (dropped, report) = oidn_input_after_noise_removal(&capture, None).unwrap();
+        assert!(report.is_none());
+        for &p in &patch {
+            for ch in 0..3 {
+                let d = (dropped[p][ch] - full[p][ch]).abs();
+                assert!(
+                    d <= 1e-5 * full[p][ch].abs().max(1.0),
+                    "patch pixel {p}: {d}"
+                );
+            }
+        }
+        let spp = capture.sample_count()[lone] as f32;
+        let drop = full[lone][1] - dropped[lone][1];
+        assert!(
+            (drop - 200.0 / spp).abs() < 1e-3 * 200.0 / spp,
+            "the lone firefly's pixel lost {drop}, expected {}",
+            200.0 / spp
+        );
+
+        let (spread, report) =
+            oidn_input_after_noise_removal(&capture, Some(&EnergyParams::default())).unwrap();
+        let report = report.unwrap();
+        let (before, after) = (total_luminance(&full), total_luminance(&spread));
+        assert!(
+            (after - before).abs() < 1e-4 * before,
+            "the energy is kept: {before} → {after}"
+        );
+        assert!(
+            spread[lone][1] < full[lone][1] - 0.9 * 200.0 / spp,
+            "the firefly is not back in its pixel"
+        );
+        // The caustic's light counts as restored in place, the firefly's as spread wide.
+        let caustic: f64 = patch
+            .iter()
+            .map(|&p| 20.0 / capture.sample_count()[p] as f64)
+            .sum();
+        assert!((report.restored_local - caustic).abs() < 1e-3 * caustic);
+        assert!((report.restored_wide - 200.0 / spp as f64).abs() < 1e-3 * 200.0);
+    }
+
+    /// With no outlier flagged OIDN gets the path-traced image.
+    #[test]
+    fn without_outliers_oidn_gets_the_path_traced_image() {
+        let (capture, _, _) = caustic_and_firefly();
+        let (input, _) =
+            oidn_input_after_noise_removal(&capture, Some(&EnergyParams::default())).unwrap();
+        assert_eq!(input, image_without_outliers(&capture));
     }
 }

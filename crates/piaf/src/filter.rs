@@ -278,7 +278,7 @@ pub(crate) fn filter_after_noise_removal(
             } else {
                 ""
             };
-            let description = format!("OIDN on the image without outliers{spread}");
+            let description = format!("OIDN on the image without its lone outliers{spread}");
             (image, energy, description)
         }
         method => {
