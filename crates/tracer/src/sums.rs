@@ -205,7 +205,7 @@ pub(crate) fn decode_sums(
         };
         let n_samples = count(
             "samples taken",
-            v[11],
+            v[SAMPLES],
             ClusterStatistics::MAX_SAMPLES as f64,
         )? as u32;
         if n_samples != spp[p] || n_samples != header.samples_per_pixel {
@@ -214,7 +214,7 @@ pub(crate) fn decode_sums(
                 spp[p], header.samples_per_pixel
             )));
         }
-        let n_hits = count("samples that hit", v[10], n_samples as f64)? as u32;
+        let n_hits = count("samples that hit", v[HITS], n_samples as f64)? as u32;
         // The mean of `sum` over `n` samples is stored as f32: it must be one.
         let mean_fits = |name: &str, sum: &[f64], n: u32| -> Result<(), String> {
             let fits = |s: &f64| {
@@ -231,16 +231,16 @@ pub(crate) fn decode_sums(
                 ))),
             }
         };
-        mean_fits("radiance", &v[0..3], n_samples)?;
-        mean_fits("emission", &v[3..6], n_samples)?;
-        mean_fits("depth", &v[6..7], n_hits)?;
-        mean_fits("normal", &v[7..10], n_hits)?;
-        if v[6] < 0.0 {
-            return Err(bad(format!("Σ depth {} is negative", v[6])));
+        mean_fits("radiance", &v[RADIANCE..RADIANCE + 3], n_samples)?;
+        mean_fits("emission", &v[EMISSION..EMISSION + 3], n_samples)?;
+        mean_fits("depth", &v[DEPTH..DEPTH + 1], n_hits)?;
+        mean_fits("normal", &v[NORMAL..NORMAL + 3], n_hits)?;
+        if v[DEPTH] < 0.0 {
+            return Err(bad(format!("Σ depth {} is negative", v[DEPTH])));
         }
-        count("rays", v[12], 2f64.powi(53))?;
+        count("rays", v[RAYS], 2f64.powi(53))?;
         for layer in 0..n_layers {
-            let t = &v[13 + 4 * layer..];
+            let t = &v[TEXTURE + 4 * layer..];
             let n = count("texture samples", t[3], n_samples as f64)? as u32;
             mean_fits("texture", &t[0..3], n)?;
         }
