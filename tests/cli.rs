@@ -415,8 +415,8 @@ fn filter_parameters_out_of_range_are_refused_before_work() {
 
 /// `filter --method oidn` without the `oidn` feature: exit 1 before any work, with an
 /// error that names the feature and how to build with it. With the feature: an image,
-/// from the path-traced image, or with --density from the image without its lone outliers and,
-/// unless --no-energy-keep, their energy spread back over it.
+/// from the path-traced image, or with --density from the image without its lone
+/// outliers and, unless --no-energy-keep, their energy spread back over it.
 #[test]
 fn filter_method_oidn_needs_the_oidn_feature() {
     let dir = temp_dir();

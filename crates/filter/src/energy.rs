@@ -133,17 +133,8 @@ pub fn spread_rejected(
     params.check()?;
     let h = capture.header();
     let size = (h.width as usize, h.height as usize);
-    for (what, len) in [
-        ("image", filtered.len()),
-        ("rejected energy", rejected.len()),
-    ] {
-        if len != size.0 * size.1 {
-            return Err(FilterError::Params(format!(
-                "the {what} has {len} pixels, the capture {} × {}",
-                size.0, size.1
-            )));
-        }
-    }
+    check_pixels("image", filtered.len(), size, "the capture")?;
+    check_pixels("rejected energy", rejected.len(), size, "the capture")?;
     if rejected.iter().all(|e| *e == [0.0; 3]) {
         return Ok(EnergyReport::default());
     }
@@ -266,14 +257,7 @@ pub fn split_by_support(
     params: &EnergyParams,
 ) -> Result<SupportSplit, FilterError> {
     params.check()?;
-    if rejected.len() != size.0 * size.1 {
-        return Err(FilterError::Params(format!(
-            "the rejected energy has {} pixels, the image {} × {}",
-            rejected.len(),
-            size.0,
-            size.1
-        )));
-    }
+    check_pixels("rejected energy", rejected.len(), size, "the image")?;
     let energy: Vec<f64> = rejected
         .iter()
         .map(|e| luminance_f64(&e.map(f64::from)))
@@ -295,6 +279,18 @@ pub fn split_by_support(
         }
     }
     Ok(SupportSplit { supported, lone })
+}
+
+/// An error unless `len`, the pixels of `what`, is the pixel count of `size`, the size of
+/// `of`.
+fn check_pixels(what: &str, len: usize, size: (usize, usize), of: &str) -> Result<(), FilterError> {
+    if len == size.0 * size.1 {
+        return Ok(());
+    }
+    Err(FilterError::Params(format!(
+        "the {what} has {len} pixels, {of} {} × {}",
+        size.0, size.1
+    )))
 }
 
 /// Rejected light split by [`split_by_support`], per pixel and channel.
