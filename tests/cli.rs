@@ -371,7 +371,7 @@ fn filter_parameters_out_of_range_are_refused_before_work() {
         .write_atomic(&input)
         .unwrap();
     let out = dir.path().join("o.exr");
-    let cases: [(&[&str], &str); 7] = [
+    let cases: [(&[&str], &str); 8] = [
         (&["--sigma", "4"], "must be odd"),
         (&["--sigma", "0"], "must be odd"),
         (&["--mu=0"], "mu = 0"),
@@ -379,6 +379,7 @@ fn filter_parameters_out_of_range_are_refused_before_work() {
         (&["--exposure=-1"], "exposure"),
         (&["--mixture-prior=-1"], "τ = -1"),
         (&["--mixture-prior=inf"], "τ = inf"),
+        (&["--patch-radius", "3"], "patch radius = 3"),
     ];
     for (extra, needle) in cases {
         let mut args = vec![

@@ -83,6 +83,12 @@ pub struct FilterArgs {
     /// window's by a prior worth τ samples (docs/filter.md); replaces --mixing.
     #[arg(long, value_name = "TAU", conflicts_with = "mixing")]
     pub mixture_prior: Option<f32>,
+    /// The consistent mixing compares a window pixel with the target through the
+    /// samples of the (2r + 1)² pixels around each (r in 0..=2; 0 compares the two
+    /// pixels alone), which sees a shadow's edge that few samples per pixel cannot
+    /// show; docs/filter.md, "The similarity test between patches".
+    #[arg(long, value_name = "R", default_value_t = FilterRequest::default().patch_radius)]
+    pub patch_radius: u32,
     /// Filter without noise removal.
     #[arg(long)]
     pub no_rejection: bool,
@@ -151,6 +157,7 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
             (None, MixingArg::Consistent) => Mixing::Consistent,
             (None, MixingArg::Paper) => Mixing::Paper,
         },
+        patch_radius: a.patch_radius,
         rejection: !a.no_rejection,
         energy_keep: !a.no_energy_keep,
     };

@@ -1,5 +1,7 @@
 //! Noise removal and filter time for σ = 11 on a capture, next to the time its render
-//! took (issue targets on 2 cores: filtering ≤ 2 s per megapixel, rejection ≤ 0.2 s).
+//! took (issue targets on 2 cores: filtering ≤ 2 s per megapixel, rejection ≤ 0.2 s),
+//! and the default filter's time as a ratio against its similarity test between the two
+//! pixels alone (`patch_radius` 0, the test before patches), measured in the same run.
 //!
 //! ```sh
 //! cargo run --release -p piaf-cli -- render spheres --width 1024 --height 1024 --spp 16 --out out/spheres-1k.capture
@@ -46,6 +48,11 @@ fn main() {
         rayon::current_num_threads()
     );
     let (mut rejection, mut poisson, mut cross) = (vec![], vec![], vec![]);
+    let mut pixel_test = vec![];
+    let pixels = FilterParams {
+        patch_radius: 0,
+        ..FilterParams::paper()
+    };
     // The default noise removal: d from the capture's sample count.
     let rejection_params = RejectionParams::for_samples(h.samples_per_pixel);
     for _ in 0..3 {
@@ -58,12 +65,21 @@ fn main() {
         );
         poisson.push(t.elapsed().as_secs_f64());
         let t = Instant::now();
+        std::hint::black_box(filter(&capture, Method::Poisson, &pixels).expect("filter"));
+        pixel_test.push(t.elapsed().as_secs_f64());
+        let t = Instant::now();
         std::hint::black_box(
             filter(&capture, Method::CrossBilateral, &FilterParams::paper()).expect("filter"),
         );
         cross.push(t.elapsed().as_secs_f64());
     }
+    let ratios: Vec<f64> = poisson
+        .iter()
+        .zip(&pixel_test)
+        .map(|(a, b)| a / b)
+        .collect();
     let (r, p, c) = (median(rejection), median(poisson), median(cross));
+    let (q, ratio) = (median(pixel_test), median(ratios));
     println!(
         "rejection        {r:.3} s  ({:.3} s per megapixel)",
         r / megapixels
@@ -71,6 +87,9 @@ fn main() {
     println!(
         "Poisson filter   {p:.3} s  ({:.3} s per megapixel)",
         p / megapixels
+    );
+    println!(
+        "  pixel test     {q:.3} s  (patch radius 0); the default / it: {ratio:.2} × (median of pairs)"
     );
     println!(
         "cross-bilateral  {c:.3} s  ({:.3} s per megapixel)",

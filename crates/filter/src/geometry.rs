@@ -83,6 +83,36 @@ impl<'a> Geometry<'a> {
         spatial + depth + normal
     }
 
+    /// Each pixel's patch for the similarity test between patches (`poisson::patches`),
+    /// as the pixels of the (2r + 1)² square around it (r = `radius`) left out of it: bit
+    /// (ey + r)(2r + 1) + ex + r is set where the pixel at offset (ex, ey) lies in the
+    /// image but its W_n times its depth weight to the patch's centre is below
+    /// [`PATCH_GEOMETRY`], so that a patch does not reach across an object's edge. In
+    /// flat regions no bit is set.
+    pub fn patch_exclusions(&self, (width, height): (usize, usize), radius: usize) -> Vec<u32> {
+        let r = radius as isize;
+        let side = 2 * r + 1;
+        (0..width * height)
+            .map(|p| {
+                let (x, y) = ((p % width) as isize, (p / width) as isize);
+                let mut left_out = 0u32;
+                for ey in -r..=r {
+                    for ex in -r..=r {
+                        let (qx, qy) = (x + ex, y + ey);
+                        if qx < 0 || qy < 0 || qx >= width as isize || qy >= height as isize {
+                            continue;
+                        }
+                        let q = qy as usize * width + qx as usize;
+                        if q != p && self.weight(p, q, 0, 0) < PATCH_GEOMETRY {
+                            left_out |= 1 << ((ey + r) * side + ex + r);
+                        }
+                    }
+                }
+                left_out
+            })
+            .collect()
+    }
+
     /// W_g · W_n for a block of four neighbouring targets, lane t at (x0, y) +
     /// `window.lane_offset(t)`, over the pixels their windows cover together
     /// (`window`): entry r · window.row + i of `out` is for the pixel (x0 − half + i,
@@ -139,6 +169,10 @@ impl<'a> Geometry<'a> {
         }
     }
 }
+
+/// The least W_n times the depth weight between a patch's centre and a pixel of its patch
+/// ([`Geometry::patch_exclusions`]).
+pub(crate) const PATCH_GEOMETRY: f32 = 0.3;
 
 /// The shape of the windows of a block of four targets, and what
 /// [`Geometry::lane_window`] needs of it, the same for every block: per pixel of the

@@ -34,7 +34,9 @@ pub use oidn::{
     OIDN_AVAILABLE, oidn, oidn_denoise, oidn_input_after_noise_removal, oidn_without_outliers,
 };
 pub use outliers::image_without_outliers;
-pub use params::{FilterError, FilterParams, Method, Mixing};
+pub use params::{
+    DEFAULT_PATCH_RADIUS, FilterError, FilterParams, MAX_PATCH_RADIUS, Method, Mixing,
+};
 pub use poisson::{PoissonFilter, poisson_filter, poisson_filter_layer};
 
 /// Runs `method` on `capture`.

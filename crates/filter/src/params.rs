@@ -28,6 +28,11 @@ pub struct FilterParams {
     /// How the kernel clusters' filtered band means are mixed into the pixel
     /// (docs/filter.md, "Mixing the bands").
     pub mixing: Mixing,
+    /// The consistent mixing's similarity test compares the window pixel's and p's
+    /// patches of (2r + 1)² pixels, r = `patch_radius` in 0..=2 (0: the two pixels alone;
+    /// docs/filter.md, "The similarity test between patches"). The other mixings do not
+    /// use it.
+    pub patch_radius: u32,
 }
 
 impl FilterParams {
@@ -39,6 +44,7 @@ impl FilterParams {
             mu: 0.5,
             geometry: GeometryParams::default_for_window(11),
             mixing: Mixing::Consistent,
+            patch_radius: DEFAULT_PATCH_RADIUS,
         }
     }
 
@@ -62,6 +68,12 @@ impl FilterParams {
         if !(self.mu.is_finite() && self.mu > 0.0) {
             return bad(format!("mu = {} must be a positive number", self.mu));
         }
+        if self.patch_radius > MAX_PATCH_RADIUS {
+            return bad(format!(
+                "patch radius = {} must be in 0..={MAX_PATCH_RADIUS}",
+                self.patch_radius
+            ));
+        }
         if let Mixing::Prior(tau) = self.mixing
             && !(tau.is_finite() && tau >= 0.0)
         {
@@ -70,6 +82,13 @@ impl FilterParams {
         self.geometry.check().map_err(FilterError::Params)
     }
 }
+
+/// The default [`FilterParams::patch_radius`]: 3 × 3 patches (docs/filter.md, "The
+/// similarity test between patches").
+pub const DEFAULT_PATCH_RADIUS: u32 = 1;
+
+/// The largest [`FilterParams::patch_radius`]: a patch's pixels are the bits of a `u32`.
+pub const MAX_PATCH_RADIUS: u32 = 2;
 
 /// How the Poisson filter mixes p's bands (its kernel clusters) into one value.
 #[derive(Debug, Clone, Copy, PartialEq)]

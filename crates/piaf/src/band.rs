@@ -19,7 +19,7 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use piaf_filter::EnergyParams;
+use piaf_filter::{EnergyParams, FilterParams, Mixing};
 use piaf_format::Capture;
 
 use crate::error::{Context, Error, Result};
@@ -54,16 +54,26 @@ impl Band {
 }
 
 /// The rows above and below a band that its filter reads: σ / 2 for the filter's
-/// window, and as much again for noise removal's when it runs.
+/// window and r more for the patches of its window's pixels, and σ / 2 again for noise
+/// removal's window when it runs.
 pub fn band_halo(request: &FilterRequest) -> Result<u32> {
     // The density does not change the halo, only whether noise removal runs.
-    let (_, rejection) = request.check(1)?;
-    Ok(halo(request.sigma, rejection.is_some()))
+    let (params, rejection) = request.check(1)?;
+    Ok(halo(request.sigma, &params, rejection.is_some()))
 }
 
-fn halo(sigma: u32, with_noise_removal: bool) -> u32 {
+fn halo(sigma: u32, params: &FilterParams, with_noise_removal: bool) -> u32 {
     let half = sigma / 2;
-    if with_noise_removal { 2 * half } else { half }
+    filter_reach(sigma, params) + if with_noise_removal { half } else { 0 }
+}
+
+/// The rows above and below a pixel that the filter reads.
+fn filter_reach(sigma: u32, params: &FilterParams) -> u32 {
+    let patches = match params.mixing {
+        Mixing::Consistent => params.patch_radius,
+        _ => 0,
+    };
+    sigma / 2 + patches
 }
 
 /// The rows `rows` of `request`'s image of `capture`, reading only those rows and their
@@ -71,7 +81,7 @@ fn halo(sigma: u32, with_noise_removal: bool) -> u32 {
 /// reads (the checksums cover whole sections, which a band does not read).
 pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>) -> Result<Band> {
     let (params, rejection) = request.check(capture.header().samples_per_pixel)?;
-    let halo = halo(request.sigma, rejection.is_some());
+    let halo = halo(request.sigma, &params, rejection.is_some());
     if request.method == FilterMethod::Oidn {
         return Err(Error::parameter(
             "OIDN filters the whole image at once (its network sees every pixel) and has no bands: filter without --rows",
@@ -94,7 +104,7 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
     let read = around(halo);
     let mut copy = band_of(capture, read.clone())?;
     let rejection = remove_noise(&mut copy, rejection)?;
-    let filtered_rows = around(request.sigma / 2);
+    let filtered_rows = around(filter_reach(request.sigma, &params));
     let first = filtered_rows.start - read.start;
     let copy = band_of(&copy, first..first + filtered_rows.len() as u32)?;
     let keep_energy = rejection.is_some() && request.energy_keep;
@@ -118,12 +128,13 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
         image: whole.image[band].to_vec(),
         rejected,
         source: format!(
-            "{}; {} sigma={} mu={} mixing={:?}; noise removal {rejection}; energy {}",
+            "{}; {} sigma={} mu={} mixing={:?} patch radius={}; noise removal {rejection}; energy {}",
             capture_id(capture),
             request.method.name(),
             request.sigma,
             request.mu,
             request.mixing,
+            request.patch_radius,
             if keep_energy { "kept" } else { "dropped" },
         ),
         filter_seconds: start.elapsed().as_secs_f64(),
@@ -355,6 +366,12 @@ mod tests {
                 energy_keep: false,
                 ..FilterRequest::default()
             },
+            // Patches of 5 × 5 pixels reach further than the window.
+            FilterRequest {
+                patch_radius: 2,
+                sigma: 3,
+                ..FilterRequest::default()
+            },
             FilterRequest {
                 mixing: Mixing::Prior(2.0),
                 rejection: false,
@@ -446,10 +463,12 @@ mod tests {
         data.clusters[i].radiance[0] = f32::NAN;
         let capture = Capture::from_bytes(&data.to_bytes().unwrap()).unwrap();
         assert!(capture.verify().is_err());
-        let request = FilterRequest::default(); // σ = 11: halo 10 rows
-        assert_eq!(band_halo(&request).unwrap(), 10);
-        assert!(filter_band(&capture, &request, 0..13).is_ok());
-        let e = filter_band(&capture, &request, 0..14).unwrap_err();
+        // σ = 11 and 3 × 3 patches: a halo of 5 + 1 rows for the filter, 5 for noise
+        // removal.
+        let request = FilterRequest::default();
+        assert_eq!(band_halo(&request).unwrap(), 11);
+        assert!(filter_band(&capture, &request, 0..12).is_ok());
+        let e = filter_band(&capture, &request, 0..13).unwrap_err();
         assert!(e.to_string().contains("rows 0..24"), "{e}");
     }
 }

@@ -116,6 +116,9 @@ pub struct FilterRequest {
     pub density: Option<u32>,
     /// How the Poisson filter mixes the luminance bands.
     pub mixing: Mixing,
+    /// The consistent mixing's similarity test between patches of (2r + 1)² pixels,
+    /// r in 0..=2 (0: the two pixels alone); `FilterParams::patch_radius`.
+    pub patch_radius: u32,
     /// Noise removal in front of the filter (Poisson and OIDN only).
     pub rejection: bool,
     /// Spread the energy of the rejected clusters back over the image.
@@ -131,6 +134,7 @@ impl Default for FilterRequest {
             mu: paper.mu,
             density: None,
             mixing: paper.mixing,
+            patch_radius: paper.patch_radius,
             rejection: true,
             energy_keep: true,
         }
@@ -214,6 +218,7 @@ impl FilterRequest {
         // The filter's own limits first: they are the narrower ones (σ ≤ 127).
         let params = FilterParams {
             mixing: self.mixing,
+            patch_radius: self.patch_radius,
             ..filter_params(self.mu, self.sigma)?
         };
         params.check()?;

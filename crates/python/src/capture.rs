@@ -376,7 +376,8 @@ impl PyCapture {
     /// library's, `piaf.FILTER_DEFAULTS` (the paper's setting with the consistent
     /// mixing; density None: the capture's samples per pixel clamped to 4..16). `method`:
     /// "poisson", "cross-bilateral", "oidn" (builds with the `oidn` feature) or "none";
-    /// `mixing`: "consistent" or "paper"; `mixture_prior`: τ, replacing `mixing`. The
+    /// `mixing`: "consistent" or "paper"; `mixture_prior`: τ, replacing `mixing`;
+    /// `patch_radius`: r of the consistent mixing's patch test (0..=2). The
     /// capture's own arrays are not changed. Releases the GIL while it runs.
     #[pyo3(signature = (
         method = FilterRequest::default().method.name(),
@@ -385,6 +386,7 @@ impl PyCapture {
         mu = FilterRequest::default().mu,
         mixing = piaf::mixing_name(FilterRequest::default().mixing),
         mixture_prior = None,
+        patch_radius = FilterRequest::default().patch_radius,
         rejection = FilterRequest::default().rejection,
         energy_keep = FilterRequest::default().energy_keep,
     ))]
@@ -398,6 +400,7 @@ impl PyCapture {
         mu: f32,
         mixing: &str,
         mixture_prior: Option<f32>,
+        patch_radius: u32,
         rejection: bool,
         energy_keep: bool,
     ) -> PyResult<Bound<'py, PyArray3<f32>>> {
@@ -408,6 +411,7 @@ impl PyCapture {
             mu,
             mixing,
             mixture_prior,
+            patch_radius,
             rejection,
             energy_keep,
         )?;
@@ -436,6 +440,7 @@ impl PyCapture {
         mu = FilterRequest::default().mu,
         mixing = piaf::mixing_name(FilterRequest::default().mixing),
         mixture_prior = None,
+        patch_radius = FilterRequest::default().patch_radius,
         rejection = FilterRequest::default().rejection,
         energy_keep = FilterRequest::default().energy_keep,
     ))]
@@ -451,6 +456,7 @@ impl PyCapture {
         mu: f32,
         mixing: &str,
         mixture_prior: Option<f32>,
+        patch_radius: u32,
         rejection: bool,
         energy_keep: bool,
     ) -> PyResult<Bound<'py, PyTuple>> {
@@ -461,6 +467,7 @@ impl PyCapture {
             mu,
             mixing,
             mixture_prior,
+            patch_radius,
             rejection,
             energy_keep,
         )?;
@@ -547,6 +554,7 @@ fn filter_request(
     mu: f32,
     mixing: &str,
     mixture_prior: Option<f32>,
+    patch_radius: u32,
     rejection: bool,
     energy_keep: bool,
 ) -> PyResult<FilterRequest> {
@@ -556,6 +564,7 @@ fn filter_request(
         sigma,
         mu,
         mixing: piaf::mixing_from_name(mixing, mixture_prior).py()?,
+        patch_radius,
         rejection,
         energy_keep,
     })

@@ -47,6 +47,7 @@ fn _piaf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     filter.set_item("sigma", f.sigma)?;
     filter.set_item("mu", f.mu)?;
     filter.set_item("mixing", piaf::mixing_name(f.mixing))?;
+    filter.set_item("patch_radius", f.patch_radius)?;
     filter.set_item("rejection", f.rejection)?;
     filter.set_item("energy_keep", f.energy_keep)?;
     m.add("FILTER_DEFAULTS", filter)?;

@@ -121,6 +121,11 @@ impl LaneBands {
         }
     }
 
+    /// The most bands any of the four targets has.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
     pub fn set(&mut self, targets: [&Bands; LANES]) {
         self.len = targets.iter().map(|b| b.len).max().unwrap_or(0);
         for (k, band) in self.bands[..self.len].iter_mut().enumerate() {

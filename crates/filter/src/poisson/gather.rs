@@ -101,26 +101,11 @@ fn gather_row_with<const IN_TABLE: bool, const CONSISTENT: bool>(
         first_column,
         caps,
     } = weights;
-    // The slots first, in loops of their own, so that the weighing below does not wait
-    // on each search. Where a cluster meets several bands of some target (a quarter of
-    // them on `spheres`), its shares wait for a second loop: as a branch in the first,
-    // which way it went would be mispredicted often.
     let n = row.min.len();
     if slots.len() < n {
         slots.resize(n, i32x4::ZERO);
-        several.resize(n, 0);
     }
-    let mut n_several = 0;
-    for (i, ((&a, &b), slot)) in row.min.iter().zip(row.max).zip(&mut slots[..n]).enumerate() {
-        let needs_shares;
-        (*slot, needs_shares) = lanes.counts(a, b);
-        several[n_several] = i as u32;
-        n_several += needs_shares as usize;
-    }
-    for &i in &several[..n_several] {
-        let i = i as usize;
-        slots[i] = lanes.shares(row.min[i], row.max[i], slots[i]);
-    }
+    row_slots(lanes, &row, &mut slots[..n], several);
     if CONSISTENT {
         omega.resize(2 * (geometry.len() + 1), f32x4::ZERO);
         similarities(targets, &row, &slots[..n], geometry, first_column, omega);
@@ -156,12 +141,46 @@ fn gather_row_with<const IN_TABLE: bool, const CONSISTENT: bool>(
     weigh::<IN_TABLE>(&runs, i32x4::splat(-1), targets, poisson, caps);
 }
 
+/// The slots of a row's clusters in the four targets, into `slots` (as long as the row);
+/// `several` is working memory. The slots first, in loops of their own, so that the
+/// weighing does not wait on each search. Where a cluster meets several bands of some
+/// target (a quarter of them on `spheres`), its shares wait for a second loop: as a
+/// branch in the first, which way it went would be mispredicted often.
+#[inline(always)]
+pub(super) fn row_slots(
+    lanes: &LaneBands,
+    row: &RowClusters,
+    slots: &mut [i32x4],
+    several: &mut Vec<u32>,
+) {
+    if several.len() < slots.len() {
+        several.resize(slots.len(), 0);
+    }
+    let mut n_several = 0;
+    for (i, ((&a, &b), slot)) in row
+        .min
+        .iter()
+        .zip(row.max)
+        .zip(slots.iter_mut())
+        .enumerate()
+    {
+        let needs_shares;
+        (*slot, needs_shares) = lanes.counts(a, b);
+        several[n_several] = i as u32;
+        n_several += needs_shares as usize;
+    }
+    for &i in &several[..n_several] {
+        let i = i as usize;
+        slots[i] = lanes.shares(row.min[i], row.max[i], slots[i]);
+    }
+}
+
 /// The consistent mixing's step 3: every cluster of the row weighed by its pixel's ω,
 /// added to its slot's sums in each target. One weight for all of a pixel's slots needs
 /// no runs: in a gap, f̂_s is the cluster's own (bounded by p's; see `weigh`), not its
 /// run's.
 #[inline(always)]
-fn weigh_clusters(
+pub(super) fn weigh_clusters(
     targets: &mut [Target; LANES],
     row: &RowClusters,
     slots: &[i32x4],

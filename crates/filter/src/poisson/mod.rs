@@ -28,6 +28,7 @@
 mod bands;
 mod gather;
 mod layer;
+mod patches;
 mod stripe;
 mod target;
 mod weights;
@@ -86,6 +87,8 @@ struct Scratch {
     several: Vec<u32>,
     /// The consistent mixing's ω of the current window row's pixels, by column.
     omega: Vec<f32x4>,
+    /// The patch test's working memory.
+    patches: patches::PatchScratch,
 }
 
 impl Scratch {
@@ -98,6 +101,7 @@ impl Scratch {
             slots: Vec::new(),
             several: Vec::new(),
             omega: Vec::new(),
+            patches: patches::PatchScratch::default(),
         }
     }
 }
@@ -128,6 +132,17 @@ fn run(
         .collect();
     let win = params.window_px as usize;
     let half = win / 2;
+    // The patch test reads the patches of the window's pixels, r pixels further.
+    let patch_radius = match params.mixing {
+        Mixing::Consistent => params.patch_radius as usize,
+        _ => 0,
+    };
+    let patch_exclusions = if patch_radius > 0 {
+        geometry.patch_exclusions((w, ht), patch_radius)
+    } else {
+        Vec::new()
+    };
+    let reach = half + patch_radius;
     let context = Context {
         layers: &layers,
         size: (w, ht),
@@ -138,6 +153,8 @@ fn run(
         sample_count,
         f_s_pixel: &f_s_pixel,
         mixing: params.mixing,
+        patch_radius,
+        patch_exclusions: &patch_exclusions,
         instructions: Instructions::detect(),
     };
     let mut image = vec![[0.0f32; 3]; w * ht];
@@ -150,7 +167,8 @@ fn run(
                 let y0 = stripe * STRIPE_ROWS;
                 let y1 = y0 + rows.len() / w;
                 for (layer, held) in layers.iter().zip(&mut s.stripes) {
-                    held.fill(layer, w, y0.saturating_sub(half), (y1 + half).min(ht));
+                    let rows = (y0.saturating_sub(reach), (y1 + reach).min(ht));
+                    held.fill(layer, w, rows);
                 }
                 for y in (y0..y1).step_by(LANES / BLOCK_COLUMNS) {
                     for x0 in (0..w).step_by(BLOCK_COLUMNS) {
@@ -182,6 +200,10 @@ struct Context<'a> {
     /// Each pixel's f̂_s over its samples of every layer (`layer::f_s_over_layers`).
     f_s_pixel: &'a [f32],
     mixing: Mixing,
+    /// r of the patch test (`patches`), 0 for the test between the two pixels alone.
+    patch_radius: usize,
+    /// Every pixel's patch, with `patch_radius` > 0 (`Geometry::patch_exclusions`).
+    patch_exclusions: &'a [u32],
     instructions: Instructions,
 }
 
@@ -215,6 +237,8 @@ fn filter_pixels(
         sample_count,
         f_s_pixel,
         mixing,
+        patch_radius,
+        patch_exclusions,
         instructions,
     } = *context;
     let lane_row = lane_window.row;
@@ -242,7 +266,28 @@ fn filter_pixels(
             x0.saturating_sub(half),
             (x0 + lane_row - half - 1).min(w - 1),
         );
-        for qy in y.saturating_sub(half)..(y + lane_window.rows - half).min(ht) {
+        let rows = (
+            y.saturating_sub(half),
+            (y + lane_window.rows - half).min(ht),
+        );
+        if patch_radius > 0 {
+            let block = patches::Block {
+                held,
+                exclusions: patch_exclusions,
+                size: (w, ht),
+                radius: patch_radius,
+                columns: (cx0, cx1),
+                rows,
+                first: (x0 as isize - half as isize, y as isize - half as isize),
+                row: lane_row,
+                geometry: &s.lane_geometry,
+                pixels: std::array::from_fn(pixel),
+                caps,
+            };
+            let (lanes, targets) = (&s.lanes, &mut s.targets);
+            patches::gather_block(instructions, lanes, targets, &block, &mut s.patches);
+        }
+        for qy in (rows.0..rows.1).filter(|_| patch_radius == 0) {
             let dy = qy + half - y;
             let row = held.row(qy, cx0, cx1);
             let weights = gather::RowWeights {
@@ -360,6 +405,50 @@ mod tests {
                         .map_or(2 * below, |k| 2 * k + 1)
                 };
                 let n_slots = 2 * bands.len() + 1;
+                // Each slot's Σ N and Σ lum Î over the patch around pixel `centre`: the
+                // pixels of the square of radius r, in the image, whose texture is not
+                // black and whose geometry weight to the centre (no spatial term) is
+                // at least PATCH_GEOMETRY, the centre itself whatever its geometry.
+                let radius = match params.mixing {
+                    Mixing::Consistent => params.patch_radius as i32,
+                    _ => 0,
+                };
+                let patch = |centre: usize| {
+                    // (centre's counts, patch's counts, centre's Σ lum Î, patch's).
+                    let mut sums = [(); 4].map(|_| vec![0.0f64; n_slots]);
+                    let (cx, cy) = ((centre % w) as i32, (centre / w) as i32);
+                    for ey in -radius..=radius {
+                        for ex in -radius..=radius {
+                            let (qx, qy) = (cx + ex, cy + ey);
+                            if qx < 0 || qy < 0 || qx >= w as i32 || qy >= ht as i32 {
+                                continue;
+                            }
+                            let q = qy as usize * w + qx as usize;
+                            let matches = q == centre
+                                || geometry.weight(centre, q, 0, 0)
+                                    >= crate::geometry::PATCH_GEOMETRY;
+                            if luminance(texture[q]) <= BLACK || !matches {
+                                continue;
+                            }
+                            for c in clusters
+                                .of(q)
+                                .iter()
+                                .filter(|c| !c.is_outlier() && c.n_samples() > 0)
+                            {
+                                let slot = slot_of(c.min, c.max);
+                                let (n, l) = (c.n_samples() as f64, luminance(c.irradiance) as f64);
+                                if q == centre {
+                                    sums[0][slot] += n;
+                                    sums[2][slot] += l;
+                                }
+                                sums[1][slot] += n;
+                                sums[3][slot] += l;
+                            }
+                        }
+                    }
+                    let [a, b, c, d] = sums;
+                    (a, b, c, d)
+                };
                 let (mut num, mut den) = (vec![[0.0f64; 3]; n_slots], vec![0.0f64; n_slots]);
                 let consistent = params.mixing == Mixing::Consistent;
                 // The window's Σ W·f·Î per slot (f = 1 in p's bands), before T_p.
@@ -422,10 +511,50 @@ mod tests {
                                 }
                             }
                         }
-                        let nu = (dof as f64 - 1.0).max(1.0);
+                        let mut x = chi2.max(0.0) / (2.0 * (dof as f64 - 1.0).max(1.0));
+                        if radius > 0 {
+                            // The patch test: the same terms between the two patches'
+                            // sums, their rings weighed by w, over every slot either
+                            // has samples in; the larger of that exponent and the one
+                            // with w = 0, the two pixels' own (of their non-black
+                            // clusters).
+                            let (pc, qc) = (patch(p), patch(q));
+                            let exponent = |w: f64| {
+                                // Ñ = centre + w·ring and V = centre + w²·ring of a slot.
+                                let pooled = |centre: &[f64], whole: &[f64], slot: usize| {
+                                    let ring = whole[slot] - centre[slot];
+                                    (centre[slot] + w * ring, centre[slot] + w * w * ring)
+                                };
+                                let (mut chi2, mut dof) = (0.0, 0);
+                                for slot in 0..n_slots {
+                                    let (a, var_a) = pooled(&pc.0, &pc.1, slot);
+                                    let (b, var_b) = pooled(&qc.0, &qc.1, slot);
+                                    if a + b > 0.0 {
+                                        chi2 += (a - b) * (a - b) / (var_a + var_b);
+                                        dof += 1;
+                                    }
+                                    if slot % 2 == 1 && a > 0.0 && b > 0.0 {
+                                        let (lum_a, _) = pooled(&pc.2, &pc.3, slot);
+                                        let (lum_b, _) = pooled(&qc.2, &qc.3, slot);
+                                        let band = &bands[slot / 2];
+                                        let m_own = luminance(band.3) as f64 / band.1 as f64;
+                                        let (lo, hi) = (band.0[0] as f64, band.0[1] as f64);
+                                        let spread = (mu as f64 * m_own).powi(2) / 3.0;
+                                        let var = ((hi - lo).powi(2) / 12.0).max(spread);
+                                        let t2 = (lum_a / a - lum_b / b).powi(2)
+                                            / var
+                                            / (var_a / (a * a) + var_b / (b * b));
+                                        chi2 += (t2 - gather::MEAN_TEST_SLACK as f64).max(0.0);
+                                        dof += 1;
+                                    }
+                                }
+                                chi2.max(0.0) / (2.0 * (dof as f64 - 1.0).max(1.0))
+                            };
+                            let w = (patches::RING_SAMPLES as f64 / n_p_all.max(1.0)).min(1.0);
+                            x = exponent(w).max(exponent(0.0));
+                        }
                         // In f32, 0 past e^-87 and below f32's normal range, as the
                         // filter's ω.
-                        let x = chi2.max(0.0) / (2.0 * nu);
                         let omega = if x <= 87.0 {
                             g as f32 * (-x).exp() as f32
                         } else {
@@ -554,24 +683,42 @@ mod tests {
             (5, 5, 1, 5),
             (7, 37, 5, 6),
             (6, 6, 5, 7),
+            (8, 9, 7, 8),
         ];
-        // The last at 3000 spp: counts past the weight table, weighed from ln n!.
-        let spp = |seed| if seed == 7 { 3000 } else { 16 };
+        // Seed 7 at 3000 spp: counts past the weight table, weighed from ln n!, and a
+        // patch's ring weighed 16 / 3000; seed 8 at 48 spp, a ring weighed about 1/3.
+        let spp = |seed| match seed {
+            7 => 3000,
+            8 => 48,
+            _ => 16,
+        };
         for ((width, height, window, seed), mixing) in cases
             .into_iter()
             .flat_map(|case| [(case, Mixing::Consistent), (case, Mixing::Paper)])
         {
             let (capture, params) = random_case_at(width, height, window, spp(seed), seed);
             let params = FilterParams { mixing, ..params };
-            let fast = poisson_filter(&capture, &params).unwrap();
-            let slow = reference(&capture, &params);
-            for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
-                for ch in 0..3 {
-                    let tolerance = 1e-4 * b[ch].abs().max(1e-3);
-                    assert!(
-                        (a[ch] - b[ch]).abs() <= tolerance,
-                        "{width}×{height}, σ {window}, {mixing:?}, pixel {i}: {a:?} against {b:?}"
-                    );
+            // The patch test on the cases it can differ in (the paper's mixing has none).
+            let radii = if mixing == Mixing::Consistent {
+                0..=2
+            } else {
+                0..=0
+            };
+            for patch_radius in radii {
+                let params = FilterParams {
+                    patch_radius,
+                    ..params
+                };
+                let fast = poisson_filter(&capture, &params).unwrap();
+                let slow = reference(&capture, &params);
+                for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
+                    for ch in 0..3 {
+                        let tolerance = 1e-4 * b[ch].abs().max(1e-3);
+                        assert!(
+                            (a[ch] - b[ch]).abs() <= tolerance,
+                            "{width}×{height}, σ {window}, {mixing:?}, patch radius {patch_radius}, pixel {i}: {a:?} against {b:?}"
+                        );
+                    }
                 }
             }
         }
@@ -583,16 +730,22 @@ mod tests {
     fn every_instruction_set_gives_the_same_image() {
         for (width, height, window, seed) in [(37, 23, 11, 7), (9, 7, 5, 8)] {
             let (capture, params) = random_case(width, height, window, seed);
-            let best = poisson_filter(&capture, &params).unwrap();
-            let baseline =
-                crate::simd::with_baseline_only(|| poisson_filter(&capture, &params).unwrap());
-            assert!(
-                best.iter()
-                    .flatten()
-                    .zip(baseline.iter().flatten())
-                    .all(|(a, b)| a.to_bits() == b.to_bits()),
-                "{width}×{height}, σ {window}"
-            );
+            for patch_radius in [0, 1] {
+                let params = FilterParams {
+                    patch_radius,
+                    ..params
+                };
+                let best = poisson_filter(&capture, &params).unwrap();
+                let baseline =
+                    crate::simd::with_baseline_only(|| poisson_filter(&capture, &params).unwrap());
+                assert!(
+                    best.iter()
+                        .flatten()
+                        .zip(baseline.iter().flatten())
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "{width}×{height}, σ {window}, patch radius {patch_radius}"
+                );
+            }
         }
     }
 }

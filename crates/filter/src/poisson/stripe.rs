@@ -69,7 +69,7 @@ impl Stripe {
     /// weight: outliers, clusters without samples or with a value that is not finite
     /// (only in a damaged capture), and pixels with a black texel, which carry no
     /// information about illumination.
-    pub fn fill(&mut self, layer: &Layer, width: usize, y0: usize, y1: usize) {
+    pub fn fill(&mut self, layer: &Layer, width: usize, (y0, y1): (usize, usize)) {
         self.width = width;
         self.y0 = y0;
         self.offsets.clear();

@@ -262,7 +262,7 @@ def filter(
 
 
 def _filter_options(a):
-    options = dict(method=a.method, sigma=a.sigma, mu=a.mu, mixing=a.mixing)
+    options = dict(method=a.method, sigma=a.sigma, mu=a.mu, mixing=a.mixing, patch_radius=a.patch_radius)
     for name in ("density", "mixture_prior"):
         if getattr(a, name) is not None:
             options[name] = getattr(a, name)
@@ -309,6 +309,7 @@ def main(argv=None):
     f.add_argument("--mu", type=float, default=defaults["mu"])
     f.add_argument("--mixing", default=defaults["mixing"], choices=piaf.MIXINGS)
     f.add_argument("--mixture-prior", type=float, dest="mixture_prior")
+    f.add_argument("--patch-radius", type=int, default=defaults["patch_radius"], dest="patch_radius")
     f.add_argument("--no-rejection", action="store_true")
     f.add_argument("--no-energy-keep", action="store_true")
     f.add_argument("--verify", action="store_true", help="check every checksum of the capture first")

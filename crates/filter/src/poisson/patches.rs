@@ -1,0 +1,453 @@
+//! The consistent mixing's similarity test between patches (docs/filter.md, "The
+//! similarity test between patches"), for a block of four targets and one layer.
+//!
+//! ω_c is the test of `gather::similarities` with each slot's count N^s and each band's
+//! Σ lum Î summed over the (2r + 1)² pixels around c and around p (the patches), all
+//! put in p's slots, in place of the two pixels' own. Where the light differs (a shadow's
+//! edge), each term of χ² grows about (2r + 1)²-fold for the same degrees of freedom, so
+//! that an edge a pixel's few samples cannot show is seen; where it does not, χ² stays
+//! near ν. Only patch pixels whose geometry matches the patch's centre's
+//! (`Geometry::patch_exclusions`) and whose texture is not black (those are not in the
+//! stripe) are summed.
+//!
+//! The exponent is the larger of the patches' and the two pixels' own, so that the test
+//! never keeps a neighbour that the pixels' own test rejects: patches are alike where an
+//! edge runs through p (a checker's black square leaves a band of p's samples unlit,
+//! which its black neighbours, left out of the patch, do not show). The weighing is
+//! unchanged: c's own clusters weighed by ω_c.
+//!
+//! For the block: the slots of every cluster in the four windows and r pixels around
+//! them, their counts and Σ lum Î per pixel and slot in a dense table (lane t for target
+//! t), p's patch sums, then each window pixel's patch sums, χ² and ω, and the weighing.
+
+use wide::{f32x4, i32x4};
+
+use super::bands::{LANES, LaneBands, SLOT_INDEX};
+use super::gather::{MEAN_TEST_SLACK, row_slots, weigh_clusters};
+use super::stripe::Stripe;
+use super::target::Target;
+use crate::geometry::exp_neg;
+use crate::simd::Instructions;
+
+/// Working memory, reused from block to block.
+#[derive(Default)]
+pub(super) struct PatchScratch {
+    /// The slots of the window rows' clusters in the four targets, row after row, and
+    /// where each row's start.
+    slots: Vec<i32x4>,
+    row_starts: Vec<usize>,
+    several: Vec<u32>,
+    /// Per region pixel and slot: Σ N and Σ lum Î, lane t for target t; 0 outside the
+    /// image.
+    counts: Vec<f32x4>,
+    lums: Vec<f32x4>,
+    /// The same summed over the 2r + 1 rows around each window row.
+    column_counts: Vec<f32x4>,
+    column_lums: Vec<f32x4>,
+    /// The same summed over each window pixel's patch.
+    patch_counts: Vec<f32x4>,
+    patch_lums: Vec<f32x4>,
+    /// Per slot, p's patch: the count and Σ lum Î of its centre and of its ring (the
+    /// other pixels), and 1 / the variance of one sample's lum Î in p's band
+    /// (`Target::slot_stats`).
+    p_centre: [Vec<f32x4>; 2],
+    p_ring: [Vec<f32x4>; 2],
+    p_inv_vars: Vec<f32x4>,
+    /// ω of every window pixel, laid out as the block's geometry weights.
+    omega: Vec<f32x4>,
+}
+
+/// What one block's windows are, for one layer.
+pub(super) struct Block<'a> {
+    pub held: &'a Stripe,
+    /// Every image pixel's patch (`Geometry::patch_exclusions`).
+    pub exclusions: &'a [u32],
+    pub size: (usize, usize),
+    /// r: patches of (2r + 1)² pixels.
+    pub radius: usize,
+    /// The columns (`columns.0..=columns.1`) and rows (`rows.0..rows.1`) the four
+    /// windows cover together.
+    pub columns: (usize, usize),
+    pub rows: (usize, usize),
+    /// The image column and row of the geometry weights' first entry, and their row
+    /// length: `geometry[i * row + j]` is W_g·W_n at (first.0 + j, first.1 + i), 0
+    /// outside a target's window.
+    pub first: (isize, isize),
+    pub row: usize,
+    pub geometry: &'a [f32x4],
+    /// The targets' pixels (`None` past the image).
+    pub pixels: [Option<usize>; LANES],
+    /// The targets' bounds of a gap's f̂_s.
+    pub caps: f32x4,
+}
+
+/// Adds the block's windows to the four targets' window sums, each window pixel weighed
+/// by the ω of the patch test. Runs the copy compiled for x86-64-v3 where the CPU has it
+/// (`crate::simd`).
+pub(super) fn gather_block(
+    instructions: Instructions,
+    lanes: &LaneBands,
+    targets: &mut [Target; LANES],
+    block: &Block,
+    scratch: &mut PatchScratch,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if instructions.x86_64_v3() {
+        #[target_feature(enable = "avx2,fma,bmi1,bmi2")]
+        fn x86_64_v3(
+            lanes: &LaneBands,
+            targets: &mut [Target; LANES],
+            block: &Block,
+            scratch: &mut PatchScratch,
+        ) {
+            gather_block_with(lanes, targets, block, scratch)
+        }
+        // SAFETY: the CPU has every feature `x86_64_v3` is compiled for.
+        #[allow(unsafe_code)]
+        return unsafe { x86_64_v3(lanes, targets, block, scratch) };
+    }
+    gather_block_with(lanes, targets, block, scratch)
+}
+
+/// [`gather_block`]'s body, compiled once for each instruction set.
+#[inline(always)]
+fn gather_block_with(
+    lanes: &LaneBands,
+    targets: &mut [Target; LANES],
+    block: &Block,
+    s: &mut PatchScratch,
+) {
+    let (width, height) = block.size;
+    let r = block.radius;
+    let (cx0, cx1) = block.columns;
+    let (qy0, qy1) = block.rows;
+    // The region: the windows and r pixels around them, also past the image's edge
+    // (where it is 0), so that every patch is a square of it. Region column i is image
+    // column cx0 + i − r, region row i image row qy0 + i − r.
+    let (region_row, region_rows) = (cx1 - cx0 + 1 + 2 * r, qy1 - qy0 + 2 * r);
+    let n_slots = 2 * lanes.len() + 1;
+    for table in [&mut s.counts, &mut s.lums] {
+        table.clear();
+        table.resize(region_row * region_rows * n_slots, f32x4::ZERO);
+    }
+    s.slots.clear();
+    s.row_starts.clear();
+    let (ex0, ex1) = (cx0.saturating_sub(r), (cx1 + r).min(width - 1));
+    for y in qy0.saturating_sub(r)..(qy1 + r).min(height) {
+        let row = block.held.row(y, ex0, ex1);
+        let start = s.slots.len();
+        s.row_starts.push(start);
+        s.slots.resize(start + row.min.len(), i32x4::ZERO);
+        row_slots(lanes, &row, &mut s.slots[start..], &mut s.several);
+        let base = (y + r - qy0) * region_row;
+        let counts: &mut [f32] = bytemuck::cast_slice_mut(&mut s.counts);
+        let lums: &mut [f32] = bytemuck::cast_slice_mut(&mut s.lums);
+        for ((slot, c), &column) in s.slots[start..].iter().zip(row.clusters).zip(row.columns) {
+            // column ≥ cx0 − r: the region's column column + r − cx0.
+            let cell = (base + column as usize + r - cx0) * n_slots;
+            let (n, lum) = (c.sums.to_array()[3], c.lums.to_array()[2]);
+            for (t, &slot) in slot.to_array().iter().enumerate() {
+                let i = (cell + (slot as usize & (SLOT_INDEX - 1))) * LANES + t;
+                counts[i] += n;
+                lums[i] += lum;
+            }
+        }
+    }
+    box_sums(s, r, (region_row, region_rows), n_slots);
+    // A window pixel's patch: its box less the pixels left out of it.
+    let window_row = cx1 - cx0 + 1;
+    let exclusions = |x: usize, y: usize| block.exclusions[y * width + x];
+    for y in qy0..qy1 {
+        for x in cx0..=cx1 {
+            let left_out = exclusions(x, y);
+            if left_out != 0 {
+                let cell = (y - qy0) * window_row + x - cx0;
+                let centre = (y - qy0 + r) * region_row + x - cx0 + r;
+                leave_out(s, cell, centre, left_out, r, region_row, n_slots);
+            }
+        }
+    }
+    // Where a window pixel's patch sums start, and its own sums in the region.
+    let patch_of = |x: usize, y: usize| ((y - qy0) * window_row + x - cx0) * n_slots;
+    let cell_of = |x: usize, y: usize| ((y - qy0 + r) * region_row + x - cx0 + r) * n_slots;
+
+    // p's patch, lane t from target t's, and the weight of its ring.
+    let [p_counts, p_lums] = &mut s.p_centre;
+    let [ring_counts, ring_lums] = &mut s.p_ring;
+    for v in [p_counts, p_lums, ring_counts, ring_lums, &mut s.p_inv_vars] {
+        v.clear();
+        v.resize(n_slots, f32x4::ZERO);
+    }
+    for (t, p) in block.pixels.iter().enumerate() {
+        let Some(p) = *p else { continue };
+        let (x, y) = (p % width, p / width);
+        let (at, centre) = (patch_of(x, y), cell_of(x, y));
+        for k in 0..n_slots {
+            let lane = |v: &[f32x4], i: usize| v[i].to_array()[t];
+            let (n, lum) = (lane(&s.patch_counts, at + k), lane(&s.patch_lums, at + k));
+            let (n_c, lum_c) = (lane(&s.counts, centre + k), lane(&s.lums, centre + k));
+            set_lane(&mut s.p_centre[0][k], t, n_c);
+            set_lane(&mut s.p_centre[1][k], t, lum_c);
+            set_lane(&mut s.p_ring[0][k], t, n - n_c);
+            set_lane(&mut s.p_ring[1][k], t, lum - lum_c);
+            set_lane(
+                &mut s.p_inv_vars[k],
+                t,
+                targets[t].slot_stats[k].to_array()[2],
+            );
+        }
+    }
+    let ring_weight = f32x4::new(std::array::from_fn(|t| {
+        (RING_SAMPLES / targets[t].n_p_all.max(1.0)).min(1.0)
+    }));
+
+    // ω of every window pixel.
+    s.omega.clear();
+    s.omega.resize(block.geometry.len(), f32x4::ZERO);
+    let tiny = f32x4::splat(f32::MIN_POSITIVE);
+    for y in qy0..qy1 {
+        let i = (y as isize - block.first.1) as usize;
+        for x in cx0..=cx1 {
+            let j = (x as isize - block.first.0) as usize;
+            let g = block.geometry[i * block.row + j];
+            if !g.simd_gt(f32x4::ZERO).any() {
+                continue;
+            }
+            let (at, centre) = (patch_of(x, y), cell_of(x, y));
+            let c = Patch {
+                centre: [&s.counts[centre..][..n_slots], &s.lums[centre..][..n_slots]],
+                whole: [
+                    &s.patch_counts[at..][..n_slots],
+                    &s.patch_lums[at..][..n_slots],
+                ],
+            };
+            let exponent = chi2_exponent(s, ring_weight, c);
+            let weight = g * exp_neg(exponent);
+            s.omega[i * block.row + j] = weight & weight.simd_ge(tiny);
+        }
+    }
+
+    // The weighing, window row by window row.
+    let first_row = qy0.saturating_sub(r);
+    for y in qy0..qy1 {
+        let row = block.held.row(y, cx0, cx1);
+        let before = if cx0 > ex0 {
+            block.held.row(y, ex0, cx0 - 1).min.len()
+        } else {
+            0
+        };
+        let start = s.row_starts[y - first_row] + before;
+        let slots = &s.slots[start..start + row.min.len()];
+        let i = (y as isize - block.first.1) as usize;
+        let omega = &s.omega[i * block.row..(i + 1) * block.row];
+        weigh_clusters(targets, &row, slots, omega, block.first.0, block.caps);
+    }
+}
+
+/// Each window pixel's (2r + 1)² box of the region's sums, into `s.patch_counts` and
+/// `s.patch_lums` (window pixel after window pixel, n_slots each): the 2r + 1 rows
+/// around each window row first, then the 2r + 1 columns of those.
+#[inline(always)]
+fn box_sums(
+    s: &mut PatchScratch,
+    r: usize,
+    (region_row, region_rows): (usize, usize),
+    n_slots: usize,
+) {
+    let (window_row, window_rows) = (region_row - 2 * r, region_rows - 2 * r);
+    let run = region_row * n_slots;
+    for (table, columns) in [
+        (&s.counts, &mut s.column_counts),
+        (&s.lums, &mut s.column_lums),
+    ] {
+        // Each entry is written before it is read: no need to clear.
+        if columns.len() < window_rows * run {
+            columns.resize(window_rows * run, f32x4::ZERO);
+        }
+        for (y, out) in columns[..window_rows * run]
+            .chunks_exact_mut(run)
+            .enumerate()
+        {
+            out.copy_from_slice(&table[y * run..(y + 1) * run]);
+            for dy in 1..=2 * r {
+                let add = &table[(y + dy) * run..(y + dy + 1) * run];
+                for (o, &v) in out.iter_mut().zip(add) {
+                    *o += v;
+                }
+            }
+        }
+    }
+    let patch = window_row * n_slots;
+    for (columns, boxes) in [
+        (&s.column_counts, &mut s.patch_counts),
+        (&s.column_lums, &mut s.patch_lums),
+    ] {
+        if boxes.len() < window_rows * patch {
+            boxes.resize(window_rows * patch, f32x4::ZERO);
+        }
+        for (y, out) in boxes[..window_rows * patch]
+            .chunks_exact_mut(patch)
+            .enumerate()
+        {
+            let row = &columns[y * run..(y + 1) * run];
+            out.copy_from_slice(&row[..patch]);
+            for dx in 1..=2 * r {
+                let add = &row[dx * n_slots..dx * n_slots + patch];
+                for (o, &v) in out.iter_mut().zip(add) {
+                    *o += v;
+                }
+            }
+        }
+    }
+}
+
+/// Takes the pixels of `left_out` (bits as in `Geometry::patch_exclusions`) out of the
+/// box of window pixel `cell`, whose centre is region pixel `centre`.
+#[inline(always)]
+fn leave_out(
+    s: &mut PatchScratch,
+    cell: usize,
+    centre: usize,
+    left_out: u32,
+    r: usize,
+    region_row: usize,
+    n_slots: usize,
+) {
+    let side = 2 * r + 1;
+    let mut bits = left_out;
+    let (out_c, out_l) = (
+        &mut s.patch_counts[cell * n_slots..][..n_slots],
+        &mut s.patch_lums[cell * n_slots..][..n_slots],
+    );
+    while bits != 0 {
+        let bit = bits.trailing_zeros() as usize;
+        bits &= bits - 1;
+        let (ex, ey) = (bit % side, bit / side);
+        let at = (centre + ey * region_row + ex) - (r * region_row + r);
+        let (c, l) = (
+            &s.counts[at * n_slots..][..n_slots],
+            &s.lums[at * n_slots..][..n_slots],
+        );
+        for (o, &v) in out_c.iter_mut().zip(c) {
+            *o -= v;
+        }
+        for (o, &v) in out_l.iter_mut().zip(l) {
+            *o -= v;
+        }
+    }
+}
+
+/// A window pixel's sums per slot, [counts, Σ lum Î]: of its own clusters, and of its
+/// whole patch.
+#[derive(Clone, Copy)]
+struct Patch<'a> {
+    centre: [&'a [f32x4]; 2],
+    whole: [&'a [f32x4]; 2],
+}
+
+/// The exponent of ω_c, lane by lane: the larger of χ² / 2ν of `gather::similarities`
+/// between p's patch (in `s`) and c's, and between the two pixels' own samples. Each
+/// patch's ring (its pixels but the centre) counts with weight w = `ring_weight`: per
+/// slot Ñ = N_centre + w·N_ring, L̃ likewise for Σ lum Î, and V = N_centre + w²·N_ring
+/// for the variance of Ñ;
+///   χ² = Σ_s (Ñ_p − Ñ_c)² / (V_p + V_c)
+///        + Σ_{p's bands both have samples in} max(0, t² − slack),
+///   t² = (L̃_p/Ñ_p − L̃_c/Ñ_c)² / (v_p (V_p/Ñ_p² + V_c/Ñ_c²)),
+/// with v_p the variance of one sample's lum Î in p's band; one degree of freedom for
+/// each slot either has samples in and each band both have samples in, ν = max(1,
+/// degrees of freedom − 1). The pixels' test is the same with w = 0. With w = 1 the
+/// patches' terms are those of the pixels' test for the patches' summed samples.
+#[inline(always)]
+fn chi2_exponent(s: &PatchScratch, w: f32x4, c: Patch) -> f32x4 {
+    let [centre_n, centre_l] = c.centre;
+    let [whole_n, whole_l] = c.whole;
+    let w2 = w * w;
+    let (mut patches, mut pixels) = (Chi2::default(), Chi2::default());
+    for k in 0..centre_n.len() {
+        let (p_centre, p_ring) = (s.p_centre[0][k], s.p_ring[0][k]);
+        let (c_centre, c_ring) = (centre_n[k], whole_n[k] - centre_n[k]);
+        let (a, b) = (p_centre + w * p_ring, c_centre + w * c_ring);
+        let (var_a, var_b) = (p_centre + w2 * p_ring, c_centre + w2 * c_ring);
+        if k % 2 == 0 {
+            patches.gap(a, b, var_a + var_b);
+            pixels.gap(p_centre, c_centre, p_centre + c_centre);
+        } else {
+            let lum_a = s.p_centre[1][k] + w * s.p_ring[1][k];
+            let lum_b = centre_l[k] + w * (whole_l[k] - centre_l[k]);
+            let inv_var = s.p_inv_vars[k];
+            patches.band([a, b], [var_a, var_b], [lum_a, lum_b], inv_var);
+            let (p_lum, c_lum) = (s.p_centre[1][k], centre_l[k]);
+            let pixel_counts = [p_centre, c_centre];
+            pixels.band(pixel_counts, pixel_counts, [p_lum, c_lum], inv_var);
+        }
+    }
+    patches.exponent().fast_max(pixels.exponent())
+}
+
+/// A χ² statistic and its degrees of freedom, summed slot by slot, lane by lane.
+#[derive(Default)]
+struct Chi2 {
+    chi2: f32x4,
+    dof: f32x4,
+}
+
+impl Chi2 {
+    /// A gap's term: (a − b)² / (V_a + V_b), where either has samples.
+    #[inline(always)]
+    fn gap(&mut self, a: f32x4, b: f32x4, var: f32x4) {
+        let tiny = f32x4::splat(f32::MIN_POSITIVE);
+        let any = (a + b).simd_gt(f32x4::ZERO);
+        let d = a - b;
+        self.chi2 += (d * d / var.fast_max(tiny)) & any;
+        self.dof += f32x4::ONE & any;
+    }
+
+    /// A band's count term, and its mean test where both have samples, with one
+    /// division: r = 1 / ((V_a + V_b) · M), M = V_a b² + V_b a², so that
+    ///   (a − b)² / (V_a + V_b) = (a − b)² M r,
+    ///   t² = (L_a/a − L_b/b)² / (v (V_a/a² + V_b/b²)) = (L_a b − L_b a)² (V_a + V_b) r / v.
+    #[inline(always)]
+    fn band(
+        &mut self,
+        [a, b]: [f32x4; 2],
+        [var_a, var_b]: [f32x4; 2],
+        [lum_a, lum_b]: [f32x4; 2],
+        inv_var: f32x4,
+    ) {
+        let tiny = f32x4::splat(f32::MIN_POSITIVE);
+        let slack = f32x4::splat(MEAN_TEST_SLACK);
+        let var = var_a + var_b;
+        let shared = a.simd_gt(f32x4::ZERO) & b.simd_gt(f32x4::ZERO);
+        // Where one has no samples M = 0: the count term is then (a − b)² / V alone.
+        let m = shared.select(var_a * b * b + var_b * a * a, f32x4::ONE);
+        let r = f32x4::ONE / (var * m).fast_max(tiny);
+        let any = (a + b).simd_gt(f32x4::ZERO);
+        let d = a - b;
+        self.chi2 += (d * d * m * r) & any;
+        self.dof += f32x4::ONE & any;
+        let e = lum_a * b - lum_b * a;
+        let t2 = e * e * var * r * inv_var;
+        self.chi2 += (t2 - slack).fast_max(f32x4::ZERO) & shared;
+        self.dof += f32x4::ONE & shared;
+    }
+
+    /// χ² / 2ν, ν = max(1, degrees of freedom − 1).
+    #[inline(always)]
+    fn exponent(&self) -> f32x4 {
+        let nu = (self.dof - f32x4::ONE).fast_max(f32x4::ONE);
+        self.chi2.fast_max(f32x4::ZERO) / (nu + nu)
+    }
+}
+
+/// The samples p has in a layer up to which its patch's ring counts fully (w = 1);
+/// beyond, w = RING_SAMPLES / N_p, so that as the count grows the test tends to the two
+/// pixels' own and stays consistent: a patch test alone keeps a neighbour whose patch
+/// looks like p's where p itself differs (a caustic's thin line). Measured at 256²
+/// (docs/filter.md, "The similarity test between patches"): 8, 16, 32, 64.
+pub(super) const RING_SAMPLES: f32 = 16.0;
+
+fn set_lane(v: &mut f32x4, t: usize, value: f32) {
+    let mut a = v.to_array();
+    a[t] = value;
+    *v = f32x4::new(a);
+}
