@@ -103,8 +103,8 @@ pub struct FilterArgs {
     #[arg(long, default_value_t = piaf::Writing::default().exposure)]
     pub exposure: f32,
     /// Filter only the band of rows Y0..Y1 (row 0 at the top, Y1 excluded), reading only
-    /// those rows of the capture and the rows the windows reach (2 × σ/2 above and below
-    /// with noise removal): an EXR of the band, placed in the whole image's frame, for
+    /// those rows of the capture and the rows the windows reach (2 × σ/2 + the patch
+    /// radius above and below with noise removal): an EXR of the band, placed in the whole image's frame, for
     /// `piaf stitch` to put together with the other bands (docs/render-farm.md).
     #[arg(long, value_name = "Y0..Y1")]
     pub rows: Option<String>,

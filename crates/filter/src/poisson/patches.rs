@@ -210,7 +210,8 @@ fn gather_block_with(
         for x in cx0..=cx1 {
             let j = (x as isize - block.first.0) as usize;
             let g = block.geometry[i * block.row + j];
-            if !g.simd_gt(f32x4::ZERO).any() {
+            // A pixel without clusters (a black texel) has nothing to weigh.
+            if !g.simd_gt(f32x4::ZERO).any() || !block.held.has_clusters(x, y) {
                 continue;
             }
             let (at, centre) = (patch_of(x, y), cell_of(x, y));
@@ -268,13 +269,7 @@ fn box_sums(
             .chunks_exact_mut(run)
             .enumerate()
         {
-            out.copy_from_slice(&table[y * run..(y + 1) * run]);
-            for dy in 1..=2 * r {
-                let add = &table[(y + dy) * run..(y + dy + 1) * run];
-                for (o, &v) in out.iter_mut().zip(add) {
-                    *o += v;
-                }
-            }
+            sum_of_runs(out, |d| &table[(y + d) * run..(y + d + 1) * run], 2 * r + 1);
         }
     }
     let patch = window_row * n_slots;
@@ -290,10 +285,25 @@ fn box_sums(
             .enumerate()
         {
             let row = &columns[y * run..(y + 1) * run];
-            out.copy_from_slice(&row[..patch]);
-            for dx in 1..=2 * r {
-                let add = &row[dx * n_slots..dx * n_slots + patch];
-                for (o, &v) in out.iter_mut().zip(add) {
+            sum_of_runs(out, |d| &row[d * n_slots..d * n_slots + patch], 2 * r + 1);
+        }
+    }
+}
+
+/// `out[i]` = Σ_d `run(d)[i]` over d in 0..n, added in that order, in one pass.
+#[inline(always)]
+fn sum_of_runs<'a>(out: &mut [f32x4], run: impl Fn(usize) -> &'a [f32x4], n: usize) {
+    match n {
+        3 => {
+            let (a, b, c) = (run(0), run(1), run(2));
+            for (((o, &a), &b), &c) in out.iter_mut().zip(a).zip(b).zip(c) {
+                *o = a + b + c;
+            }
+        }
+        _ => {
+            out.copy_from_slice(&run(0)[..out.len()]);
+            for d in 1..n {
+                for (o, &v) in out.iter_mut().zip(run(d)) {
                     *o += v;
                 }
             }

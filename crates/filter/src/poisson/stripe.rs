@@ -106,6 +106,13 @@ impl Stripe {
         }
     }
 
+    /// Whether pixel (x, y) holds a usable cluster.
+    #[inline]
+    pub fn has_clusters(&self, x: usize, y: usize) -> bool {
+        let i = (y - self.y0) * self.width + x;
+        self.offsets[i + 1] > self.offsets[i]
+    }
+
     /// The clusters of row `y` in columns `x0..=x1`.
     #[inline]
     pub fn row(&self, y: usize, x0: usize, x1: usize) -> RowClusters<'_> {
