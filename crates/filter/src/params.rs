@@ -96,7 +96,8 @@ pub enum Mixing {
     /// The default, a consistent estimator: every window pixel c gets one weight
     /// ω_c = W_g·W_n·exp(−χ²_pc / 2ν_pc) for all its bands, from how far its counts per
     /// band and gap, and its mean in each band both have samples in, lie from p's (a χ²
-    /// statistic with ν_pc degrees of freedom); the pixel is Σ_c ω_c·R̂_cp / Σ_c ω_c·N_c
+    /// statistic with ν_pc degrees of freedom; by default also those of the patches
+    /// around the two, `patch_radius`); the pixel is Σ_c ω_c·R̂_cp / Σ_c ω_c·N_c
     /// over all bands, with each band's colour from p's own samples, shrunk toward the
     /// window's. One weight per pixel cannot tilt the mixture between bands, and as the
     /// sample count grows ω keeps only neighbours whose samples are distributed as p's

@@ -14,7 +14,8 @@
 //! 4. The pixel's layer radiance (`target`) mixes the bands' filtered means. By
 //!    default (`Mixing::Consistent`) each band enters with the share of samples it has
 //!    in p and in the window pixels most like p, one similarity weight ω per window
-//!    pixel (`gather::similarities`); the paper's reading (`Mixing::Paper`) is
+//!    pixel (`gather::similarities`; by default `patches`, which compares the 3 × 3
+//!    patches around the two pixels as well); the paper's reading (`Mixing::Paper`) is
 //!    Σ_K Σ_c W·R̂_cp / Σ_K Σ_c W·N_c, a weighted mean over samples. With either, a 1×1
 //!    window gives the path-traced layer.
 //!
