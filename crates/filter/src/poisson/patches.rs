@@ -55,6 +55,10 @@ pub(super) struct PatchScratch {
     p_inv_vars: Vec<f32x4>,
     /// ω of every window pixel, laid out as the block's geometry weights.
     omega: Vec<f32x4>,
+    /// Whether any cluster of the region lies in each slot of any target, and those
+    /// slots: the others add nothing to any χ² (their terms are exactly 0).
+    in_use: Vec<bool>,
+    used: Vec<usize>,
 }
 
 /// What one block's windows are, for one layer.
@@ -132,6 +136,8 @@ fn gather_block_with(
     }
     s.slots.clear();
     s.row_starts.clear();
+    s.in_use.clear();
+    s.in_use.resize(n_slots, false);
     let (ex0, ex1) = (cx0.saturating_sub(r), (cx1 + r).min(width - 1));
     for y in qy0.saturating_sub(r)..(qy1 + r).min(height) {
         let row = block.held.row(y, ex0, ex1);
@@ -147,13 +153,17 @@ fn gather_block_with(
             let cell = (base + column as usize + r - cx0) * n_slots;
             let (n, lum) = (c.sums.to_array()[3], c.lums.to_array()[2]);
             for (t, &slot) in slot.to_array().iter().enumerate() {
-                let i = (cell + (slot as usize & (SLOT_INDEX - 1))) * LANES + t;
+                let k = slot as usize & (SLOT_INDEX - 1);
+                let i = (cell + k) * LANES + t;
                 counts[i] += n;
                 lums[i] += lum;
+                s.in_use[k] = true;
             }
         }
     }
     box_sums(s, r, (region_row, region_rows), n_slots);
+    s.used.clear();
+    s.used.extend((0..n_slots).filter(|&k| s.in_use[k]));
     // A window pixel's patch: its box less the pixels left out of it.
     let window_row = cx1 - cx0 + 1;
     let exclusions = |x: usize, y: usize| block.exclusions[y * width + x];
@@ -373,7 +383,7 @@ fn chi2_exponent(s: &PatchScratch, w: f32x4, c: Patch) -> f32x4 {
     let [whole_n, whole_l] = c.whole;
     let w2 = w * w;
     let (mut patches, mut pixels) = (Chi2::default(), Chi2::default());
-    for k in 0..centre_n.len() {
+    for &k in &s.used {
         let (p_centre, p_ring) = (s.p_centre[0][k], s.p_ring[0][k]);
         let (c_centre, c_ring) = (centre_n[k], whole_n[k] - centre_n[k]);
         let (a, b) = (p_centre + w * p_ring, c_centre + w * c_ring);
