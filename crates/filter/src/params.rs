@@ -57,6 +57,16 @@ impl FilterParams {
         }
     }
 
+    /// The patch radius the Poisson filter uses: `patch_radius` with the consistent
+    /// mixing, 0 with the others (which have no similarity test). The filter reads the
+    /// pixels up to σ/2 plus this many pixels away.
+    pub fn patch_radius_used(&self) -> u32 {
+        match self.mixing {
+            Mixing::Consistent => self.patch_radius,
+            _ => 0,
+        }
+    }
+
     pub fn check(&self) -> Result<(), FilterError> {
         let bad = |m: String| Err(FilterError::Params(m));
         if self.window_px == 0 || self.window_px.is_multiple_of(2) || self.window_px > 127 {

@@ -2,7 +2,7 @@
 //!
 //! The build targets baseline x86-64 (SSE2), which runs on any x86-64 CPU. Where the
 //! CPU also has AVX2 and FMA (x86-64-v3: Intel since 2013, AMD since 2015), the Poisson
-//! filter's inner loop (`poisson::gather`) runs as a copy of the same code compiled for
+//! filter's inner loops (`poisson::gather`, `poisson::patches`) run as a copy of the same code compiled for
 //! them. It is the same arithmetic in the same order (the compiler fuses no multiply
 //! and add on its own, and `wide` picks its operations when the crate is compiled, not
 //! per copy), so the image is the same to the bit; the copy is faster for broadcasts

@@ -19,7 +19,7 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use piaf_filter::{EnergyParams, FilterParams, Mixing};
+use piaf_filter::{EnergyParams, FilterParams};
 use piaf_format::Capture;
 
 use crate::error::{Context, Error, Result};
@@ -69,11 +69,7 @@ fn halo(sigma: u32, params: &FilterParams, with_noise_removal: bool) -> u32 {
 
 /// The rows above and below a pixel that the filter reads.
 fn filter_reach(sigma: u32, params: &FilterParams) -> u32 {
-    let patches = match params.mixing {
-        Mixing::Consistent => params.patch_radius,
-        _ => 0,
-    };
-    sigma / 2 + patches
+    sigma / 2 + params.patch_radius_used()
 }
 
 /// The rows `rows` of `request`'s image of `capture`, reading only those rows and their

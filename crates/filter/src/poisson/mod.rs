@@ -134,10 +134,7 @@ fn run(
     let win = params.window_px as usize;
     let half = win / 2;
     // The patch test reads the patches of the window's pixels, r pixels further.
-    let patch_radius = match params.mixing {
-        Mixing::Consistent => params.patch_radius as usize,
-        _ => 0,
-    };
+    let patch_radius = params.patch_radius_used() as usize;
     let patch_exclusions = if patch_radius > 0 {
         geometry.patch_exclusions((w, ht), patch_radius)
     } else {
@@ -287,18 +284,19 @@ fn filter_pixels(
             };
             let (lanes, targets) = (&s.lanes, &mut s.targets);
             patches::gather_block(instructions, lanes, targets, &block, &mut s.patches);
-        }
-        for qy in (rows.0..rows.1).filter(|_| patch_radius == 0) {
-            let dy = qy + half - y;
-            let row = held.row(qy, cx0, cx1);
-            let weights = gather::RowWeights {
-                geometry: &s.lane_geometry[dy * lane_row..(dy + 1) * lane_row],
-                first_column: x0 as isize - half as isize,
-                caps,
-            };
-            let (lanes, targets) = (&s.lanes, &mut s.targets);
-            let slots = (&mut s.slots, &mut s.several, &mut s.omega);
-            gather_row(instructions, lanes, targets, poisson, row, weights, slots);
+        } else {
+            for qy in rows.0..rows.1 {
+                let dy = qy + half - y;
+                let row = held.row(qy, cx0, cx1);
+                let weights = gather::RowWeights {
+                    geometry: &s.lane_geometry[dy * lane_row..(dy + 1) * lane_row],
+                    first_column: x0 as isize - half as isize,
+                    caps,
+                };
+                let (lanes, targets) = (&s.lanes, &mut s.targets);
+                let slots = (&mut s.slots, &mut s.several, &mut s.omega);
+                gather_row(instructions, lanes, targets, poisson, row, weights, slots);
+            }
         }
         for (t, out) in out.iter_mut().enumerate() {
             let Some(p) = pixel(t) else { continue };
@@ -410,10 +408,7 @@ mod tests {
                 // pixels of the square of radius r, in the image, whose texture is not
                 // black and whose geometry weight to the centre (no spatial term) is
                 // at least PATCH_GEOMETRY, the centre itself whatever its geometry.
-                let radius = match params.mixing {
-                    Mixing::Consistent => params.patch_radius as i32,
-                    _ => 0,
-                };
+                let radius = params.patch_radius_used() as i32;
                 let patch = |centre: usize| {
                     // (centre's counts, patch's counts, centre's Σ lum Î, patch's).
                     let mut sums = [(); 4].map(|_| vec![0.0f64; n_slots]);
