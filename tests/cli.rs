@@ -332,6 +332,7 @@ fn reject_writes_a_new_capture_with_outlier_bits_and_leaves_the_input_alone() {
             density: 16,
             mu: 0.5,
             window_px: 3,
+            radiance_test: true,
         },
     )
     .unwrap();

@@ -1,7 +1,9 @@
 //! Noise removal and filter time for σ = 11 on a capture, next to the time its render
 //! took (issue targets on 2 cores: filtering ≤ 2 s per megapixel, rejection ≤ 0.2 s),
-//! and the default filter's time as a ratio against its similarity test between the two
-//! pixels alone (`patch_radius` 0, the test before patches), measured in the same run.
+//! and, as ratios measured in the same run, the default noise removal's time against
+//! Algorithm 1 alone (without the radiance test) and the default filter's against its
+//! similarity test between the two pixels alone (`patch_radius` 0, the test before
+//! patches).
 //!
 //! ```sh
 //! cargo run --release -p piaf-cli -- render spheres --width 1024 --height 1024 --spp 16 --out out/spheres-1k.capture
@@ -48,6 +50,7 @@ fn main() {
         rayon::current_num_threads()
     );
     let (mut rejection, mut poisson, mut cross) = (vec![], vec![], vec![]);
+    let mut algorithm_1 = vec![];
     let mut pixel_test = vec![];
     let pixels = FilterParams {
         patch_radius: 0,
@@ -55,7 +58,14 @@ fn main() {
     };
     // The default noise removal: d from the capture's sample count.
     let rejection_params = RejectionParams::for_samples(h.samples_per_pixel);
+    let without_radiance_test = RejectionParams {
+        radiance_test: false,
+        ..rejection_params
+    };
     for _ in 0..3 {
+        let t = Instant::now();
+        reject(&mut capture, &without_radiance_test).expect("rejection");
+        algorithm_1.push(t.elapsed().as_secs_f64());
         let t = Instant::now();
         reject(&mut capture, &rejection_params).expect("rejection");
         rejection.push(t.elapsed().as_secs_f64());
@@ -78,11 +88,20 @@ fn main() {
         .zip(&pixel_test)
         .map(|(a, b)| a / b)
         .collect();
+    let rejection_ratios: Vec<f64> = rejection
+        .iter()
+        .zip(&algorithm_1)
+        .map(|(a, b)| a / b)
+        .collect();
     let (r, p, c) = (median(rejection), median(poisson), median(cross));
+    let (a1, rejection_ratio) = (median(algorithm_1), median(rejection_ratios));
     let (q, ratio) = (median(pixel_test), median(ratios));
     println!(
         "rejection        {r:.3} s  ({:.3} s per megapixel)",
         r / megapixels
+    );
+    println!(
+        "  Algorithm 1    {a1:.3} s  (without the radiance test); the default / it: {rejection_ratio:.2} × (median of pairs)"
     );
     println!(
         "Poisson filter   {p:.3} s  ({:.3} s per megapixel)",

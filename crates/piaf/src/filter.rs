@@ -141,7 +141,8 @@ impl Default for FilterRequest {
     }
 }
 
-/// Noise removal's parameters with a window and µ checked. σ and µ are checked against
+/// Noise removal's parameters (piaf's: Algorithm 1 and the radiance test) with a window
+/// and µ checked. σ and µ are checked against
 /// the filter's ranges too (σ ≤ 127, narrower than noise removal's own 255), so that
 /// `reject`, `filter` and `sweep` accept the same values.
 pub fn rejection_params(density: u32, mu: f32, sigma: u32) -> Result<RejectionParams> {
@@ -150,6 +151,7 @@ pub fn rejection_params(density: u32, mu: f32, sigma: u32) -> Result<RejectionPa
         density,
         mu,
         window_px: sigma,
+        radiance_test: true,
     };
     p.check()?;
     Ok(p)
@@ -413,6 +415,10 @@ pub fn reject_file(
     header
         .metadata
         .insert("rejection.sigma".into(), params.window_px.to_string());
+    header.metadata.insert(
+        "rejection.radiance_test".into(),
+        params.radiance_test.to_string(),
+    );
     header.timings.push(piaf_format::StageTiming {
         stage: "rejection".into(),
         seconds,

@@ -3,14 +3,23 @@
 //! the bright clusters that too few similar samples support, in the pixel and in its
 //! σ×σ neighbourhood.
 //!
+//! piaf adds one test to the paper's (`radiance`, on unless the parameters are the
+//! paper's): a cluster of a layer past the first whose radiance per sample nothing in
+//! its window comes near, a firefly of a path's throughput that the irradiance does not
+//! show.
+//!
 //! A pure function of the capture's clusters (their flags are ignored and overwritten)
-//! and of (d, µ, σ), so it can be rerun with other parameters at any time. It never
+//! and of the parameters, so it can be rerun with other parameters at any time. It never
 //! touches a file: the caller gives it a copy-on-write or in-memory capture.
 
 #![forbid(unsafe_code)]
 
+mod radiance;
+
 use piaf_format::{Capture, CaptureError, ClusterStatistics, overlap};
 use rayon::prelude::*;
+
+pub use radiance::{RADIANCE_SUPPORT_RATIO, RADIANCE_SUPPORT_SAMPLES};
 
 /// Parameters of noise removal (paper defaults: d = 4, µ = 0.5, σ = 11; piaf's default
 /// d follows the capture's sample count, [`default_density`]).
@@ -23,6 +32,8 @@ pub struct RejectionParams {
     pub mu: f32,
     /// Window width σ in pixels, odd, ≥ 1.
     pub window_px: u32,
+    /// Also the radiance test (`radiance`; piaf's, not the paper's).
+    pub radiance_test: bool,
 }
 
 /// The density threshold piaf uses unless told: the capture's samples per pixel, clamped
@@ -41,19 +52,22 @@ pub fn default_density(samples_per_pixel: u32) -> u32 {
 }
 
 impl RejectionParams {
+    /// Algorithm 1 with the paper's d, µ and σ, and nothing else.
     pub fn paper() -> Self {
         Self {
             density: 4,
             mu: 0.5,
             window_px: 11,
+            radiance_test: false,
         }
     }
 
-    /// The paper's µ and σ with piaf's default d for a capture of `samples_per_pixel`
-    /// ([`default_density`]).
+    /// piaf's default for a capture of `samples_per_pixel`: the paper's µ and σ, piaf's
+    /// default d ([`default_density`]) and the radiance test.
     pub fn for_samples(samples_per_pixel: u32) -> Self {
         Self {
             density: default_density(samples_per_pixel),
+            radiance_test: true,
             ..Self::paper()
         }
     }
@@ -181,6 +195,11 @@ pub fn find_outliers(
         .collect();
     for i in outliers.into_iter().flatten() {
         flags[i] = true;
+    }
+    if params.radiance_test {
+        for i in radiance::radiance_outliers(capture, params, &flags) {
+            flags[i] = true;
+        }
     }
     Ok(flags)
 }
@@ -503,6 +522,7 @@ mod tests {
                             density,
                             mu,
                             window_px,
+                            radiance_test: false,
                         };
                         let fast = find_outliers(&c, &params).unwrap();
                         assert_eq!(fast, outliers_pixel_by_pixel(&c, &params), "{params:?}");
