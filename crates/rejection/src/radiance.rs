@@ -25,8 +25,8 @@ use crate::RejectionParams;
 
 /// A cluster is supported by the window's clusters whose radiance per sample is at
 /// least this share of its own. Measured on `spheres` at 16 spp (128² seed 1, 256²
-/// seeds 1 and 2; docs/filter.md, "The radiance test"): a half flagged glossy
-/// reflections that have support (FLIP up by 10–18 %), 0.01 missed the firefly of
+/// seeds 0 and 2; docs/filter.md, "The radiance test"): a half flagged glossy
+/// reflections that have support (FLIP up by 9–18 %), 0.01 missed the firefly of
 /// seed 2.
 pub const RADIANCE_SUPPORT_RATIO: f32 = 0.03;
 
