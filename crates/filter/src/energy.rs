@@ -8,8 +8,8 @@
 //! sample keeps its energy where enough similar samples support it, and what it carries
 //! beyond that is spread over a neighbourhood instead of being thrown away. Noise
 //! removal (Doidge & Jones, "Probabilistic Illumination-Aware Filtering for Monte Carlo
-//! Rendering", §4.2, Algorithm 1) has already decided which clusters lack support; this
-//! module only decides where their energy goes.
+//! Rendering", §4.2, Algorithm 1, and piaf's radiance test) has already decided which
+//! clusters lack support; this module only decides where their energy goes.
 //!
 //! **What is spread.** e(q), per pixel and channel: Σ over layers and outlier clusters
 //! of R / the pixel's sample count, what the outliers added to the path-traced pixel.

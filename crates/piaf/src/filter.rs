@@ -142,9 +142,9 @@ impl Default for FilterRequest {
 }
 
 /// Noise removal's parameters (piaf's: Algorithm 1 and the radiance test) with a window
-/// and µ checked. σ and µ are checked against
-/// the filter's ranges too (σ ≤ 127, narrower than noise removal's own 255), so that
-/// `reject`, `filter` and `sweep` accept the same values.
+/// and µ checked. σ and µ are checked against the filter's ranges too (σ ≤ 127, narrower
+/// than noise removal's own 255), so that `reject`, `filter` and `sweep` accept the same
+/// values.
 pub fn rejection_params(density: u32, mu: f32, sigma: u32) -> Result<RejectionParams> {
     filter_params(mu, sigma)?;
     let p = RejectionParams {

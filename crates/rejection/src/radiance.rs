@@ -49,39 +49,44 @@ pub(crate) fn radiance_outliers(
         .par_iter()
         .map(|c| luminance(c.radiance) / c.n_samples().max(1) as f32)
         .collect();
+    // Each pixel's flags are independent of every other pixel's, as in `find_outliers`.
+    let supported = |layer: usize, (x, y): (usize, usize), i: usize| {
+        let floor = per_sample[i] * RADIANCE_SUPPORT_RATIO;
+        let support = |range: std::ops::Range<usize>| -> u64 {
+            range
+                .filter(|&j| per_sample[j] >= floor)
+                .map(|j| clusters[j].n_samples() as u64)
+                .sum()
+        };
+        let mut found = support(capture.cluster_range(layer, y * w + x));
+        for qy in y.saturating_sub(half)..(y + half + 1).min(ht) {
+            for qx in x.saturating_sub(half)..(x + half + 1).min(w) {
+                if found >= RADIANCE_SUPPORT_SAMPLES {
+                    return true;
+                }
+                if (qx, qy) != (x, y) {
+                    found += support(capture.cluster_range(layer, qy * w + qx));
+                }
+            }
+        }
+        found >= RADIANCE_SUPPORT_SAMPLES
+    };
     (0..w * ht)
         .into_par_iter()
-        .flat_map_iter(|pixel| {
+        .map(|pixel| {
             let (x, y) = (pixel % w, pixel / w);
-            let per_sample = &per_sample;
-            (1..h.n_layers()).flat_map(move |layer| {
-                let own = capture.cluster_range(layer, pixel);
-                own.clone().filter(move |&i| {
-                    let floor = per_sample[i] * RADIANCE_SUPPORT_RATIO;
-                    if flags[i] || floor <= 0.0 {
-                        return false;
+            let mut out = Vec::new();
+            for layer in 1..h.n_layers() {
+                for i in capture.cluster_range(layer, pixel) {
+                    // A black cluster (no radiance) is never a firefly.
+                    if !flags[i] && per_sample[i] > 0.0 && !supported(layer, (x, y), i) {
+                        out.push(i);
                     }
-                    let support = |range: std::ops::Range<usize>| -> u64 {
-                        range
-                            .filter(|&j| per_sample[j] >= floor)
-                            .map(|j| clusters[j].n_samples() as u64)
-                            .sum()
-                    };
-                    let mut found = support(own.clone());
-                    for qy in y.saturating_sub(half)..(y + half + 1).min(ht) {
-                        for qx in x.saturating_sub(half)..(x + half + 1).min(w) {
-                            if found >= RADIANCE_SUPPORT_SAMPLES {
-                                return false;
-                            }
-                            if (qx, qy) != (x, y) {
-                                found += support(capture.cluster_range(layer, qy * w + qx));
-                            }
-                        }
-                    }
-                    found < RADIANCE_SUPPORT_SAMPLES
-                })
-            })
+                }
+            }
+            out
         })
+        .flatten()
         .collect()
 }
 
