@@ -757,3 +757,55 @@ fn bundled_scenes_render_and_resume_from_any_folder() {
     let c = Capture::open(&dir.path().join("c.capture")).unwrap();
     assert_eq!(c.header().samples_per_pixel, 8);
 }
+
+#[test]
+fn rr_depth_is_recorded_and_kept_by_resume() {
+    let dir = temp_dir();
+    let run = |args: &[&str]| {
+        std::process::Command::new(crate::support::piaf_bin())
+            .current_dir(dir.path())
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let render = |rr: &str, out: &str| {
+        let mut args = vec![
+            "render", "cornell", "--width", "8", "--height", "8", "--spp", "4", "--out", out,
+        ];
+        if !rr.is_empty() {
+            args.extend(["--rr-depth", rr]);
+        }
+        let o = run(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
+    render("", "default.capture");
+    render("7", "late.capture");
+    let header = |name: &str| {
+        Capture::open(&dir.path().join(name))
+            .unwrap()
+            .header()
+            .clone()
+    };
+    assert_eq!(header("default.capture").russian_roulette_depth, 3);
+    assert_eq!(header("late.capture").russian_roulette_depth, 7);
+    let o = run(&[
+        "render",
+        "--resume",
+        "late.capture",
+        "--spp",
+        "8",
+        "--rr-depth",
+        "2",
+    ]);
+    assert!(
+        !o.status.success(),
+        "a resume takes every setting from the capture"
+    );
+    let o = run(&["render", "--resume", "late.capture", "--spp", "8"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let resumed = header("late.capture");
+    assert_eq!(
+        (resumed.samples_per_pixel, resumed.russian_roulette_depth),
+        (8, 7)
+    );
+}

@@ -72,7 +72,7 @@ pub struct RenderArgs {
     /// Continue a capture written by `piaf render` (every setting comes from it) up to
     /// --spp samples per pixel: the result is bit for bit an uninterrupted render's.
     #[arg(long, conflicts_with_all = [
-        "seed", "width", "height", "max_depth", "mu", "phi", "max_clusters", "batch",
+        "seed", "width", "height", "max_depth", "rr_depth", "mu", "phi", "max_clusters", "batch",
         "gradient", "no_clusters", "estimator", "light_sampling", "sampler",
     ])]
     pub resume: Option<PathBuf>,
@@ -97,6 +97,9 @@ pub struct RenderArgs {
     /// Most path segments from the camera (Mitsuba's convention; default: the scene's, else 16).
     #[arg(long)]
     pub max_depth: Option<u32>,
+    /// Russian roulette starts after this many bounces (default: 3; Mitsuba's is 5).
+    #[arg(long)]
+    pub rr_depth: Option<u32>,
     /// Luminance similarity µ of the clustering, a fraction.
     #[arg(long, default_value_t = ClusterParams::paper().mu)]
     pub mu: f32,
@@ -149,6 +152,7 @@ impl RenderArgs {
             width: self.width,
             height: self.height,
             max_depth: self.max_depth,
+            rr_depth: self.rr_depth,
             clusters: (!self.no_clusters).then_some(ClusterParams {
                 max_clusters: self.max_clusters,
                 batch: self.batch,

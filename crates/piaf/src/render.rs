@@ -34,6 +34,8 @@ pub struct RenderRequest {
     pub height: Option<u32>,
     /// Most path segments from the camera (default: the scene's, else 16).
     pub max_depth: Option<u32>,
+    /// Russian roulette starts after this many bounces (default 3).
+    pub rr_depth: Option<u32>,
     /// The clustering; `None` traces without it and writes no capture (benchmarks).
     pub clusters: Option<ClusterParams>,
     pub estimator: Estimator,
@@ -94,6 +96,7 @@ impl RenderRequest {
             width: None,
             height: None,
             max_depth: None,
+            rr_depth: None,
             clusters: Some(ClusterParams::paper()),
             estimator: Estimator::NeeMis,
             light_sampling: LightSampling::OneByPower,
@@ -215,6 +218,9 @@ pub fn prepare_render(request: &RenderRequest) -> Result<RenderJob> {
     settings.height = request.height.unwrap_or(settings.height);
     if let Some(d) = request.max_depth {
         settings.path.max_depth = d;
+    }
+    if let Some(d) = request.rr_depth {
+        settings.path.rr_depth = d;
     }
     settings.path.estimator = request.estimator;
     settings.path.light_sampling = request.light_sampling;
