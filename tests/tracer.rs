@@ -169,6 +169,45 @@ fn layer_energy_sums_to_the_path_traced_pixel() {
     }
 }
 
+/// A black surface reflects nothing, but its samples still measure the light that
+/// reaches it (I, Eqn. 5, leaves the BSDF at x_d out): the filter reads I as a pixel's
+/// illumination, and a black texel is not a shadow. With the same seed a black plane's
+/// first-layer clusters hold the same irradiance as a grey one's, and no radiance.
+#[test]
+fn a_black_surface_gathers_the_irradiance_a_grey_one_does() {
+    let dir = temp_dir();
+    let capture = |albedo: f32| {
+        let sub = dir.path().join(format!("albedo-{albedo}"));
+        std::fs::create_dir_all(&sub).unwrap();
+        let obj = scenes::plane_under_light(&sub, albedo, 1.0, 1.0, 1.0, 8);
+        let scene = Scene::from_obj(&obj, &sub.join("camera.json")).unwrap();
+        let mut s = RenderSettings::defaults_for(&scene);
+        s.spp = 8;
+        let out = render(&scene, &s, &RenderControl::default()).unwrap();
+        Capture::from_parts(&out.capture.as_ref().unwrap().parts())
+            .unwrap()
+            .to_data()
+    };
+    let (black, grey) = (capture(0.0), capture(0.5));
+    let (black, grey) = (
+        Capture::from_data(&black).unwrap(),
+        Capture::from_data(&grey).unwrap(),
+    );
+    let mut lit = 0.0f32;
+    for pixel in 0..grey.header().n_pixels() {
+        let (b, g) = (black.clusters_of(0, pixel), grey.clusters_of(0, pixel));
+        let irradiance = |c: &[piaf_format::ClusterStatistics]| {
+            c.iter()
+                .map(|c| (c.n_samples(), c.irradiance, c.min, c.max))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(irradiance(b), irradiance(g), "pixel {pixel}");
+        assert!(b.iter().all(|c| c.radiance == [0.0; 3]), "pixel {pixel}");
+        lit += g.iter().map(|c| c.irradiance[1]).sum::<f32>();
+    }
+    assert!(lit > 0.0, "the plane is lit");
+}
+
 #[test]
 fn radiance_is_irradiance_times_f_s_times_texture_for_lambertian_samples() {
     let dir = temp_dir();

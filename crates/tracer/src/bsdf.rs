@@ -50,6 +50,22 @@ impl Bsdf {
         }
     }
 
+    /// The same BSDF with a white texture colour (f_s alone, `texture_colour` = 1): what
+    /// a black texel would reflect if it were white, for the irradiance of Eqn. 5, which
+    /// leaves the BSDF at x_d out. Sampling it draws the same direction from the same
+    /// numbers.
+    pub fn untextured(&self) -> Bsdf {
+        match *self {
+            Bsdf::Diffuse { .. } => Bsdf::Diffuse { albedo: Vec3::ONE },
+            Bsdf::Conductor { alpha, .. } => Bsdf::Conductor {
+                ks: Vec3::ONE,
+                alpha,
+            },
+            Bsdf::Mirror { .. } => Bsdf::Mirror { ks: Vec3::ONE },
+            Bsdf::Dielectric { eta } => Bsdf::Dielectric { eta },
+        }
+    }
+
     /// f(wo, wi) and the pdf of sampling wi, both in the local frame; zero for deltas
     /// and for directions on opposite sides.
     pub fn eval(&self, wo: Vec3, wi: Vec3) -> (Vec3, f32) {

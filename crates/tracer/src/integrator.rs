@@ -103,6 +103,11 @@ pub fn trace_path(
     // Full throughput, and the throughput after d that leaves out f_r(x_d) (for I_v).
     let mut beta = Vec3::ONE;
     let mut beta_irr = Vec3::ZERO;
+    // The throughput Russian roulette and the end of the path go by: `beta`, except on a
+    // path whose x_d is a black texel, whose `beta` is 0 from there on while its I still
+    // gathers light (Eqn. 5 leaves f_r(x_d) out); there x_d counts as white. Bit for bit
+    // `beta` on every other path.
+    let mut beta_rr = Vec3::ONE;
     let mut d: Option<u32> = None;
     let mut prev_pdf = 0.0f32;
     let mut prev_delta = true;
@@ -171,6 +176,16 @@ pub fn trace_path(
             d = Some(v);
             out.texture = beta * bsdf.texture_colour();
         }
+        // A black texel at x_d: R is 0 from here on, but the light that reaches it is what
+        // its neighbours see, so its samples keep gathering I with the texel taken as
+        // white (`Bsdf::untextured`). Without it a black texel's samples read as shadow
+        // to the filter and darken the lit pixels beside it (docs/filter.md, "Black
+        // texels"). Not on an emitter (a light's surface is black in most scenes; what
+        // lights it is no pixel's illumination), so that a path ending on a light costs
+        // what it did.
+        let black_d =
+            d == Some(v) && !material.is_emissive() && bsdf.texture_colour().max_element() <= 0.0;
+        let untextured = black_d.then(|| bsdf.untextured());
         if d.is_some() {
             out.contributes[layer_of(v)] = true;
         }
@@ -197,7 +212,7 @@ pub fn trace_path(
                     strategy,
                     pdf_area,
                     &hit,
-                    &bsdf,
+                    (&bsdf, untextured.as_ref()),
                     &frame,
                     wo,
                     u,
@@ -226,6 +241,10 @@ pub fn trace_path(
             beta_irr *= sample.weight;
         }
         beta *= sample.weight;
+        beta_rr *= match untextured.and_then(|b| b.sample(wo, u_lobe, u)) {
+            Some(white) => white.weight,
+            None => sample.weight,
+        };
         prev_pdf = sample.pdf;
         prev_delta = sample.is_delta;
         eta_scale *= sample.eta * sample.eta;
@@ -242,14 +261,15 @@ pub fn trace_path(
         // Russian roulette after `rr_depth` bounces.
         let u_rr = rng.uniform();
         if v >= s.rr_depth {
-            let q = (beta.max_element() * eta_scale).min(0.95);
+            let q = (beta_rr.max_element() * eta_scale).min(0.95);
             if q.is_nan() || q <= 0.0 || u_rr >= q {
                 break;
             }
             beta /= q;
             beta_irr /= q;
+            beta_rr /= q;
         }
-        if beta.max_element() <= 0.0 {
+        if beta_rr.max_element() <= 0.0 {
             break;
         }
     }
@@ -271,7 +291,7 @@ fn sample_light(
     strategy: &LightStrategy,
     pdf_area: &[f32],
     hit: &Hit,
-    bsdf: &Bsdf,
+    (bsdf, untextured): (&Bsdf, Option<&Bsdf>),
     frame: &Frame,
     wo: glam::Vec3,
     (u_pick, u1, u2): (f32, f32, f32),
@@ -299,7 +319,9 @@ fn sample_light(
     }
     let wi_local = frame.to_local(wi);
     let (f, pdf_bsdf) = bsdf.eval(wo, wi_local);
-    if f.max_element() <= 0.0 {
+    // At a black texel of x_d (`untextured` given) the light still counts for I.
+    let reflects = |b: &Bsdf| b.eval(wo, wi_local).0.max_element() > 0.0;
+    if f.max_element() <= 0.0 && !untextured.is_some_and(reflects) {
         return None;
     }
     // Both ends are pushed off their surfaces along their normals, toward each other, so
