@@ -727,13 +727,7 @@ fn sweep_and_filter_give_the_same_image_for_one_setting() {
 #[test]
 fn bundled_scenes_render_and_resume_from_any_folder() {
     let dir = temp_dir();
-    let run = |args: &[&str]| {
-        std::process::Command::new(crate::support::piaf_bin())
-            .current_dir(dir.path())
-            .args(args)
-            .output()
-            .unwrap()
-    };
+    let run = |args: &[&str]| crate::support::piaf_in(dir.path(), args);
     let o = run(&["scenes"]);
     assert!(o.status.success(), "{}", stderr(&o));
     for name in ["cornell", "spheres", "bars", "water"] {
@@ -761,13 +755,7 @@ fn bundled_scenes_render_and_resume_from_any_folder() {
 #[test]
 fn rr_depth_is_recorded_and_kept_by_resume() {
     let dir = temp_dir();
-    let run = |args: &[&str]| {
-        std::process::Command::new(crate::support::piaf_bin())
-            .current_dir(dir.path())
-            .args(args)
-            .output()
-            .unwrap()
-    };
+    let run = |args: &[&str]| crate::support::piaf_in(dir.path(), args);
     let render = |rr: &str, out: &str| {
         let mut args = vec![
             "render", "cornell", "--width", "8", "--height", "8", "--spp", "4", "--out", out,

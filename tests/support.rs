@@ -37,6 +37,16 @@ pub fn piaf(args: &[&str]) -> Output {
         .expect("running piaf")
 }
 
+/// Runs `piaf` with `args` in the folder `dir`; returns its output.
+pub fn piaf_in(dir: &std::path::Path, args: &[&str]) -> Output {
+    Command::new(piaf_bin())
+        .current_dir(dir)
+        .args(args)
+        .env("NO_COLOR", "1")
+        .output()
+        .expect("running piaf")
+}
+
 pub fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
