@@ -147,11 +147,12 @@ impl Default for FilterRequest {
 /// values.
 pub fn rejection_params(density: u32, mu: f32, sigma: u32) -> Result<RejectionParams> {
     filter_params(mu, sigma)?;
+    // Which tests run beside Algorithm 1 is the rejection crate's default to say.
     let p = RejectionParams {
         density,
         mu,
         window_px: sigma,
-        radiance_test: true,
+        ..RejectionParams::for_samples(density)
     };
     p.check()?;
     Ok(p)
