@@ -18,8 +18,9 @@ pub enum MethodArg {
     /// The paper's baseline: a cross-bilateral filter on the radiance.
     CrossBilateral,
     /// Intel Open Image Denoise on the path-traced image, with the capture's albedo and
-    /// normal; with --density, on the image without the lone outliers noise removal
-    /// flagged (flagged light that has support, such as a caustic, stays).
+    /// normal, and no light added where no sample met a surface that reflects light;
+    /// with --density, on the image without the lone outliers noise removal flagged
+    /// (flagged light that has support, such as a caustic, stays).
     /// Needs a piaf built with the `oidn` feature.
     Oidn,
     /// The path-traced image, unfiltered.

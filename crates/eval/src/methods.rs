@@ -25,7 +25,8 @@ pub enum Method {
     Oidn,
     /// OIDN on the image without the lone outliers piaf's noise removal flags, their
     /// energy spread back over it first (the energy step); flagged light with support
-    /// stays (`piaf_filter::oidn_input_after_noise_removal`).
+    /// stays (`piaf_filter::oidn_input_after_noise_removal`); where no sample met a
+    /// surface that reflects light, at most the path-traced value.
     RejectionOidn,
 }
 

@@ -32,8 +32,9 @@
 //!
 //! **Kept exactly.** The energy of q is scattered to every pixel p with the share
 //! M(p, q)·w(p) / Σ_p′ M(p′, q)·w(p′), M the blur and w(p) = 1 on pixels whose first
-//! hit is a surface (0 where no sample hit anything: light does not land on the
-//! background). Pixel p then receives
+//! hit is a surface that reflects light (0 where no sample hit anything, since light
+//! does not land on the background, and where every first hit is a black texel, which
+//! reflects none). Pixel p then receives
 //!
 //! ```text
 //! added(p) = w(p) · (M a)(p),   a(q) = e(q) / (M w)(q)
@@ -103,7 +104,7 @@ pub struct EnergyReport {
     pub restored_local: f64,
     /// Put back with a wider spread, or evenly over the image.
     pub restored_wide: f64,
-    /// Not put back: no sample of the image hit a surface.
+    /// Not put back: no sample of the image hit a surface that reflects light.
     pub lost: f64,
 }
 
@@ -121,7 +122,8 @@ pub fn keep_energy(
 
 /// Spreads `rejected` (e(p) of the module doc, [`rejected_radiance`] of `capture` or of
 /// its bands put together) back over `filtered`. Of the capture only the first-hit
-/// depth is read: the energy lands on the pixels that saw a surface. A tiled filter
+/// depth and the texture terms are read: the energy lands on the pixels that saw a
+/// surface that reflects light (`receivers`). A tiled filter
 /// filters bands and keeps their e, and spreads it once over the stitched image, which
 /// then equals the whole filter's.
 pub fn spread_rejected(
@@ -139,18 +141,43 @@ pub fn spread_rejected(
         return Ok(EnergyReport::default());
     }
     let rejected: Vec<[f64; 3]> = rejected.iter().map(|e| e.map(f64::from)).collect();
-    let surface: Vec<f64> = capture
-        .depth()
-        .iter()
-        .map(|&d| if d > 0.0 { 1.0 } else { 0.0 })
-        .collect();
-    let (added, report) = spread(&rejected, &surface, size, params);
+    let (added, report) = spread(&rejected, &receivers(capture), size, params);
     for (f, a) in filtered.iter_mut().zip(&added) {
         if *a != [0.0; 3] {
             *f = [0, 1, 2].map(|ch| f[ch] + a[ch] as f32);
         }
     }
     Ok(report)
+}
+
+/// w(p) of the module doc: 1 where p's samples can carry light off a surface
+/// ([`reflecting_pixels`]), 0 elsewhere. Rejected light put on a black texel, whose
+/// reference is black, is a pale haze on black, which HDR-FLIP scores near its worst
+/// (`spheres`' black mortar, 1 % of the image: docs/filter.md, "Not on black texels").
+fn receivers(capture: &Capture) -> Vec<f64> {
+    reflecting_pixels(capture)
+        .into_iter()
+        .map(|r| if r { 1.0 } else { 0.0 })
+        .collect()
+}
+
+/// Per pixel: whether some sample of it met a surface that reflects light. That is
+/// where the first hit is a surface (depth > 0) and some layer's texture term T is not
+/// black. T is f_t(x_d) · Π_{n<d} f_t(n) f_s(n) averaged over the samples, so it is 0
+/// in every layer exactly where every sample's first non-specular vertex x_d is a black
+/// texel (a black light's surface included) or there is none (a mirror that sees only
+/// the void): then every layer's radiance is 0 too, and the pixel holds only the
+/// emission its samples saw, directly or in a mirror.
+pub(crate) fn reflecting_pixels(capture: &Capture) -> Vec<bool> {
+    let n = capture.header().n_pixels();
+    let textures = capture.texture();
+    let layers = textures.len() / n.max(1);
+    capture
+        .depth()
+        .iter()
+        .enumerate()
+        .map(|(p, &d)| d > 0.0 && (0..layers).any(|l| textures[l * n + p].iter().any(|&t| t > 0.0)))
+        .collect()
 }
 
 /// e(p) per channel: Σ over layers and outlier clusters of R / the pixel's sample
@@ -495,14 +522,21 @@ mod tests {
     /// `fireflies` one sample is replaced by a firefly of luminance 1000, flagged as an
     /// outlier.
     fn firefly_capture(fireflies: &[(usize, usize)]) -> Capture {
+        firefly_capture_on(fireflies, |_| false)
+    }
+
+    /// [`firefly_capture`] with black texels (T = 0, no radiance, the irradiance as it
+    /// was) at the pixels `black` picks.
+    fn firefly_capture_on(fireflies: &[(usize, usize)], black: impl Fn(usize) -> bool) -> Capture {
         let mut header = CaptureHeader::with_paper_defaults(W as u32, H as u32);
         header.layers.truncate(1);
         header.samples_per_pixel = SPP;
         let mut b = CaptureBuilder::new(header);
         for p in 0..W * H {
             let r = 0.05 + 0.95 * (1.0 - (p % W) as f32 / (W - 1) as f32);
+            let albedo = if black(p) { 0.0 } else { 1.0 };
             let lit = |n: u32| {
-                let (r, i) = (r * n as f32, 2.0 * r * n as f32);
+                let (r, i) = (albedo * r * n as f32, 2.0 * r * n as f32);
                 ClusterStatistics::from_parts([r; 3], [i; 3], 1.8 * r, 2.2 * r, n, false).unwrap()
             };
             let clusters = if fireflies.contains(&(p % W, p / W)) {
@@ -521,7 +555,7 @@ mod tests {
             b.sample_count[p] = SPP;
             b.depth[p] = 2.0;
             b.normal[p] = [0.0, 0.0, 1.0];
-            b.texture[p] = [0.5; 3];
+            b.texture[p] = [0.5 * albedo; 3];
         }
         Capture::from_data(&b.build().unwrap()).unwrap()
     }
@@ -632,6 +666,28 @@ mod tests {
             report.rejected
         );
         assert!(max < firefly / 25.0, "largest increase {max}");
+    }
+
+    /// Black texels reflect no light, so none of the rejected light lands on them, lone
+    /// (the even lift) or supported (the local spread), and the image keeps its energy.
+    #[test]
+    fn no_energy_lands_on_black_texels() {
+        // A black square around the lone firefly and the nine, and a black strip.
+        let black = |p: usize| {
+            let (x, y) = (p % W, p / W);
+            (x.abs_diff(60) <= 6 && y.abs_diff(40) <= 6) || (x.abs_diff(11) <= 3) || y == 70
+        };
+        let mut lone = firefly_capture_on(&[(60, 40)], black);
+        reject(&mut lone, &RejectionParams::paper()).unwrap();
+        for capture in [lone, firefly_capture_on(&CLUSTER, black)] {
+            let (filtered, image, report) = before_after(&capture);
+            assert!(report.rejected > 0.0 && report.lost == 0.0, "{report:?}");
+            for p in (0..W * H).filter(|&p| black(p)) {
+                assert_eq!(image[p], filtered[p], "black texel {p}");
+            }
+            let added = total_luminance(&image) - total_luminance(&filtered);
+            assert!((added - report.rejected).abs() < 1e-4 * report.rejected);
+        }
     }
 
     /// `spread` keeps every channel's energy exactly and puts none on the background,

@@ -35,7 +35,29 @@ pub fn oidn_without_outliers(
     energy: Option<&EnergyParams>,
 ) -> Result<(Vec<[f32; 3]>, Option<EnergyReport>), FilterError> {
     let (color, report) = oidn_input_after_noise_removal(capture, energy)?;
-    Ok((oidn(capture, &color)?, report))
+    let mut image = oidn(capture, &color)?;
+    no_light_where_nothing_reflects(capture, &mut image);
+    Ok((image, report))
+}
+
+/// Where no sample of a pixel met a surface that reflects light
+/// (`energy::reflecting_pixels`: all of them saw a black texel, a light, or a mirror's
+/// view of either or of the void), its samples hold all the light the pixel has, only
+/// emission; a filter cannot add to it. OIDN does: it bleeds a glossy highlight of 243
+/// into the black mortar beside it (6.8 where the reference is 0, which alone makes
+/// OIDN's relMSE on `spheres` 0.18 at 64 spp) and smears `tiny-light`'s light seen in
+/// a mirror to four times its luminance. So there each channel is at most the
+/// path-traced value. OIDN may still lower it (a light's edge, which one sample sees
+/// as all light); raising it would bring in light from the neighbours
+/// (docs/filter.md, "Noise removal in front of OIDN").
+pub fn no_light_where_nothing_reflects(capture: &piaf_format::Capture, image: &mut [[f32; 3]]) {
+    let reflecting = crate::energy::reflecting_pixels(capture);
+    let (depth, traced) = (capture.depth(), capture.radiance());
+    for (p, pixel) in image.iter_mut().enumerate() {
+        if depth[p] > 0.0 && !reflecting[p] {
+            *pixel = [0, 1, 2].map(|c| pixel[c].min(traced[p][c]));
+        }
+    }
 }
 
 /// What OIDN gets after noise removal: the path-traced image without its lone outlier
@@ -267,6 +289,40 @@ mod input_tests {
             .sum();
         assert!((report.restored_local - caustic).abs() < 1e-3 * caustic);
         assert!((report.restored_wide - 200.0 / spp as f64).abs() < 1e-3 * 200.0);
+    }
+
+    /// A pixel none of whose samples met a surface that reflects light (T = 0 in every
+    /// layer, a surface hit) keeps at most its path-traced value in each channel; every
+    /// other pixel, and the background (no hit), is left as OIDN gave it.
+    #[test]
+    fn nothing_is_added_where_nothing_reflects() {
+        let mut data = random_capture(SIZE.0 as u32, SIZE.1 as u32, 3, 8, 16, 5);
+        let n = SIZE.0 * SIZE.1;
+        let (black, light, void, lit) = (3 * SIZE.0 + 7, 20 * SIZE.0 + 30, 40 * SIZE.0 + 2, 5);
+        for p in [black, light, void] {
+            for layer in 0..3 {
+                data.texture[layer * n + p] = [0.0; 3];
+            }
+            data.depth[p] = 2.0;
+        }
+        data.depth[void] = 0.0;
+        data.radiance[black] = [0.0; 3];
+        data.radiance[light] = [50.0, 1.0, 3.0];
+        data.depth[lit] = 2.0;
+        data.texture[lit] = [0.5; 3];
+        let capture = Capture::from_data(&data).unwrap();
+        let denoised: Vec<[f32; 3]> = (0..n).map(|p| [p as f32 * 0.01, 2.0, 4.0]).collect();
+        let mut image = denoised.clone();
+        no_light_where_nothing_reflects(&capture, &mut image);
+        assert_eq!(image[black], [0.0; 3]);
+        assert_eq!(image[light], [denoised[light][0].min(50.0), 1.0, 3.0]);
+        for p in (0..n).filter(|&p| p != black && p != light) {
+            let reflects = data.depth[p] > 0.0
+                && (0..3).any(|l| data.texture[l * n + p].iter().any(|&t| t > 0.0));
+            if reflects || p == void {
+                assert_eq!(image[p], denoised[p], "pixel {p}");
+            }
+        }
     }
 
     /// With no outlier flagged OIDN gets the path-traced image.

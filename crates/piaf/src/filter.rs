@@ -26,7 +26,8 @@ pub enum FilterMethod {
     /// The paper's baseline: a cross-bilateral filter on the radiance.
     CrossBilateral,
     /// Intel Open Image Denoise on the path-traced image, with the capture's albedo and
-    /// normal; after noise removal only when a density is given. Needs the `oidn` feature.
+    /// normal, then nothing added where no sample met a surface that reflects light;
+    /// after noise removal only when a density is given. Needs the `oidn` feature.
     Oidn,
     /// The path-traced image, unfiltered.
     None,
@@ -274,11 +275,12 @@ pub(crate) fn filter_after_noise_removal(
     let (image, energy, description) = match request.method {
         // Without noise removal the image without outliers would be the path-traced
         // image to rounding; the capture holds the exact one.
-        FilterMethod::Oidn if rejection.is_none() => (
-            piaf_filter::oidn(capture, capture.radiance())?,
-            None,
-            "OIDN on the path-traced image".to_string(),
-        ),
+        FilterMethod::Oidn if rejection.is_none() => {
+            let mut image = piaf_filter::oidn(capture, capture.radiance())?;
+            piaf_filter::no_light_where_nothing_reflects(capture, &mut image);
+            let description = "OIDN on the path-traced image".to_string();
+            (image, None, description)
+        }
         FilterMethod::Oidn => {
             let (image, energy) = piaf_filter::oidn_without_outliers(capture, energy_step)?;
             let spread = if energy.is_some() {
