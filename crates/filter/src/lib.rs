@@ -31,8 +31,8 @@ pub use energy::{
 };
 pub use geometry::GeometryParams;
 pub use oidn::{
-    OIDN_AVAILABLE, no_light_where_nothing_reflects, oidn, oidn_denoise,
-    oidn_input_after_noise_removal, oidn_without_outliers,
+    OIDN_AVAILABLE, oidn, oidn_denoise, oidn_input_after_noise_removal, oidn_on_path_traced,
+    oidn_without_outliers,
 };
 pub use outliers::image_without_outliers;
 pub use params::{

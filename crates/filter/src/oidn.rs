@@ -29,7 +29,16 @@ pub fn oidn(
     .map_err(FilterError::Oidn)
 }
 
-/// Open Image Denoise after noise removal: on [`oidn_input_after_noise_removal`].
+/// What `piaf filter --method oidn` gives without noise removal: [`oidn`] on the
+/// path-traced image, then [`no_light_where_nothing_reflects`].
+pub fn oidn_on_path_traced(capture: &piaf_format::Capture) -> Result<Vec<[f32; 3]>, FilterError> {
+    let mut image = oidn(capture, capture.radiance())?;
+    no_light_where_nothing_reflects(capture, &mut image);
+    Ok(image)
+}
+
+/// Open Image Denoise after noise removal: on [`oidn_input_after_noise_removal`], then
+/// [`no_light_where_nothing_reflects`].
 pub fn oidn_without_outliers(
     capture: &piaf_format::Capture,
     energy: Option<&EnergyParams>,
@@ -50,7 +59,10 @@ pub fn oidn_without_outliers(
 /// path-traced value. OIDN may still lower it (a light's edge, which one sample sees
 /// as all light); raising it would bring in light from the neighbours
 /// (docs/filter.md, "Noise removal in front of OIDN").
-pub fn no_light_where_nothing_reflects(capture: &piaf_format::Capture, image: &mut [[f32; 3]]) {
+pub(crate) fn no_light_where_nothing_reflects(
+    capture: &piaf_format::Capture,
+    image: &mut [[f32; 3]],
+) {
     let reflecting = crate::energy::reflecting_pixels(capture);
     let (depth, traced) = (capture.depth(), capture.radiance());
     for (p, pixel) in image.iter_mut().enumerate() {

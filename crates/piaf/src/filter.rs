@@ -275,12 +275,11 @@ pub(crate) fn filter_after_noise_removal(
     let (image, energy, description) = match request.method {
         // Without noise removal the image without outliers would be the path-traced
         // image to rounding; the capture holds the exact one.
-        FilterMethod::Oidn if rejection.is_none() => {
-            let mut image = piaf_filter::oidn(capture, capture.radiance())?;
-            piaf_filter::no_light_where_nothing_reflects(capture, &mut image);
-            let description = "OIDN on the path-traced image".to_string();
-            (image, None, description)
-        }
+        FilterMethod::Oidn if rejection.is_none() => (
+            piaf_filter::oidn_on_path_traced(capture)?,
+            None,
+            "OIDN on the path-traced image".to_string(),
+        ),
         FilterMethod::Oidn => {
             let (image, energy) = piaf_filter::oidn_without_outliers(capture, energy_step)?;
             let spread = if energy.is_some() {
