@@ -24,8 +24,11 @@
 //! is treated as a density of its own and estimated by a kernel whose width adapts to
 //! the support (a sample-point, or variable-kernel, estimator): a firefly is spread
 //! with a Gaussian of σ = `spread_px` if the rejected energy within 2σ of it is at
-//! least `support` times its own, else with 2σ, 4σ, … and, past the image's size,
-//! evenly over the whole image. Where many fireflies land (a caustic the kept samples
+//! least `support` times its own, scaled by the share of that box's pixels that
+//! receive light (w below), else with 2σ, 4σ, … and, past the image's size, evenly
+//! over the whole image. The scale makes the test one of density over the surface: a
+//! caustic along the image's edge or beside the void, whose box is half empty, has as
+//! much support as one in the open. Where many fireflies land (a caustic the kept samples
 //! missed) the light comes back where it belongs, softened; a lone firefly, which no
 //! neighbour supports, becomes an imperceptible lift of the whole image instead of a
 //! blob.
@@ -62,7 +65,8 @@ pub struct EnergyParams {
     pub spread_px: f32,
     /// The support a firefly needs to be spread at a width: the rejected luminance
     /// within twice that width of it (its own included), at least this many times its
-    /// own, ≥ 1. Default 8: a firefly may carry at most an eighth of the rejected light
+    /// own times the share of that box's pixels that receive light, ≥ 1. Default 8: a
+    /// firefly may carry at most an eighth of the rejected light of a box of surface
     /// it is spread with.
     pub support: f32,
 }
@@ -226,7 +230,7 @@ fn spread(
         rejected: energy.iter().sum(),
         ..EnergyReport::default()
     };
-    let support = Integral::of(&energy, size);
+    let support = Support::of(&energy, surface, size);
     // The fireflies not yet spread.
     let mut waiting: Vec<bool> = energy.iter().map(|&e| e > 0.0).collect();
     let mut added = vec![[0.0f64; 3]; n];
@@ -272,24 +276,27 @@ fn spread(
     (added, report)
 }
 
-/// Splits `rejected` (e(p) per pixel, as [`rejected_radiance`]) into the light that has
-/// support at the narrowest spread and the rest, each as an image of the same size: a
-/// pixel's e is supported where the rejected luminance within 2 × `params.spread_px` of
-/// it (its own included) is at least `params.support` times its own, the test by which
+/// Splits `rejected` (e(p) per pixel of `capture`, as [`rejected_radiance`]) into the
+/// light that has support at the narrowest spread and the rest, each as an image of the
+/// same size: a pixel's e is supported where the rejected luminance within
+/// 2 × `params.spread_px` of it (its own included) is at least `params.support` times
+/// its own, scaled by the share of receiving pixels in that box: the test by which
 /// [`spread_rejected`] places light at its narrowest width. Supported light is where
 /// other rejected light lands (a caustic); the rest is lone fireflies.
 pub fn split_by_support(
+    capture: &Capture,
     rejected: &[[f32; 3]],
-    size: (usize, usize),
     params: &EnergyParams,
 ) -> Result<SupportSplit, FilterError> {
     params.check()?;
-    check_pixels("rejected energy", rejected.len(), size, "the image")?;
+    let h = capture.header();
+    let size = (h.width as usize, h.height as usize);
+    check_pixels("rejected energy", rejected.len(), size, "the capture")?;
     let energy: Vec<f64> = rejected
         .iter()
         .map(|e| luminance_f64(&e.map(f64::from)))
         .collect();
-    let support = Integral::of(&energy, size);
+    let support = Support::of(&energy, &receivers(capture), size);
     let sigma = params.spread_px as f64;
     let (mut supported, mut lone) = (
         vec![[0.0f32; 3]; energy.len()],
@@ -363,6 +370,36 @@ fn scatter(
     placed
 }
 
+/// The support test of the module doc, from integral images of the rejected luminance
+/// and of the receivers w.
+struct Support {
+    light: Integral,
+    surface: Integral,
+}
+
+impl Support {
+    fn of(energy: &[f64], surface: &[f64], size: (usize, usize)) -> Self {
+        Self {
+            light: Integral::of(energy, size),
+            surface: Integral::of(surface, size),
+        }
+    }
+
+    /// Whether the light `energy` at `p` has support for a spread of `sigma`: the
+    /// rejected luminance within 2σ of it (its own included) is at least `support` times
+    /// it, times the share of that box's pixels that receive light, and at least twice
+    /// it (a firefly on a small island of surface is not its own support). Unscaled, a
+    /// box cut by the image's edge or by the void asked a caustic there for the light
+    /// of a whole box: `water`'s lit pool rim along the image's bottom lost it to the
+    /// wide spreads (docs/filter.md, "Support per pixel of surface").
+    fn holds(&self, p: usize, energy: f64, sigma: f64, support: f32) -> bool {
+        let reach = (2.0 * sigma).ceil() as usize;
+        let side = (2 * reach + 1) as f64;
+        let share = self.surface.around(p, reach) / (side * side);
+        self.light.around(p, reach) >= (support as f64 * energy * share).max(2.0 * energy)
+    }
+}
+
 /// Sums over axis-aligned boxes of an image in O(1) each (an integral image).
 struct Integral {
     width: usize,
@@ -387,12 +424,6 @@ impl Integral {
             height,
             sums,
         }
-    }
-
-    /// Whether the light `energy` at `p` has support for a spread of `sigma`: the sum
-    /// within 2σ of it (its own included) is at least `support` times it.
-    fn holds(&self, p: usize, energy: f64, sigma: f64, support: f32) -> bool {
-        self.around(p, (2.0 * sigma).ceil() as usize) >= support as f64 * energy
     }
 
     /// The sum over the pixels within `reach` (Chebyshev distance) of pixel `p`.
@@ -732,6 +763,51 @@ mod tests {
                     assert_eq!(*a, [0.0; 3], "background pixel {p}");
                 }
             }
+        }
+    }
+
+    /// A caustic that covers the surface has as much support per pixel of surface at
+    /// the image's edge and beside the background as in the open, so all of it is
+    /// placed at the narrowest width: at the corner (10, 0) the box of reach 4 holds 25
+    /// of 81 pixels of surface, 25 of light, against 40 × 25 / 81 = 12.3 needed (40, a
+    /// whole box's worth, before the scale). With the default support of 8, a lone
+    /// firefly stays lone at the edge, and on an island of 3 × 3 pixels of surface,
+    /// where the scale alone (8 × 9 / 81 < 1) would let it support itself.
+    #[test]
+    fn support_is_per_pixel_of_surface() {
+        let (w, h) = (40usize, 30usize);
+        let params = EnergyParams {
+            spread_px: 2.0,
+            support: 40.0,
+        };
+        let surface: Vec<f64> = (0..w * h)
+            .map(|p| if p % w < 10 { 0.0 } else { 1.0 })
+            .collect();
+        let caustic: Vec<[f64; 3]> = surface.iter().map(|&s| [s; 3]).collect();
+        let (_, report) = spread(&caustic, &surface, (w, h), &params);
+        assert!(
+            (report.restored_local - report.rejected).abs() < 1e-9 * report.rejected,
+            "{report:?}"
+        );
+        let island: Vec<f64> = (0..w * h)
+            .map(|p| {
+                let (x, y) = (p % w, p / w);
+                if x.abs_diff(20) <= 1 && y.abs_diff(15) <= 1 {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        for (firefly, surface) in [(10, &surface), (20 + 15 * w, &island)] {
+            let mut rejected = vec![[0.0; 3]; w * h];
+            rejected[firefly] = [5.0; 3];
+            let params = EnergyParams {
+                support: 8.0,
+                ..params
+            };
+            let (_, report) = spread(&rejected, surface, (w, h), &params);
+            assert_eq!(report.restored_local, 0.0, "firefly {firefly}: {report:?}");
         }
     }
 

@@ -86,12 +86,10 @@ pub fn oidn_input_after_noise_removal(
     energy: Option<&EnergyParams>,
 ) -> Result<(Vec<[f32; 3]>, Option<EnergyReport>), FilterError> {
     capture.check_cluster_index()?;
-    let h = capture.header();
-    let size = (h.width as usize, h.height as usize);
     let mut color = image_without_outliers(capture);
     let gate = energy.copied().unwrap_or_default();
     let SupportSplit { supported, lone } =
-        split_by_support(&rejected_radiance(capture), size, &gate)?;
+        split_by_support(capture, &rejected_radiance(capture), &gate)?;
     for (c, s) in color.iter_mut().zip(&supported) {
         if *s != [0.0; 3] {
             *c = [0, 1, 2].map(|ch| c[ch] + s[ch]);
