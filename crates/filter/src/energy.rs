@@ -114,44 +114,102 @@ pub struct EnergyReport {
 
 /// Spreads the energy of `capture`'s outlier clusters back over `filtered` (the
 /// filter's image of that capture, row 0 at the top): [`spread_rejected`] of
-/// [`rejected_radiance`].
+/// [`rejected_radiance_by_layer`].
 pub fn keep_energy(
     capture: &Capture,
     filtered: &mut [[f32; 3]],
     params: &EnergyParams,
 ) -> Result<EnergyReport, FilterError> {
     capture.check_cluster_index()?;
-    spread_rejected(capture, filtered, &rejected_radiance(capture), params)
+    spread_rejected(
+        capture,
+        filtered,
+        &rejected_radiance_by_layer(capture),
+        params,
+    )
 }
 
-/// Spreads `rejected` (e(p) of the module doc, [`rejected_radiance`] of `capture` or of
-/// its bands put together) back over `filtered`. Of the capture only the first-hit
-/// depth and the texture terms are read: the energy lands on the pixels that saw a
-/// surface that reflects light (`receivers`). A tiled filter
-/// filters bands and keeps their e, and spreads it once over the stitched image, which
-/// then equals the whole filter's.
+/// Spreads `rejected` (e(p) of the module doc per layer, [`rejected_radiance_by_layer`]
+/// of `capture` or of its bands put together: one image per layer of the capture) back
+/// over `filtered`. Each layer's light is spread on its own, with its own support. The
+/// narrowest width lands on the pixels that saw a surface that reflects light
+/// (`receivers`), as do the wider ones of the layers of longer paths; those of the
+/// layers of direct light and one bounce (`at_most_one_bounce`) land there in
+/// proportion to `filtered`'s luminance (as it was before any light was added). A
+/// firefly of such short paths is light like the kept light around it, a light
+/// sampled by a rare direction, and belongs where that light is, not in the shadows
+/// between; one of longer paths is a caustic's, which lands where the kept light does
+/// not (docs/filter.md, "Each layer on its own"). Of the capture only the header,
+/// the first-hit depth and the texture terms are read. A tiled filter filters bands and
+/// keeps their e per layer, and spreads it once over the stitched image, which then
+/// equals the whole filter's.
 pub fn spread_rejected(
     capture: &Capture,
     filtered: &mut [[f32; 3]],
-    rejected: &[[f32; 3]],
+    rejected: &[Vec<[f32; 3]>],
     params: &EnergyParams,
 ) -> Result<EnergyReport, FilterError> {
     params.check()?;
     let h = capture.header();
     let size = (h.width as usize, h.height as usize);
     check_pixels("image", filtered.len(), size, "the capture")?;
-    check_pixels("rejected energy", rejected.len(), size, "the capture")?;
-    if rejected.iter().all(|e| *e == [0.0; 3]) {
+    if rejected.len() != h.n_layers() {
+        return Err(FilterError::Params(format!(
+            "the rejected energy has {} layers, the capture {}",
+            rejected.len(),
+            h.n_layers()
+        )));
+    }
+    for layer in rejected {
+        check_pixels("rejected energy", layer.len(), size, "the capture")?;
+    }
+    if rejected.iter().flatten().all(|e| *e == [0.0; 3]) {
         return Ok(EnergyReport::default());
     }
-    let rejected: Vec<[f64; 3]> = rejected.iter().map(|e| e.map(f64::from)).collect();
-    let (added, report) = spread(&rejected, &receivers(capture), size, params);
+    let surface = receivers(capture);
+    let lit: Vec<f64> = surface
+        .iter()
+        .zip(filtered.iter())
+        .map(|(w, f)| w * luminance_f64(&f.map(f64::from)).max(0.0))
+        .collect();
+    let follows_the_image = at_most_one_bounce(h);
+    let mut added = vec![[0.0f64; 3]; size.0 * size.1];
+    let mut report = EnergyReport::default();
+    for (layer, e) in rejected.iter().enumerate() {
+        if e.iter().all(|e| *e == [0.0; 3]) {
+            continue;
+        }
+        let e: Vec<[f64; 3]> = e.iter().map(|e| e.map(f64::from)).collect();
+        let wide = if follows_the_image[layer] {
+            &lit
+        } else {
+            &surface
+        };
+        let (layer_added, r) = spread(&e, &surface, wide, size, params);
+        for (a, l) in added.iter_mut().zip(&layer_added) {
+            (0..3).for_each(|ch| a[ch] += l[ch]);
+        }
+        report.rejected += r.rejected;
+        report.restored_local += r.restored_local;
+        report.restored_wide += r.restored_wide;
+        report.lost += r.lost;
+    }
     for (f, a) in filtered.iter_mut().zip(&added) {
         if *a != [0.0; 3] {
             *f = [0, 1, 2].map(|ch| f[ch] + a[ch] as f32);
         }
     }
     Ok(report)
+}
+
+/// Per layer: whether it holds only light of path vertices 1 and 2, direct light and
+/// light after one bounce (the paper's first two layers; not its v ≥ 3).
+fn at_most_one_bounce(header: &piaf_format::CaptureHeader) -> Vec<bool> {
+    header
+        .layers
+        .iter()
+        .map(|l| l.last_vertex.is_some_and(|v| v <= 2))
+        .collect()
 }
 
 /// w(p) of the module doc: 1 where p's samples can carry light off a surface
@@ -185,30 +243,52 @@ pub(crate) fn reflecting_pixels(capture: &Capture) -> Vec<bool> {
 }
 
 /// e(p) per channel: Σ over layers and outlier clusters of R / the pixel's sample
-/// count, summed in f64 and then rounded to f32 (the precision a band's e is kept in
-/// between tiled filtering and stitching). Clusters with a non-finite radiance are left
-/// out (as the filter leaves them out), negative channels count as 0. Each pixel's e is
-/// its own clusters' alone.
+/// count, summed in f64 and then rounded to f32. Each pixel's e is its own clusters'
+/// alone.
 pub fn rejected_radiance(capture: &Capture) -> Vec<[f32; 3]> {
     let h = capture.header();
-    let counts = capture.sample_count();
     let mut e = vec![[0.0f64; 3]; h.n_pixels()];
     for layer in 0..h.n_layers() {
-        let clusters = capture.layer_clusters(layer);
-        for (p, e) in e.iter_mut().enumerate() {
-            if counts[p] == 0 {
-                continue;
-            }
-            for c in clusters.of(p).iter().filter(|c| c.is_outlier()) {
-                if c.radiance.iter().all(|v| v.is_finite()) {
-                    for (e, r) in e.iter_mut().zip(c.radiance) {
-                        *e += r.max(0.0) as f64 / counts[p] as f64;
-                    }
+        for (e, l) in e.iter_mut().zip(layer_rejected_radiance(capture, layer)) {
+            (0..3).for_each(|ch| e[ch] += l[ch]);
+        }
+    }
+    e.into_iter().map(|e| e.map(|v| v as f32)).collect()
+}
+
+/// [`rejected_radiance`] per layer of the capture, each rounded to f32 (the precision a
+/// band's e is kept in between tiled filtering and stitching).
+pub fn rejected_radiance_by_layer(capture: &Capture) -> Vec<Vec<[f32; 3]>> {
+    (0..capture.header().n_layers())
+        .map(|layer| {
+            layer_rejected_radiance(capture, layer)
+                .into_iter()
+                .map(|e| e.map(|v| v as f32))
+                .collect()
+        })
+        .collect()
+}
+
+/// One layer's e(p) in f64: Σ over its outlier clusters of R / the pixel's sample
+/// count. Clusters with a non-finite radiance are left out (as the filter leaves them
+/// out), negative channels count as 0.
+fn layer_rejected_radiance(capture: &Capture, layer: usize) -> Vec<[f64; 3]> {
+    let counts = capture.sample_count();
+    let clusters = capture.layer_clusters(layer);
+    let mut e = vec![[0.0f64; 3]; capture.header().n_pixels()];
+    for (p, e) in e.iter_mut().enumerate() {
+        if counts[p] == 0 {
+            continue;
+        }
+        for c in clusters.of(p).iter().filter(|c| c.is_outlier()) {
+            if c.radiance.iter().all(|v| v.is_finite()) {
+                for (e, r) in e.iter_mut().zip(c.radiance) {
+                    *e += r.max(0.0) as f64 / counts[p] as f64;
                 }
             }
         }
     }
-    e.into_iter().map(|e| e.map(|v| v as f32)).collect()
+    e
 }
 
 /// `piaf_format::luminance` in f64, so that the report's sums add up to the digit.
@@ -216,11 +296,14 @@ fn luminance_f64(rgb: &[f64; 3]) -> f64 {
     0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]
 }
 
-/// What each pixel receives of `rejected`, spread over the pixels of weight `surface`
-/// (0 or 1) with the support-adaptive widths of the module doc, and the report.
+/// What each pixel receives of `rejected`, spread with the support-adaptive widths of
+/// the module doc, and the report: at the narrowest width over the pixels of weight
+/// `surface` (0 or 1), at the wider ones and evenly over those of weight `wide` (≥ 0,
+/// 0 wherever `surface` is).
 fn spread(
     rejected: &[[f64; 3]],
     surface: &[f64],
+    wide: &[f64],
     size: (usize, usize),
     params: &EnergyParams,
 ) -> (Vec<[f64; 3]>, EnergyReport) {
@@ -247,7 +330,8 @@ fn spread(
             }
         }
         let placed = if source.iter().any(|s| *s != [0.0; 3]) {
-            scatter(&mut source, &mut waiting, &mut added, surface, size, sigma)
+            let weights = if narrowest { surface } else { wide };
+            scatter(&mut source, &mut waiting, &mut added, weights, size, sigma)
         } else {
             0.0
         };
@@ -264,9 +348,15 @@ fn spread(
         (0..3).for_each(|ch| remainder[ch] += rejected[q][ch]);
     }
     let left = luminance_f64(&remainder);
-    let area: f64 = surface.iter().sum();
+    // Evenly by `wide`, or by `surface` where `wide` is 0 everywhere (a black image).
+    let even = if wide.iter().sum::<f64>() > 0.0 {
+        wide
+    } else {
+        surface
+    };
+    let area: f64 = even.iter().sum();
     if area > 0.0 {
-        for (a, w) in added.iter_mut().zip(surface) {
+        for (a, w) in added.iter_mut().zip(even) {
             (0..3).for_each(|ch| a[ch] += w * remainder[ch] / area);
         }
         report.restored_wide += left;
@@ -748,19 +838,27 @@ mod tests {
                 })
                 .collect();
             let params = EnergyParams { spread_px, support };
-            let (added, report) = spread(&rejected, &surface, (w, h), &params);
-            for ch in 0..3 {
-                let sum: f64 = added.iter().map(|a| a[ch]).sum();
-                let total: f64 = rejected.iter().map(|e| e[ch]).sum();
-                assert!((sum - total).abs() < 1e-9 * total, "{sum} against {total}");
-            }
-            let placed = report.restored_local + report.restored_wide;
-            assert!((placed - report.rejected).abs() < 1e-9 * report.rejected);
-            assert_eq!(report.lost, 0.0);
-            for (p, a) in added.iter().enumerate() {
-                assert!(a.iter().all(|v| *v >= 0.0));
-                if surface[p] == 0.0 {
-                    assert_eq!(*a, [0.0; 3], "background pixel {p}");
+            // The wider widths by the surface, and by a random weight on it (as the
+            // one-bounce layer's are by the filtered image), some of it 0.
+            let lit: Vec<f64> = surface
+                .iter()
+                .map(|s| s * (unit() - 0.2).max(0.0))
+                .collect();
+            for wide in [&surface, &lit] {
+                let (added, report) = spread(&rejected, &surface, wide, (w, h), &params);
+                for ch in 0..3 {
+                    let sum: f64 = added.iter().map(|a| a[ch]).sum();
+                    let total: f64 = rejected.iter().map(|e| e[ch]).sum();
+                    assert!((sum - total).abs() < 1e-9 * total, "{sum} against {total}");
+                }
+                let placed = report.restored_local + report.restored_wide;
+                assert!((placed - report.rejected).abs() < 1e-9 * report.rejected);
+                assert_eq!(report.lost, 0.0);
+                for (p, a) in added.iter().enumerate() {
+                    assert!(a.iter().all(|v| *v >= 0.0));
+                    if surface[p] == 0.0 {
+                        assert_eq!(*a, [0.0; 3], "background pixel {p}");
+                    }
                 }
             }
         }
@@ -784,7 +882,7 @@ mod tests {
             .map(|p| if p % w < 10 { 0.0 } else { 1.0 })
             .collect();
         let caustic: Vec<[f64; 3]> = surface.iter().map(|&s| [s; 3]).collect();
-        let (_, report) = spread(&caustic, &surface, (w, h), &params);
+        let (_, report) = spread(&caustic, &surface, &surface, (w, h), &params);
         assert!(
             (report.restored_local - report.rejected).abs() < 1e-9 * report.rejected,
             "{report:?}"
@@ -806,8 +904,65 @@ mod tests {
                 support: 8.0,
                 ..params
             };
-            let (_, report) = spread(&rejected, surface, (w, h), &params);
+            let (_, report) = spread(&rejected, surface, surface, (w, h), &params);
             assert_eq!(report.restored_local, 0.0, "firefly {firefly}: {report:?}");
+        }
+    }
+
+    /// A lone firefly's light is spread wide: in the layers of direct light and one
+    /// bounce only where the filtered image is lit (its right half), in the layer of
+    /// longer paths over every surface pixel, the dark half too; every channel kept
+    /// exactly either way. The paper's layers, 64 × 48 pixels of surface, a firefly of
+    /// 50 at (20, 30) in the dark half.
+    #[test]
+    fn short_paths_light_goes_where_light_is() {
+        let (w, h) = (64usize, 48usize);
+        let mut header = CaptureHeader::with_paper_defaults(w as u32, h as u32);
+        header.samples_per_pixel = SPP;
+        assert_eq!(at_most_one_bounce(&header), [true, true, false]);
+        let mut b = CaptureBuilder::new(header);
+        let kept = ClusterStatistics::from_parts([0.1; 3], [0.2; 3], 0.09, 0.11, SPP, false);
+        for p in 0..w * h {
+            for layer in 0..3 {
+                b.set_clusters(layer, p, &[kept.unwrap()]);
+            }
+            b.radiance[p] = [0.3; 3];
+            b.sample_count[p] = SPP;
+            b.depth[p] = 2.0;
+            b.normal[p] = [0.0, 0.0, 1.0];
+        }
+        b.texture.iter_mut().for_each(|t| *t = [0.5; 3]);
+        let capture = Capture::from_data(&b.build().unwrap()).unwrap();
+        let filtered: Vec<[f32; 3]> = (0..w * h)
+            .map(|p| {
+                if p % w < w / 2 {
+                    [0.0; 3]
+                } else {
+                    [1.0, 0.5, 0.25]
+                }
+            })
+            .collect();
+        for layer in 0..3 {
+            let mut rejected = vec![vec![[0.0f32; 3]; w * h]; 3];
+            rejected[layer][30 * w + 20] = [50.0, 40.0, 30.0];
+            let mut image = filtered.clone();
+            let report =
+                spread_rejected(&capture, &mut image, &rejected, &EnergyParams::default()).unwrap();
+            assert_eq!(report.restored_local, 0.0, "layer {layer}: {report:?}");
+            let added = |p: usize, ch: usize| (image[p][ch] - filtered[p][ch]) as f64;
+            for (ch, total) in [50.0, 40.0, 30.0].into_iter().enumerate() {
+                let sum: f64 = (0..w * h).map(|p| added(p, ch)).sum();
+                assert!((sum - total).abs() < 1e-4 * total, "layer {layer}: {sum}");
+            }
+            let dark: f64 = (0..w * h)
+                .filter(|p| p % w < w / 2)
+                .map(|p| added(p, 0))
+                .sum();
+            if layer < 2 {
+                assert_eq!(dark, 0.0, "layer {layer}'s light on the dark half");
+            } else {
+                assert!(dark > 0.3 * 50.0, "layer {layer}: {dark} on the dark half");
+            }
         }
     }
 
@@ -815,7 +970,8 @@ mod tests {
     #[test]
     fn no_surface_loses_the_energy() {
         let rejected = [[0.0; 3], [3.0; 3], [0.0; 3], [0.0; 3]];
-        let (added, report) = spread(&rejected, &[0.0; 4], (2, 2), &EnergyParams::default());
+        let none = [0.0; 4];
+        let (added, report) = spread(&rejected, &none, &none, (2, 2), &EnergyParams::default());
         assert_eq!(added, [[0.0; 3]; 4]);
         assert!((report.lost - 3.0).abs() < 1e-6, "{report:?}");
     }

@@ -6,7 +6,8 @@ use crate::cross_bilateral::albedo;
 use piaf_format::luminance;
 
 use crate::energy::{
-    EnergyParams, EnergyReport, SupportSplit, rejected_radiance, split_by_support, spread_rejected,
+    EnergyParams, EnergyReport, SupportSplit, rejected_radiance, rejected_radiance_by_layer,
+    split_by_support, spread_rejected,
 };
 use crate::outliers::image_without_outliers;
 use crate::params::FilterError;
@@ -97,6 +98,17 @@ pub fn oidn_input_after_noise_removal(
     }
     let report = match energy {
         Some(params) => {
+            // The lone pixels' light, layer by layer, as the energy step spreads it.
+            let lone: Vec<Vec<[f32; 3]>> = rejected_radiance_by_layer(capture)
+                .into_iter()
+                .map(|layer| {
+                    layer
+                        .into_iter()
+                        .zip(&lone)
+                        .map(|(e, l)| if *l == [0.0; 3] { [0.0; 3] } else { e })
+                        .collect()
+                })
+                .collect();
             let mut report = spread_rejected(capture, &mut color, &lone, params)?;
             let kept: f64 = supported.iter().map(|s| luminance(*s) as f64).sum();
             report.rejected += kept;

@@ -176,15 +176,16 @@ pub fn encode_exr_channels(
 /// A band of rows of an image, as a tiled filter writes it: rows `first_row ..
 /// first_row + rows` of an image of `full` (width, height) pixels, with the linear RGB
 /// of those rows and, when noise removal's energy is to be spread after stitching, the
-/// rejected energy of each pixel (`rejected.R/G/B`). In the EXR the band is the data
-/// window and the whole image the display window, so a viewer shows it in place.
+/// rejected energy of each pixel, per layer of the capture (`rejected.0.R/G/B`,
+/// `rejected.1.R/G/B`, …). In the EXR the band is the data window and the whole image
+/// the display window, so a viewer shows it in place.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExrBand {
     pub full: (u32, u32),
     pub first_row: u32,
     pub rows: u32,
     pub rgb: Vec<[f32; 3]>,
-    pub rejected: Option<Vec<[f32; 3]>>,
+    pub rejected: Option<Vec<Vec<[f32; 3]>>>,
     /// What the band is a band of (the capture and the filter's settings, in words),
     /// kept in the EXR's `piafBandOf` attribute: bands of different sources are not
     /// stitched together.
@@ -193,7 +194,11 @@ pub struct ExrBand {
 
 const BAND_SOURCE_ATTRIBUTE: &str = "piafBandOf";
 const BAND_RGB: [&str; 3] = ["R", "G", "B"];
-const BAND_REJECTED: [&str; 3] = ["rejected.R", "rejected.G", "rejected.B"];
+
+/// The channels of layer `layer`'s rejected energy.
+fn band_rejected(layer: usize) -> [String; 3] {
+    ["R", "G", "B"].map(|c| format!("rejected.{layer}.{c}"))
+}
 
 /// `band` as the bytes of a zip-compressed (lossless) float EXR; `path` only names it in
 /// errors.
@@ -204,7 +209,12 @@ pub fn encode_exr_band(path: &Path, band: &ExrBand) -> Result<Vec<u8>, ImageErro
         message,
     };
     let (w, h) = (band.full.0 as usize, band.rows as usize);
-    if band.rgb.len() != w * h || band.rejected.as_ref().is_some_and(|r| r.len() != w * h) {
+    if band.rgb.len() != w * h
+        || band
+            .rejected
+            .as_ref()
+            .is_some_and(|r| r.is_empty() || r.iter().any(|l| l.len() != w * h))
+    {
         return Err(encode_error(format!(
             "a band of {h} rows of {w} pixels holds {} values",
             band.rgb.len()
@@ -218,8 +228,9 @@ pub fn encode_exr_band(path: &Path, band: &ExrBand) -> Result<Vec<u8>, ImageErro
         }
     };
     add(BAND_RGB, &band.rgb);
-    if let Some(rejected) = &band.rejected {
-        add(BAND_REJECTED, rejected);
+    for (layer, rejected) in band.rejected.iter().flatten().enumerate() {
+        let names = band_rejected(layer);
+        add([0, 1, 2].map(|c| names[c].as_str()), rejected);
     }
     let mut layer = Layer::new(
         (w, h),
@@ -245,7 +256,8 @@ pub fn encode_exr_band(path: &Path, band: &ExrBand) -> Result<Vec<u8>, ImageErro
 }
 
 /// Reads a band written by [`encode_exr_band`] (any EXR whose first layer has float R, G
-/// and B, and optionally `rejected.R/G/B`, inside its display window).
+/// and B, and optionally `rejected.0.R/G/B`, `rejected.1.R/G/B`, …, inside its display
+/// window).
 pub fn read_exr_band(path: &Path) -> Result<ExrBand, ImageError> {
     use exr::prelude::*;
     let bad = |message: String| ImageError::Read {
@@ -310,7 +322,17 @@ pub fn read_exr_band(path: &Path) -> Result<ExrBand, ImageError> {
         first_row: position.y() as u32,
         rows: h as u32,
         rgb,
-        rejected: rgb_of(BAND_REJECTED)?,
+        rejected: {
+            let mut layers = Vec::new();
+            loop {
+                let names = band_rejected(layers.len());
+                match rgb_of([0, 1, 2].map(|c| names[c].as_str()))? {
+                    Some(layer) => layers.push(layer),
+                    None => break,
+                }
+            }
+            (!layers.is_empty()).then_some(layers)
+        },
         source: match layer
             .attributes
             .other
@@ -439,8 +461,8 @@ mod tests {
         assert_eq!(read_exr(&path).unwrap(), (3, 2, pixels));
     }
 
-    /// A band reads back with its place in the image, its rejected energy and its
-    /// source; an image of the whole frame is a band of every row; a band written
+    /// A band reads back with its place in the image, its rejected energy (three
+    /// layers) and its source; an image of the whole frame is a band of every row; a band written
     /// outside its frame is refused.
     #[test]
     fn a_band_reads_back_as_written() {
@@ -451,7 +473,11 @@ mod tests {
             first_row: 4,
             rows: 2,
             rgb: (0..6).map(|i| [i as f32, 0.5, -1.0]).collect(),
-            rejected: Some((0..6).map(|i| [0.0, i as f32 * 1e-3, 2.0]).collect()),
+            rejected: Some(
+                (0..3)
+                    .map(|l| (0..6).map(|i| [l as f32, i as f32 * 1e-3, 2.0]).collect())
+                    .collect(),
+            ),
             source: "capture 0123; poisson sigma=11".into(),
         };
         std::fs::write(&path, encode_exr_band(&path, &band).unwrap()).unwrap();

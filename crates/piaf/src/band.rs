@@ -11,8 +11,9 @@
 //!
 //! **What it cannot do alone.** Keeping the energy noise removal drops spreads it over
 //! the whole image (with widths that grow until the image's size, `piaf_filter`'s
-//! energy module). A band keeps its pixels' rejected energy e(p) instead, and `stitch`
-//! spreads the stitched e over the stitched image once, as the whole filter does. OIDN
+//! energy module). A band keeps its pixels' rejected energy e(p) per layer instead, and
+//! `stitch` spreads the stitched e over the stitched image once, as the whole filter
+//! does. OIDN
 //! sees the whole image at once and has no bands.
 
 use std::ops::Range;
@@ -38,9 +39,10 @@ pub struct Band {
     pub first_row: u32,
     /// The band's pixels, before the rejected energy is spread (`stitch` spreads it).
     pub image: Vec<[f32; 3]>,
-    /// Each pixel's rejected energy, when the filter keeps it; `None` when nothing is to
-    /// be spread (no noise removal, or `energy_keep` off).
-    pub rejected: Option<Vec<[f32; 3]>>,
+    /// Each pixel's rejected energy, one image of the band per layer of the capture,
+    /// when the filter keeps it; `None` when nothing is to be spread (no noise removal,
+    /// or `energy_keep` off).
+    pub rejected: Option<Vec<Vec<[f32; 3]>>>,
     /// What this is a band of, in ASCII: the capture (its header and section-table
     /// checksums) and the filter's settings. `stitch` refuses bands of different sources.
     pub source: String,
@@ -112,8 +114,12 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
     let w = width as usize;
     let band = (rows.start - filtered_rows.start) as usize * w
         ..(rows.end - filtered_rows.start) as usize * w;
-    let rejected =
-        keep_energy.then(|| piaf_filter::rejected_radiance(&copy)[band.clone()].to_vec());
+    let rejected = keep_energy.then(|| {
+        piaf_filter::rejected_radiance_by_layer(&copy)
+            .into_iter()
+            .map(|layer| layer[band.clone()].to_vec())
+            .collect()
+    });
     let rejection = whole
         .rejection
         .map_or("none".to_string(), |r| format!("d={}", r.params.density));
@@ -167,7 +173,7 @@ pub fn parse_rows(text: &str) -> Result<Range<u32>> {
 
 /// The image `bands` make together: every row of `capture`'s image once, from bands of
 /// one source, with their rejected energy spread over it as the whole filter spreads it
-/// (only the capture's header and first-hit depth are read).
+/// (only the capture's header, first-hit depth and texture terms are read).
 pub fn stitch(capture: &Capture, bands: &[Band]) -> Result<Vec<[f32; 3]>> {
     let h = capture.header();
     let (width, height) = (h.width, h.height);
@@ -193,13 +199,14 @@ pub fn stitch(capture: &Capture, bands: &[Band]) -> Result<Vec<[f32; 3]>> {
             )));
         }
         if b.image.len() % width as usize != 0
-            || b.rejected
-                .as_ref()
-                .is_some_and(|r| r.len() != b.image.len())
+            || b.rejected.as_ref().is_some_and(|r| {
+                r.len() != h.n_layers() || r.iter().any(|l| l.len() != b.image.len())
+            })
         {
             return Err(Error::input(format!(
-                "the band from row {} does not hold whole rows of {width} pixels",
-                b.first_row
+                "the band from row {} does not hold whole rows of {width} pixels (with its rejected energy as many again for each of the capture's {} layers)",
+                b.first_row,
+                h.n_layers()
             )));
         }
         let rows = b.rows();
@@ -224,9 +231,13 @@ pub fn stitch(capture: &Capture, bands: &[Band]) -> Result<Vec<[f32; 3]>> {
     }
     let mut image: Vec<[f32; 3]> = order.iter().flat_map(|b| b.image.iter().copied()).collect();
     if first.rejected.is_some() {
-        let rejected: Vec<[f32; 3]> = order
-            .iter()
-            .flat_map(|b| b.rejected.iter().flatten().copied())
+        let rejected: Vec<Vec<[f32; 3]>> = (0..h.n_layers())
+            .map(|layer| {
+                order
+                    .iter()
+                    .flat_map(|b| b.rejected.iter().flat_map(|r| r[layer].iter().copied()))
+                    .collect()
+            })
             .collect();
         piaf_filter::spread_rejected(capture, &mut image, &rejected, &EnergyParams::default())?;
     }

@@ -427,8 +427,9 @@ impl PyCapture {
     /// `piaf filter --rows` makes them: read from only those rows of the capture and the
     /// rows the windows reach, for a farm to filter a large image in bands. Returns
     /// `(first_row, image, rejected, source)`: the band's (rows, width, 3) float32
-    /// pixels before the energy step, each pixel's rejected energy (same shape; None
-    /// when nothing is to be spread) and what it is a band of (capture and settings).
+    /// pixels before the energy step, each pixel's rejected energy (a list of arrays of
+    /// the same shape, one per layer of the capture; None when nothing is to be spread)
+    /// and what it is a band of (capture and settings).
     /// `stitch` puts bands together into `filter`'s image, bit for bit. OIDN has no
     /// bands. Releases the GIL while it runs.
     #[pyo3(signature = (
@@ -477,7 +478,12 @@ impl PyCapture {
         let rows = band.rows().len() as u32;
         let image = image_to_py(py, band.width, rows, band.image)?;
         let rejected = match band.rejected {
-            Some(r) => Some(image_to_py(py, band.width, rows, r)?),
+            Some(layers) => Some(
+                layers
+                    .into_iter()
+                    .map(|r| image_to_py(py, band.width, rows, r))
+                    .collect::<PyResult<Vec<_>>>()?,
+            ),
             None => None,
         };
         (band.first_row, image, rejected, band.source).into_pyobject(py)
@@ -497,7 +503,12 @@ impl PyCapture {
         for (first_row, image, rejected, source) in bands {
             let (w, _, image) = image_from_py(&image)?;
             let rejected = match rejected {
-                Some(r) => Some(image_from_py(&r)?.2),
+                Some(layers) => Some(
+                    layers
+                        .iter()
+                        .map(|r| Ok(image_from_py(r)?.2))
+                        .collect::<PyResult<Vec<_>>>()?,
+                ),
                 None => None,
             };
             read.push(piaf::Band {
@@ -570,8 +581,13 @@ fn filter_request(
     })
 }
 
-/// A band as `filter_band` returns it: (first_row, image, rejected, source).
-type PyBand<'py> = (u32, Bound<'py, PyAny>, Option<Bound<'py, PyAny>>, String);
+/// A band as `filter_band` returns it: (first_row, image, rejected per layer, source).
+type PyBand<'py> = (
+    u32,
+    Bound<'py, PyAny>,
+    Option<Vec<Bound<'py, PyAny>>>,
+    String,
+);
 
 fn outlier_mask(capture: &piaf::Capture) -> Vec<bool> {
     capture.clusters().iter().map(|c| c.is_outlier()).collect()

@@ -129,6 +129,8 @@ def test_bands_stitched_in_any_order_equal_the_whole_filter(capture_path, option
     first_row, image, rejected, source = bands[0]
     assert first_row == 7 and image.shape == (13, 24, 3)
     assert (rejected is not None) == (options.get("energy_keep", True) and "method" not in options and options.get("rejection", True))
+    if rejected is not None:
+        assert [r.shape for r in rejected] == [(13, 24, 3)] * cap.n_layers
     assert np.array_equal(bits(cap.stitch(bands)), bits(whole))
 
 

@@ -84,9 +84,10 @@ _Image = Union[_Path, npt.ArrayLike]
 
 @final
 Band = tuple[
-    int, npt.NDArray[np.float32], Optional[npt.NDArray[np.float32]], str
+    int, npt.NDArray[np.float32], Optional[list[npt.NDArray[np.float32]]], str
 ]
-"""A band of a filtered image: (first_row, pixels, rejected energy or None, source)."""
+"""A band of a filtered image: (first_row, pixels, rejected energy per layer or None,
+source)."""
 
 class Capture:
     """A capture opened read-only (memory-mapped, or read into memory). Section arrays
@@ -214,7 +215,7 @@ class Capture:
     ) -> Band:
         """Rows first_row..end_row of `filter`'s image, read from only those rows and
         their halo, as `piaf filter --rows` makes them: (first_row, image before the
-        energy step, rejected energy or None, source). Releases the GIL."""
+        energy step, rejected energy per layer or None, source). Releases the GIL."""
     def stitch(self, bands: Sequence[Band]) -> npt.NDArray[np.float32]:
         """The image bands of `filter_band` make together (every row once, any order):
         `filter`'s image, bit for bit."""
