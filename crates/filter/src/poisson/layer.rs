@@ -4,15 +4,101 @@
 //! from `mod.rs`, which uses those three, so that no file of the filter uses another that
 //! uses it back.
 
-use piaf_format::{LayerClusters, luminance};
+use piaf_format::{Capture, LayerClusters, luminance};
+use rayon::prelude::*;
+
+use crate::geometry::Geometry;
 
 /// Texture values at or below this carry no information about illumination.
 pub(super) const BLACK: f32 = 1e-6;
 
+/// The prior, in samples, by which p's texture is pooled with the like texels around it
+/// ([`pooled_texture`]).
+pub(super) const TEXTURE_PRIOR: f32 = 2.0;
+/// Width of the texture similarity weight of [`pooled_texture`], on the relative
+/// difference Σ|T_p − T_c| / Σ(T_p + T_c) (0 for equal texels, 1 against black).
+pub(super) const TEXTURE_SIMILARITY: f32 = 0.4;
+
 /// One layer's inputs to the filter.
 pub(super) struct Layer<'a> {
     pub clusters: LayerClusters<'a>,
+    /// T per pixel, as the capture has it: what p's own samples give f̂_s by.
     pub texture: &'a [[f32; 3]],
+    /// T per pixel as the window's light is multiplied by it (Eqn. 13):
+    /// [`pooled_texture`].
+    pub pooled_texture: Vec<[f32; 3]>,
+}
+
+impl<'a> Layer<'a> {
+    pub fn of(capture: &'a Capture, layer: usize, geometry: &Geometry, window_px: u32) -> Self {
+        Self {
+            clusters: capture.layer_clusters(layer),
+            texture: capture.texture_of_layer(layer),
+            pooled_texture: pooled_texture(capture, layer, geometry, window_px),
+        }
+    }
+}
+
+/// p's texture T_p pooled with the texels of the 3 × 3 pixels around it: (n T_p + τ T̄)
+/// / (n + τ), n p's samples, τ = [`TEXTURE_PRIOR`], and T̄ the mean of the neighbours'
+/// T weighed by W_g · W_n and by the texture similarity exp(−d² / 2s²), d their relative
+/// difference and s = [`TEXTURE_SIMILARITY`].
+///
+/// T_p is the mean of f_t over p's few samples, so at low sample counts it carries the
+/// pixel's sub-pixel texture noise: on `spheres` at 2 spp its luminance is 12 % off the
+/// 64-spp one's and its chromaticity as far off as the filtered image's is from the
+/// reference's, and Eqn. 13 multiplies all the light the window gives p by it. The
+/// pooled texture trades that noise for a blur of texture edges which the prior makes
+/// vanish as n grows (2 / (n + 2) of the neighbours' at n samples), so the estimator
+/// stays consistent (docs/filter.md, "The texture pooled with its neighbours'"). Black
+/// texels stay black and are not pooled with; with a window narrower than 3 pixels T_p
+/// stays as it is, so a 1 × 1 window still gives the path-traced layer.
+pub(super) fn pooled_texture(
+    capture: &Capture,
+    layer: usize,
+    geometry: &Geometry,
+    window_px: u32,
+) -> Vec<[f32; 3]> {
+    let texture = capture.texture_of_layer(layer);
+    if window_px < 3 {
+        return texture.to_vec();
+    }
+    let h = capture.header();
+    let (w, ht) = (h.width as i32, h.height as i32);
+    let counts = capture.sample_count();
+    let s2 = 2.0 * TEXTURE_SIMILARITY * TEXTURE_SIMILARITY;
+    (0..texture.len())
+        .into_par_iter()
+        .map(|p| {
+            let t_p = texture[p];
+            if luminance(t_p) <= BLACK {
+                return t_p;
+            }
+            let (x, y) = (p as i32 % w, p as i32 / w);
+            let (mut sum, mut weights) = ([0.0f32; 3], 0.0f32);
+            for (dx, dy) in (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (dx, dy))) {
+                let (cx, cy) = (x + dx, y + dy);
+                if (dx, dy) == (0, 0) || cx < 0 || cy < 0 || cx >= w || cy >= ht {
+                    continue;
+                }
+                let c = (cy * w + cx) as usize;
+                let t_c = texture[c];
+                if luminance(t_c) <= BLACK || counts[c] == 0 {
+                    continue;
+                }
+                let difference: f32 = (0..3).map(|ch| (t_p[ch] - t_c[ch]).abs()).sum();
+                let d = difference / (0..3).map(|ch| t_p[ch] + t_c[ch]).sum::<f32>();
+                let weight = geometry.weight(p, c, dx, dy) * (-d * d / s2).exp();
+                (0..3).for_each(|ch| sum[ch] += weight * t_c[ch]);
+                weights += weight;
+            }
+            if weights <= 0.0 {
+                return t_p;
+            }
+            let share = TEXTURE_PRIOR / (counts[p] as f32 + TEXTURE_PRIOR);
+            [0, 1, 2].map(|ch| (1.0 - share) * t_p[ch] + share * sum[ch] / weights)
+        })
+        .collect()
 }
 
 /// Eqn. 12 as a scalar, from luminances: f̂_s = lum(R̂) / lum(Î · T); 0 where Î · T is
@@ -49,4 +135,72 @@ pub(super) fn f_s_over_layers(layers: &[Layer], p: usize) -> f32 {
         lit += luminance([i[0] * t[0], i[1] * t[1], i[2] * t[2]]);
     }
     f_s_of(radiance, lit)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::GeometryParams;
+    use piaf_format::{CaptureBuilder, CaptureHeader};
+
+    /// A one-layer capture of a flat surface facing the camera, `spp` samples a pixel,
+    /// with the texture `texture(x, y)`.
+    fn flat(w: usize, h: usize, spp: u32, texture: impl Fn(usize, usize) -> [f32; 3]) -> Capture {
+        let mut header = CaptureHeader::with_paper_defaults(w as u32, h as u32);
+        header.layers.truncate(1);
+        header.samples_per_pixel = spp;
+        let mut b = CaptureBuilder::new(header);
+        for p in 0..w * h {
+            b.sample_count[p] = spp;
+            b.depth[p] = 2.0;
+            b.normal[p] = [0.0, 0.0, 1.0];
+            b.texture[p] = texture(p % w, p / w);
+        }
+        Capture::from_data(&b.build().unwrap()).unwrap()
+    }
+
+    fn pooled(capture: &Capture, window_px: u32) -> Vec<[f32; 3]> {
+        let geometry = Geometry::of(capture, GeometryParams::default_for_window(window_px));
+        pooled_texture(capture, 0, &geometry, window_px)
+    }
+
+    /// A texture of 0.5 whose texels are off by ±20 % (sub-pixel noise of few samples):
+    /// at 2 spp the pooled texture is at least a third closer to 0.5 on average; the
+    /// prior's share falls as the samples grow, so at 10⁶ spp it is T_p to 10⁻⁵.
+    #[test]
+    fn the_pooled_texture_is_less_noisy_and_consistent() {
+        let (w, h) = (24usize, 16usize);
+        let noisy = |x: usize, y: usize| {
+            let e = if (x * 7 + y * 13) % 5 < 2 { 0.2 } else { -0.2 };
+            [0.5 * (1.0 + e), 0.4 * (1.0 + e), 0.3 * (1.0 + e)]
+        };
+        let error = |t: &[[f32; 3]]| t.iter().map(|t| (t[0] - 0.5).abs()).sum::<f32>();
+        let few = flat(w, h, 2, noisy);
+        let (raw, smooth) = (error(few.texture_of_layer(0)), error(&pooled(&few, 11)));
+        assert!(smooth < 0.67 * raw, "{smooth} against {raw}");
+        let many = flat(w, h, 1_000_000, noisy);
+        for (a, b) in pooled(&many, 11).iter().zip(many.texture_of_layer(0)) {
+            assert!(
+                (0..3).all(|ch| (a[ch] - b[ch]).abs() < 1e-5),
+                "{a:?} against {b:?}"
+            );
+        }
+    }
+
+    /// A window under 3 pixels keeps every texel as it is (a 1 × 1 window gives the
+    /// path-traced layer); black texels stay black and pull no texel down.
+    #[test]
+    fn narrow_windows_and_black_texels_keep_the_texture() {
+        let dotted = |x: usize, y: usize| {
+            if (x + y).is_multiple_of(2) {
+                [0.6; 3]
+            } else {
+                [0.0; 3]
+            }
+        };
+        let capture = flat(9, 7, 2, dotted);
+        assert_eq!(pooled(&capture, 1), capture.texture_of_layer(0));
+        // Each lit texel's 3 × 3 neighbours are black or as lit as it is.
+        assert_eq!(pooled(&capture, 11), capture.texture_of_layer(0));
+    }
 }

@@ -121,10 +121,7 @@ fn run(
     let poisson = PoissonFilter::new(max_count);
     let geometry = Geometry::of(capture, params.geometry);
     let layers: Vec<Layer> = layers
-        .map(|l| Layer {
-            clusters: capture.layer_clusters(l),
-            texture: capture.texture_of_layer(l),
-        })
+        .map(|l| Layer::of(capture, l, &geometry, params.window_px))
         .collect();
     let (emission, sample_count) = (capture.emission(), capture.sample_count());
     let f_s_pixel: Vec<f32> = (0..w * ht)
@@ -345,10 +342,7 @@ mod tests {
         let f_s = |r: f32, l: f32| if l > BLACK { r / l } else { 0.0 };
         let add = |a: &mut [f32; 3], b: [f32; 3]| (0..3).for_each(|ch| a[ch] += b[ch]);
         let all_layers: Vec<Layer> = (0..h.n_layers())
-            .map(|l| Layer {
-                clusters: capture.layer_clusters(l),
-                texture: capture.texture_of_layer(l),
-            })
+            .map(|l| Layer::of(capture, l, &geometry, params.window_px))
             .collect();
         let mut image = vec![[0.0f32; 3]; w * ht];
         for (p, out) in image.iter_mut().enumerate() {
@@ -603,8 +597,9 @@ mod tests {
                         (0..3).for_each(|ch| num[slot][ch] += b.2[ch] as f64);
                         den[slot] += b.1 as f64;
                     }
+                    let t_pooled = all_layers[l].pooled_texture[p];
                     for ch in 0..3 {
-                        num[slot][ch] += f * w[ch] * t_p[ch] as f64;
+                        num[slot][ch] += f * w[ch] * t_pooled[ch] as f64;
                     }
                 }
                 let total: f64 = den.iter().sum();

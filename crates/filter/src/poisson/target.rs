@@ -16,6 +16,9 @@ pub(super) struct Target {
     n_slots: usize,
     /// T_p.
     texture: [f32; 3],
+    /// T_p pooled with the like texels around it (`layer::pooled_texture`), by which
+    /// the window's light is multiplied.
+    pooled_texture: [f32; 3],
     /// Per band: p's own Σ R̂, and p's own f̂_s (0 where p's Î · T is black).
     own_radiance: [[f32; 3]; MAX_BANDS],
     f_s_band: [f32; MAX_BANDS],
@@ -44,6 +47,7 @@ impl Target {
             bands: Bands::new(mu),
             n_slots: 1,
             texture: [0.0; 3],
+            pooled_texture: [0.0; 3],
             own_radiance: [[0.0; 3]; MAX_BANDS],
             f_s_band: [0.0; MAX_BANDS],
             own_irradiance: [[0.0; 3]; MAX_BANDS],
@@ -70,6 +74,7 @@ impl Target {
         self.bands.clear();
         let mut n_p = [0u32; SLOTS];
         self.texture = p.map_or([0.0; 3], |p| layer.texture[p]);
+        self.pooled_texture = p.map_or([0.0; 3], |p| layer.pooled_texture[p]);
         let own = p.map_or(&[][..], |p| layer.clusters.of(p));
         // A cluster without samples (only in a damaged capture) carries nothing: then
         // every band holds samples.
@@ -121,7 +126,7 @@ impl Target {
     /// `None` where nothing usable remains (every cluster an outlier, every neighbour
     /// black).
     pub fn finish(&self, mixing: Mixing) -> Option<[f32; 3]> {
-        let t_p = self.texture;
+        let t_p = self.pooled_texture;
         // Σ W·R̂_cp and Σ W·N_c of a slot.
         let sums_of = |slot: usize| {
             let mut sums = self.window_sums[slot].to_array();
