@@ -15,8 +15,9 @@ pub(super) const BLACK: f32 = 1e-6;
 /// The prior, in samples, by which p's texture is pooled with the like texels around it
 /// ([`pooled_texture`]).
 pub(super) const TEXTURE_PRIOR: f32 = 2.0;
-/// Width of the texture similarity weight of [`pooled_texture`], on the relative
-/// difference Σ|T_p − T_c| / Σ(T_p + T_c) (0 for equal texels, 1 against black).
+/// Width of the texture similarity weight of [`pooled_texture`] at 2 samples, on the
+/// relative difference Σ|T_p − T_c| / Σ(T_p + T_c) (0 for equal texels, 1 against
+/// black); at n samples it is this times √(2 / n).
 pub(super) const TEXTURE_SIMILARITY: f32 = 0.4;
 
 /// One layer's inputs to the filter.
@@ -42,15 +43,18 @@ impl<'a> Layer<'a> {
 /// p's texture T_p pooled with the texels of the 3 × 3 pixels around it: (n T_p + τ T̄)
 /// / (n + τ), n p's samples, τ = [`TEXTURE_PRIOR`], and T̄ the mean of the neighbours'
 /// T weighed by W_g · W_n and by the texture similarity exp(−d² / 2s²), d their relative
-/// difference and s = [`TEXTURE_SIMILARITY`].
+/// difference and s = [`TEXTURE_SIMILARITY`] · √(2 / n).
 ///
 /// T_p is the mean of f_t over p's few samples, so at low sample counts it carries the
 /// pixel's sub-pixel texture noise: on `spheres` at 2 spp its luminance is 12 % off the
 /// 64-spp one's and its chromaticity as far off as the filtered image's is from the
 /// reference's, and Eqn. 13 multiplies all the light the window gives p by it. The
-/// pooled texture trades that noise for a blur of texture edges which the prior makes
-/// vanish as n grows (2 / (n + 2) of the neighbours' at n samples), so the estimator
-/// stays consistent (docs/filter.md, "The texture pooled with its neighbours'"). Black
+/// pooled texture trades that noise for a blur of texture edges. Sub-pixel noise makes
+/// two texels of one texture differ by about 1 / √n, so s narrows with it: at 16 spp a
+/// thin line of mortar (0.05 among bricks of 0.8) is pooled with its own kind only. The
+/// prior's share, 2 / (n + 2) of the neighbours' at n samples, vanishes as n grows, so
+/// the estimator stays consistent (docs/filter.md, "The texture pooled with its
+/// neighbours'"). Black
 /// texels stay black and are not pooled with; with a window narrower than 3 pixels T_p
 /// stays as it is, so a 1 × 1 window still gives the path-traced layer.
 pub(super) fn pooled_texture(
@@ -66,7 +70,6 @@ pub(super) fn pooled_texture(
     let h = capture.header();
     let (w, ht) = (h.width as i32, h.height as i32);
     let counts = capture.sample_count();
-    let s2 = 2.0 * TEXTURE_SIMILARITY * TEXTURE_SIMILARITY;
     (0..texture.len())
         .into_par_iter()
         .map(|p| {
@@ -74,6 +77,9 @@ pub(super) fn pooled_texture(
             if luminance(t_p) <= BLACK {
                 return t_p;
             }
+            let n = counts[p].max(1) as f32;
+            // 2s² with s = TEXTURE_SIMILARITY · √(2 / n).
+            let s2 = 4.0 * TEXTURE_SIMILARITY * TEXTURE_SIMILARITY / n;
             let (x, y) = (p as i32 % w, p as i32 / w);
             let (mut sum, mut weights) = ([0.0f32; 3], 0.0f32);
             for (dx, dy) in (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (dx, dy))) {
