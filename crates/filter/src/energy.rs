@@ -173,21 +173,27 @@ pub fn spread_rejected(
         .map(|(w, f)| w * luminance_f64(&f.map(f64::from)).max(0.0))
         .collect();
     let follows_the_image = at_most_one_bounce(h);
+    let rejected: Vec<Vec<[f64; 3]>> = rejected
+        .iter()
+        .map(|l| l.iter().map(|e| e.map(f64::from)).collect())
+        .collect();
     let mut added = vec![[0.0f64; 3]; size.0 * size.1];
     let mut report = EnergyReport::default();
-    for (layer, e) in rejected.iter().enumerate() {
-        if e.iter().all(|e| *e == [0.0; 3]) {
+    // The layers whose wide spreads follow the image, then the others: each group's
+    // light placed at one width is scattered at once.
+    for (follows, wide) in [(true, &lit), (false, &surface)] {
+        let group: Vec<&[[f64; 3]]> = rejected
+            .iter()
+            .zip(&follows_the_image)
+            .filter(|(e, f)| **f == follows && e.iter().any(|e| *e != [0.0; 3]))
+            .map(|(e, _)| e.as_slice())
+            .collect();
+        if group.is_empty() {
             continue;
         }
-        let e: Vec<[f64; 3]> = e.iter().map(|e| e.map(f64::from)).collect();
-        let wide = if follows_the_image[layer] {
-            &lit
-        } else {
-            &surface
-        };
-        let (layer_added, r) = spread(&e, &surface, wide, size, params);
-        for (a, l) in added.iter_mut().zip(&layer_added) {
-            (0..3).for_each(|ch| a[ch] += l[ch]);
+        let (group_added, r) = spread(&group, &surface, wide, size, params);
+        for (a, g) in added.iter_mut().zip(&group_added) {
+            (0..3).for_each(|ch| a[ch] += g[ch]);
         }
         report.rejected += r.rejected;
         report.restored_local += r.restored_local;
@@ -296,44 +302,68 @@ fn luminance_f64(rgb: &[f64; 3]) -> f64 {
     0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]
 }
 
-/// What each pixel receives of `rejected`, spread with the support-adaptive widths of
-/// the module doc, and the report: at the narrowest width over the pixels of weight
-/// `surface` (0 or 1), at the wider ones and evenly over those of weight `wide` (≥ 0,
-/// 0 wherever `surface` is).
+/// What each pixel receives of the layers `rejected` (each an e per pixel), each layer
+/// spread with the support-adaptive widths of the module doc by its own support, and
+/// the report: at the narrowest width over the pixels of weight `surface` (0 or 1), at
+/// the wider ones and evenly over those of weight `wide` (≥ 0, 0 wherever `surface`
+/// is). The layers' light placed at one width is scattered together (the scatter is
+/// linear in it), so that a width costs two blurs however many layers there are.
 fn spread(
-    rejected: &[[f64; 3]],
+    rejected: &[&[[f64; 3]]],
     surface: &[f64],
     wide: &[f64],
     size: (usize, usize),
     params: &EnergyParams,
 ) -> (Vec<[f64; 3]>, EnergyReport) {
     let n = surface.len();
-    let energy: Vec<f64> = rejected.iter().map(luminance_f64).collect();
+    let energy: Vec<Vec<f64>> = rejected
+        .iter()
+        .map(|layer| layer.iter().map(luminance_f64).collect())
+        .collect();
     let mut report = EnergyReport {
-        rejected: energy.iter().sum(),
+        rejected: energy.iter().flatten().sum(),
         ..EnergyReport::default()
     };
-    let support = Support::of(&energy, surface, size);
-    // The fireflies not yet spread.
-    let mut waiting: Vec<bool> = energy.iter().map(|&e| e > 0.0).collect();
+    let support: Vec<Support> = energy
+        .iter()
+        .map(|e| Support::of(e, surface, size))
+        .collect();
+    // The fireflies not yet spread, per layer.
+    let mut waiting: Vec<Vec<bool>> = energy
+        .iter()
+        .map(|e| e.iter().map(|&e| e > 0.0).collect())
+        .collect();
     let mut added = vec![[0.0f64; 3]; n];
     let mut sigma = params.spread_px as f64;
     let mut narrowest = true;
     // Widths until one box pass spans the image; past that, the even spread, which is
     // the limit of ever wider kernels.
-    while box_radius(sigma) < size.0.max(size.1) && waiting.contains(&true) {
+    while box_radius(sigma) < size.0.max(size.1) && waiting.iter().flatten().any(|&w| w) {
         let mut source = vec![[0.0f64; 3]; n];
-        for q in 0..n {
-            if waiting[q] && support.holds(q, energy[q], sigma, params.support) {
-                source[q] = rejected[q];
-                waiting[q] = false;
+        // The (layer, pixel) of each firefly placed at this width.
+        let mut placing = Vec::new();
+        for (l, layer) in rejected.iter().enumerate() {
+            for q in 0..n {
+                if waiting[l][q] && support[l].holds(q, energy[l][q], sigma, params.support) {
+                    (0..3).for_each(|ch| source[q][ch] += layer[q][ch]);
+                    waiting[l][q] = false;
+                    placing.push((l, q));
+                }
             }
         }
-        let placed = if source.iter().any(|s| *s != [0.0; 3]) {
-            let weights = if narrowest { surface } else { wide };
-            scatter(&mut source, &mut waiting, &mut added, weights, size, sigma)
-        } else {
+        let placed = if placing.is_empty() {
             0.0
+        } else {
+            let weights = if narrowest { surface } else { wide };
+            scatter(
+                &mut source,
+                &placing,
+                &mut waiting,
+                &mut added,
+                weights,
+                size,
+                sigma,
+            )
         };
         if narrowest {
             report.restored_local = placed;
@@ -344,8 +374,10 @@ fn spread(
         sigma *= 2.0;
     }
     let mut remainder = [0.0f64; 3];
-    for q in (0..n).filter(|&q| waiting[q]) {
-        (0..3).for_each(|ch| remainder[ch] += rejected[q][ch]);
+    for (layer, waiting) in rejected.iter().zip(&waiting) {
+        for q in (0..n).filter(|&q| waiting[q]) {
+            (0..3).for_each(|ch| remainder[ch] += layer[q][ch]);
+        }
     }
     let left = luminance_f64(&remainder);
     // Evenly by `wide`, or by `surface` where `wide` is 0 everywhere (a black image).
@@ -426,12 +458,14 @@ pub struct SupportSplit {
     pub lone: Vec<[f32; 3]>,
 }
 
-/// Scatters `source` with the blur of standard deviation `sigma` onto the pixels of
-/// weight `surface`, adding to `added`; returns the luminance placed. A source with no
-/// surface pixel within the kernel's reach goes back to `waiting`.
+/// Scatters `source` (the light of the fireflies `placing`, (layer, pixel)) with the
+/// blur of standard deviation `sigma` onto the pixels of weight `surface`, adding to
+/// `added`; returns the luminance placed. A firefly with no surface pixel within the
+/// kernel's reach goes back to `waiting`.
 fn scatter(
     source: &mut [[f64; 3]],
-    waiting: &mut [bool],
+    placing: &[(usize, usize)],
+    waiting: &mut [Vec<bool>],
     added: &mut [[f64; 3]],
     surface: &[f64],
     size: (usize, usize),
@@ -441,10 +475,10 @@ fn scatter(
     // (M w)(q): how much surface q's kernel reaches.
     let lanes: Vec<[f64; 1]> = surface.iter().map(|&w| [w]).collect();
     let reach = blur(&lanes, size, radius);
-    for q in 0..source.len() {
-        if source[q] != [0.0; 3] && reach[q][0] <= 0.0 {
+    for &(layer, q) in placing {
+        if reach[q][0] <= 0.0 {
             source[q] = [0.0; 3];
-            waiting[q] = true;
+            waiting[layer][q] = true;
         }
     }
     let placed = source.iter().map(luminance_f64).sum();
@@ -845,7 +879,8 @@ mod tests {
                 .map(|s| s * (unit() - 0.2).max(0.0))
                 .collect();
             for wide in [&surface, &lit] {
-                let (added, report) = spread(&rejected, &surface, wide, (w, h), &params);
+                let (added, report) =
+                    spread(&[rejected.as_slice()], &surface, wide, (w, h), &params);
                 for ch in 0..3 {
                     let sum: f64 = added.iter().map(|a| a[ch]).sum();
                     let total: f64 = rejected.iter().map(|e| e[ch]).sum();
@@ -882,7 +917,7 @@ mod tests {
             .map(|p| if p % w < 10 { 0.0 } else { 1.0 })
             .collect();
         let caustic: Vec<[f64; 3]> = surface.iter().map(|&s| [s; 3]).collect();
-        let (_, report) = spread(&caustic, &surface, &surface, (w, h), &params);
+        let (_, report) = spread(&[caustic.as_slice()], &surface, &surface, (w, h), &params);
         assert!(
             (report.restored_local - report.rejected).abs() < 1e-9 * report.rejected,
             "{report:?}"
@@ -904,7 +939,7 @@ mod tests {
                 support: 8.0,
                 ..params
             };
-            let (_, report) = spread(&rejected, surface, surface, (w, h), &params);
+            let (_, report) = spread(&[rejected.as_slice()], surface, surface, (w, h), &params);
             assert_eq!(report.restored_local, 0.0, "firefly {firefly}: {report:?}");
         }
     }
@@ -971,7 +1006,13 @@ mod tests {
     fn no_surface_loses_the_energy() {
         let rejected = [[0.0; 3], [3.0; 3], [0.0; 3], [0.0; 3]];
         let none = [0.0; 4];
-        let (added, report) = spread(&rejected, &none, &none, (2, 2), &EnergyParams::default());
+        let (added, report) = spread(
+            &[rejected.as_slice()],
+            &none,
+            &none,
+            (2, 2),
+            &EnergyParams::default(),
+        );
         assert_eq!(added, [[0.0; 3]; 4]);
         assert!((report.lost - 3.0).abs() < 1e-6, "{report:?}");
     }
