@@ -317,6 +317,14 @@ pub fn read_exr_band(path: &Path) -> Result<ExrBand, ImageError> {
         }
     };
     let rgb = rgb_of(BAND_RGB)?.ok_or_else(|| bad("it has no R, G and B channels".into()))?;
+    // Before bands kept the rejected energy per layer: refused, not read as a band
+    // without energy (whose stitch would silently drop it).
+    if channel("rejected.R")?.is_some() {
+        return Err(bad(
+            "it holds its rejected energy as one image (rejected.R/G/B), as bands were written before the energy was kept per layer: filter the band again"
+                .into(),
+        ));
+    }
     Ok(ExrBand {
         full: (display.size.width() as u32, display.size.height() as u32),
         first_row: position.y() as u32,
@@ -488,6 +496,21 @@ mod tests {
         };
         std::fs::write(&path, encode_exr_band(&path, &kept_dropped).unwrap()).unwrap();
         assert_eq!(read_exr_band(&path).unwrap(), kept_dropped);
+        // A band of the one-image layout is refused, not read as one without energy.
+        {
+            use exr::prelude::*;
+            let channels = ["R", "G", "B", "rejected.R", "rejected.G", "rejected.B"]
+                .map(|name| AnyChannel::new(name, FlatSamples::F32(vec![0.5; 6])));
+            let layer = Layer::new(
+                (3, 2),
+                LayerAttributes::default(),
+                Encoding::SMALL_LOSSLESS,
+                AnyChannels::sort(channels.into_iter().collect()),
+            );
+            Image::from_layer(layer).write().to_file(&path).unwrap();
+        }
+        let e = read_exr_band(&path).unwrap_err();
+        assert!(e.to_string().contains("filter the band again"), "{e}");
         write_exr(&path, 3, 2, &band.rgb).unwrap();
         let whole = read_exr_band(&path).unwrap();
         assert_eq!((whole.full, whole.first_row, whole.rows), ((3, 2), 0, 2));
