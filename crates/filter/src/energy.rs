@@ -248,31 +248,35 @@ pub(crate) fn reflecting_pixels(capture: &Capture) -> Vec<bool> {
         .collect()
 }
 
-/// e(p) per channel: Σ over layers and outlier clusters of R / the pixel's sample
-/// count, summed in f64 and then rounded to f32. Each pixel's e is its own clusters'
-/// alone.
-pub fn rejected_radiance(capture: &Capture) -> Vec<[f32; 3]> {
-    let h = capture.header();
-    let mut e = vec![[0.0f64; 3]; h.n_pixels()];
-    for layer in 0..h.n_layers() {
-        for (e, l) in e.iter_mut().zip(layer_rejected_radiance(capture, layer)) {
-            (0..3).for_each(|ch| e[ch] += l[ch]);
-        }
-    }
-    e.into_iter().map(|e| e.map(|v| v as f32)).collect()
-}
-
-/// [`rejected_radiance`] per layer of the capture, each rounded to f32 (the precision a
-/// band's e is kept in between tiled filtering and stitching).
+/// e(p) per channel and layer: Σ over the layer's outlier clusters of R / the pixel's
+/// sample count, rounded to f32 (the precision a band's e is kept in between tiled
+/// filtering and stitching). Each pixel's e is its own clusters' alone.
 pub fn rejected_radiance_by_layer(capture: &Capture) -> Vec<Vec<[f32; 3]>> {
     (0..capture.header().n_layers())
-        .map(|layer| {
-            layer_rejected_radiance(capture, layer)
-                .into_iter()
-                .map(|e| e.map(|v| v as f32))
-                .collect()
-        })
+        .map(|layer| to_f32(layer_rejected_radiance(capture, layer)))
         .collect()
+}
+
+/// [`rejected_radiance_by_layer`], and with it e(p) of the whole pixel, summed over
+/// the layers in f64 and then rounded to f32 (what [`split_by_support`] tests), from
+/// one pass over the clusters.
+pub fn rejected_radiance_with_layers(capture: &Capture) -> (Vec<[f32; 3]>, Vec<Vec<[f32; 3]>>) {
+    let h = capture.header();
+    let mut total = vec![[0.0f64; 3]; h.n_pixels()];
+    let layers = (0..h.n_layers())
+        .map(|layer| {
+            let e = layer_rejected_radiance(capture, layer);
+            for (t, l) in total.iter_mut().zip(&e) {
+                (0..3).for_each(|ch| t[ch] += l[ch]);
+            }
+            to_f32(e)
+        })
+        .collect();
+    (to_f32(total), layers)
+}
+
+fn to_f32(e: Vec<[f64; 3]>) -> Vec<[f32; 3]> {
+    e.into_iter().map(|e| e.map(|v| v as f32)).collect()
 }
 
 /// One layer's e(p) in f64: Σ over its outlier clusters of R / the pixel's sample
@@ -398,7 +402,7 @@ fn spread(
     (added, report)
 }
 
-/// Splits `rejected` (e(p) per pixel of `capture`, as [`rejected_radiance`]) into the
+/// Splits `rejected` (e(p) per pixel of `capture`, as [`rejected_radiance_with_layers`]) into the
 /// light that has support at the narrowest spread and the rest, each as an image of the
 /// same size: a pixel's e is supported where the rejected luminance within
 /// 2 × `params.spread_px` of it (its own included) is at least `params.support` times

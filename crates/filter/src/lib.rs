@@ -26,8 +26,8 @@ mod simd;
 
 pub use cross_bilateral::{albedo, cross_bilateral};
 pub use energy::{
-    EnergyParams, EnergyReport, SupportSplit, keep_energy, rejected_radiance,
-    rejected_radiance_by_layer, split_by_support, spread_rejected,
+    EnergyParams, EnergyReport, SupportSplit, keep_energy, rejected_radiance_by_layer,
+    rejected_radiance_with_layers, split_by_support, spread_rejected,
 };
 pub use geometry::GeometryParams;
 pub use oidn::{

@@ -6,8 +6,8 @@ use crate::cross_bilateral::albedo;
 use piaf_format::luminance;
 
 use crate::energy::{
-    EnergyParams, EnergyReport, SupportSplit, rejected_radiance, rejected_radiance_by_layer,
-    split_by_support, spread_rejected,
+    EnergyParams, EnergyReport, SupportSplit, rejected_radiance_with_layers, split_by_support,
+    spread_rejected,
 };
 use crate::outliers::image_without_outliers;
 use crate::params::FilterError;
@@ -89,8 +89,8 @@ pub fn oidn_input_after_noise_removal(
     capture.check_cluster_index()?;
     let mut color = image_without_outliers(capture);
     let gate = energy.copied().unwrap_or_default();
-    let SupportSplit { supported, lone } =
-        split_by_support(capture, &rejected_radiance(capture), &gate)?;
+    let (rejected, by_layer) = rejected_radiance_with_layers(capture);
+    let SupportSplit { supported, lone } = split_by_support(capture, &rejected, &gate)?;
     for (c, s) in color.iter_mut().zip(&supported) {
         if *s != [0.0; 3] {
             *c = [0, 1, 2].map(|ch| c[ch] + s[ch]);
@@ -99,7 +99,7 @@ pub fn oidn_input_after_noise_removal(
     let report = match energy {
         Some(params) => {
             // The lone pixels' light, layer by layer, as the energy step spreads it.
-            let lone: Vec<Vec<[f32; 3]>> = rejected_radiance_by_layer(capture)
+            let lone: Vec<Vec<[f32; 3]>> = by_layer
                 .into_iter()
                 .map(|layer| {
                     layer
