@@ -6,7 +6,10 @@
 //! them. It is the same arithmetic in the same order (the compiler fuses no multiply
 //! and add on its own, and `wide` picks its operations when the crate is compiled, not
 //! per copy), so the image is the same to the bit; the copy is faster for broadcasts
-//! from memory, blends and three-operand forms (docs/performance.md).
+//! from memory, blends and three-operand forms (docs/performance.md). Since `wide`'s
+//! eight-lane type is two halves of four in such a build, the one loop that runs on
+//! eight lanes (`poisson::chi2`) calls AVX's operations itself, one for each of
+//! `wide`'s, so that it too gives the same result to the bit.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 

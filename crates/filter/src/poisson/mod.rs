@@ -27,6 +27,7 @@
 //! window row's clusters are read and put in slots once for all four.
 
 mod bands;
+mod chi2;
 mod gather;
 mod layer;
 mod patches;

@@ -23,7 +23,10 @@
 use wide::{f32x4, i32x4};
 
 use super::bands::{LANES, LaneBands, SLOT_INDEX};
-use super::gather::{MEAN_TEST_SLACK, row_slots, weigh_clusters};
+#[cfg(target_arch = "x86_64")]
+use super::chi2::EightLanes;
+use super::chi2::{self, PSlot, Patch};
+use super::gather::{row_slots, weigh_clusters};
 use super::stripe::Stripe;
 use super::target::Target;
 use crate::geometry::exp_neg;
@@ -47,12 +50,8 @@ pub(super) struct PatchScratch {
     /// The same summed over each window pixel's patch.
     patch_counts: Vec<f32x4>,
     patch_lums: Vec<f32x4>,
-    /// Per slot, p's patch: the count and Σ lum Î of its centre and of its ring (the
-    /// other pixels), and 1 / the variance of one sample's lum Î in p's band
-    /// (`Target::slot_stats`).
-    p_centre: [Vec<f32x4>; 2],
-    p_ring: [Vec<f32x4>; 2],
-    p_inv_vars: Vec<f32x4>,
+    /// p's side of the χ² in each slot in use.
+    p_slots: Vec<PSlot>,
     /// ω of every window pixel, laid out as the block's geometry weights.
     omega: Vec<f32x4>,
     /// Whether any cluster of the region lies in each slot of any target, and those
@@ -96,22 +95,30 @@ pub(super) fn gather_block(
     scratch: &mut PatchScratch,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if instructions.x86_64_v3() {
+    if let Some(eight) = EightLanes::new(instructions) {
         #[target_feature(enable = "avx2,fma,bmi1,bmi2")]
         fn x86_64_v3(
             lanes: &LaneBands,
             targets: &mut [Target; LANES],
             block: &Block,
             scratch: &mut PatchScratch,
+            eight: EightLanes,
         ) {
-            gather_block_with(lanes, targets, block, scratch)
+            gather_block_with(lanes, targets, block, scratch, Some(eight))
         }
         // SAFETY: the CPU has every feature `x86_64_v3` is compiled for.
         #[allow(unsafe_code)]
-        return unsafe { x86_64_v3(lanes, targets, block, scratch) };
+        return unsafe { x86_64_v3(lanes, targets, block, scratch, eight) };
     }
-    gather_block_with(lanes, targets, block, scratch)
+    gather_block_with(lanes, targets, block, scratch, None)
 }
+
+/// Where the χ² of the patch test runs on eight lanes (`chi2`): on x86-64 where the
+/// CPU has AVX.
+#[cfg(target_arch = "x86_64")]
+type Eight = Option<EightLanes>;
+#[cfg(not(target_arch = "x86_64"))]
+type Eight = Option<std::convert::Infallible>;
 
 /// [`gather_block`]'s body, compiled once for each instruction set.
 #[inline(always)]
@@ -120,6 +127,7 @@ fn gather_block_with(
     targets: &mut [Target; LANES],
     block: &Block,
     s: &mut PatchScratch,
+    eight: Eight,
 ) {
     let (width, height) = block.size;
     let r = block.radius;
@@ -148,6 +156,9 @@ fn gather_block_with(
         let base = (y + r - qy0) * region_row;
         let counts: &mut [f32] = bytemuck::cast_slice_mut(&mut s.counts);
         let lums: &mut [f32] = bytemuck::cast_slice_mut(&mut s.lums);
+        // The same length, so that one bounds check serves both.
+        let len = counts.len();
+        let (counts, lums) = (&mut counts[..len], &mut lums[..len]);
         for ((slot, c), &column) in s.slots[start..].iter().zip(row.clusters).zip(row.columns) {
             // column ≥ cx0 − r: the region's column column + r − cx0.
             let cell = (base + column as usize + r - cx0) * n_slots;
@@ -181,40 +192,46 @@ fn gather_block_with(
     let patch_of = |x: usize, y: usize| ((y - qy0) * window_row + x - cx0) * n_slots;
     let cell_of = |x: usize, y: usize| ((y - qy0 + r) * region_row + x - cx0 + r) * n_slots;
 
-    // p's patch, lane t from target t's, and the weight of its ring.
-    let [p_counts, p_lums] = &mut s.p_centre;
-    let [ring_counts, ring_lums] = &mut s.p_ring;
-    for v in [p_counts, p_lums, ring_counts, ring_lums, &mut s.p_inv_vars] {
-        v.clear();
-        v.resize(n_slots, f32x4::ZERO);
-    }
-    for (t, p) in block.pixels.iter().enumerate() {
-        let Some(p) = *p else { continue };
-        let (x, y) = (p % width, p / width);
-        let (at, centre) = (patch_of(x, y), cell_of(x, y));
-        for k in 0..n_slots {
-            let lane = |v: &[f32x4], i: usize| v[i].to_array()[t];
-            let (n, lum) = (lane(&s.patch_counts, at + k), lane(&s.patch_lums, at + k));
-            let (n_c, lum_c) = (lane(&s.counts, centre + k), lane(&s.lums, centre + k));
-            set_lane(&mut s.p_centre[0][k], t, n_c);
-            set_lane(&mut s.p_centre[1][k], t, lum_c);
-            set_lane(&mut s.p_ring[0][k], t, n - n_c);
-            set_lane(&mut s.p_ring[1][k], t, lum - lum_c);
-            set_lane(
-                &mut s.p_inv_vars[k],
-                t,
-                targets[t].slot_stats[k].to_array()[2],
-            );
-        }
-    }
+    // p's patch, lane t from target t's, and the weight of its ring: per slot in use,
+    // p's side of both tests (`chi2::PSlot`).
     let ring_weight = f32x4::new(std::array::from_fn(|t| {
         (RING_SAMPLES / targets[t].n_p_all.max(1.0)).min(1.0)
     }));
+    let at_p = block.pixels.map(|p| {
+        p.map(|p| {
+            (
+                patch_of(p % width, p / width),
+                cell_of(p % width, p / width),
+            )
+        })
+    });
+    s.p_slots.clear();
+    for &k in &s.used {
+        let mut lanes = [[0.0f32; LANES]; 5];
+        for (t, at) in at_p.iter().enumerate() {
+            let Some((at, centre)) = *at else { continue };
+            let lane = |v: &[f32x4], i: usize| v[i].to_array()[t];
+            let (n, lum) = (lane(&s.patch_counts, at + k), lane(&s.patch_lums, at + k));
+            let (n_c, lum_c) = (lane(&s.counts, centre + k), lane(&s.lums, centre + k));
+            let inv_var = targets[t].slot_stats[k].to_array()[2];
+            for (v, x) in lanes
+                .iter_mut()
+                .zip([n_c, lum_c, n - n_c, lum - lum_c, inv_var])
+            {
+                v[t] = x;
+            }
+        }
+        let [n_c, lum_c, n_ring, lum_ring, inv_var] = lanes.map(f32x4::new);
+        let p = PSlot::new(k, [n_c, lum_c], [n_ring, lum_ring], inv_var, ring_weight);
+        s.p_slots.push(p);
+    }
 
-    // ω of every window pixel.
+    // ω of every window pixel: the exponents first (+∞ where there is nothing to weigh,
+    // whose ω is then 0), then the exponentials in a loop of their own, where one
+    // pixel's need not wait for the last one's χ².
     s.omega.clear();
-    s.omega.resize(block.geometry.len(), f32x4::ZERO);
-    let tiny = f32x4::splat(f32::MIN_POSITIVE);
+    s.omega
+        .resize(block.geometry.len(), f32x4::splat(f32::INFINITY));
     for y in qy0..qy1 {
         let i = (y as isize - block.first.1) as usize;
         for x in cx0..=cx1 {
@@ -232,10 +249,18 @@ fn gather_block_with(
                     &s.patch_lums[at..][..n_slots],
                 ],
             };
-            let exponent = chi2_exponent(s, ring_weight, c);
-            let weight = g * exp_neg(exponent);
-            s.omega[i * block.row + j] = weight & weight.simd_ge(tiny);
+            let exponent = match eight {
+                #[cfg(target_arch = "x86_64")]
+                Some(eight) => eight.exponent(&s.p_slots, ring_weight, c),
+                _ => chi2::exponent(&s.p_slots, ring_weight, c),
+            };
+            s.omega[i * block.row + j] = exponent;
         }
+    }
+    let tiny = f32x4::splat(f32::MIN_POSITIVE);
+    for (omega, &g) in s.omega.iter_mut().zip(block.geometry) {
+        let weight = g * exp_neg(*omega);
+        *omega = weight & weight.simd_ge(tiny);
     }
 
     // The weighing, window row by window row.
@@ -300,9 +325,14 @@ fn box_sums(
     }
 }
 
-/// `out[i]` = Σ_d `run(d)[i]` over d in 0..n, added in that order, in one pass.
+/// `out[i]` = Σ_d `run(d)[i]` over d in 0..n, added in that order, in one pass. Summed
+/// as plain floats, lane by lane (the same sums), so that the compiler uses the widest
+/// vectors of the copy it compiles (eight lanes with x86-64-v3).
 #[inline(always)]
 fn sum_of_runs<'a>(out: &mut [f32x4], run: impl Fn(usize) -> &'a [f32x4], n: usize) {
+    let out: &mut [f32] = bytemuck::cast_slice_mut(out);
+    let len = out.len();
+    let run = |d: usize| -> &'a [f32] { &bytemuck::cast_slice(run(d))[..len] };
     match n {
         3 => {
             let (a, b, c) = (run(0), run(1), run(2));
@@ -311,7 +341,7 @@ fn sum_of_runs<'a>(out: &mut [f32x4], run: impl Fn(usize) -> &'a [f32x4], n: usi
             }
         }
         _ => {
-            out.copy_from_slice(&run(0)[..out.len()]);
+            out.copy_from_slice(run(0));
             for d in 1..n {
                 for (o, &v) in out.iter_mut().zip(run(d)) {
                     *o += v;
@@ -357,117 +387,9 @@ fn leave_out(
     }
 }
 
-/// A window pixel's sums per slot, [counts, Σ lum Î]: of its own clusters, and of its
-/// whole patch.
-#[derive(Clone, Copy)]
-struct Patch<'a> {
-    centre: [&'a [f32x4]; 2],
-    whole: [&'a [f32x4]; 2],
-}
-
-/// The exponent of ω_c, lane by lane: the larger of χ² / 2ν of `gather::similarities`
-/// between p's patch (in `s`) and c's, and between the two pixels' own samples. Each
-/// patch's ring (its pixels but the centre) counts with weight w = `ring_weight`: per
-/// slot Ñ = N_centre + w·N_ring, L̃ likewise for Σ lum Î, and V = N_centre + w²·N_ring
-/// for the variance of Ñ;
-///   χ² = Σ_s (Ñ_p − Ñ_c)² / (V_p + V_c)
-///        + Σ_{p's bands both have samples in} max(0, t² − slack),
-///   t² = (L̃_p/Ñ_p − L̃_c/Ñ_c)² / (v_p (V_p/Ñ_p² + V_c/Ñ_c²)),
-/// with v_p the variance of one sample's lum Î in p's band; one degree of freedom for
-/// each slot either has samples in and each band both have samples in, ν = max(1,
-/// degrees of freedom − 1). The pixels' test is the same with w = 0. With w = 1 the
-/// patches' terms are those of the pixels' test for the patches' summed samples.
-#[inline(always)]
-fn chi2_exponent(s: &PatchScratch, w: f32x4, c: Patch) -> f32x4 {
-    let [centre_n, centre_l] = c.centre;
-    let [whole_n, whole_l] = c.whole;
-    let w2 = w * w;
-    let (mut patches, mut pixels) = (Chi2::default(), Chi2::default());
-    for &k in &s.used {
-        let (p_centre, p_ring) = (s.p_centre[0][k], s.p_ring[0][k]);
-        let (c_centre, c_ring) = (centre_n[k], whole_n[k] - centre_n[k]);
-        let (a, b) = (p_centre + w * p_ring, c_centre + w * c_ring);
-        let (var_a, var_b) = (p_centre + w2 * p_ring, c_centre + w2 * c_ring);
-        if k % 2 == 0 {
-            patches.gap(a, b, var_a + var_b);
-            pixels.gap(p_centre, c_centre, p_centre + c_centre);
-        } else {
-            let lum_a = s.p_centre[1][k] + w * s.p_ring[1][k];
-            let lum_b = centre_l[k] + w * (whole_l[k] - centre_l[k]);
-            let inv_var = s.p_inv_vars[k];
-            patches.band([a, b], [var_a, var_b], [lum_a, lum_b], inv_var);
-            let (p_lum, c_lum) = (s.p_centre[1][k], centre_l[k]);
-            let pixel_counts = [p_centre, c_centre];
-            pixels.band(pixel_counts, pixel_counts, [p_lum, c_lum], inv_var);
-        }
-    }
-    patches.exponent().fast_max(pixels.exponent())
-}
-
-/// A χ² statistic and its degrees of freedom, summed slot by slot, lane by lane.
-#[derive(Default)]
-struct Chi2 {
-    chi2: f32x4,
-    dof: f32x4,
-}
-
-impl Chi2 {
-    /// A gap's term: (a − b)² / (V_a + V_b), where either has samples.
-    #[inline(always)]
-    fn gap(&mut self, a: f32x4, b: f32x4, var: f32x4) {
-        let tiny = f32x4::splat(f32::MIN_POSITIVE);
-        let any = (a + b).simd_gt(f32x4::ZERO);
-        let d = a - b;
-        self.chi2 += (d * d / var.fast_max(tiny)) & any;
-        self.dof += f32x4::ONE & any;
-    }
-
-    /// A band's count term, and its mean test where both have samples, with one
-    /// division: r = 1 / ((V_a + V_b) · M), M = V_a b² + V_b a², so that
-    ///   (a − b)² / (V_a + V_b) = (a − b)² M r,
-    ///   t² = (L_a/a − L_b/b)² / (v (V_a/a² + V_b/b²)) = (L_a b − L_b a)² (V_a + V_b) r / v.
-    #[inline(always)]
-    fn band(
-        &mut self,
-        [a, b]: [f32x4; 2],
-        [var_a, var_b]: [f32x4; 2],
-        [lum_a, lum_b]: [f32x4; 2],
-        inv_var: f32x4,
-    ) {
-        let tiny = f32x4::splat(f32::MIN_POSITIVE);
-        let slack = f32x4::splat(MEAN_TEST_SLACK);
-        let var = var_a + var_b;
-        let shared = a.simd_gt(f32x4::ZERO) & b.simd_gt(f32x4::ZERO);
-        // Where one has no samples M = 0: the count term is then (a − b)² / V alone.
-        let m = shared.select(var_a * b * b + var_b * a * a, f32x4::ONE);
-        let r = f32x4::ONE / (var * m).fast_max(tiny);
-        let any = (a + b).simd_gt(f32x4::ZERO);
-        let d = a - b;
-        self.chi2 += (d * d * m * r) & any;
-        self.dof += f32x4::ONE & any;
-        let e = lum_a * b - lum_b * a;
-        let t2 = e * e * var * r * inv_var;
-        self.chi2 += (t2 - slack).fast_max(f32x4::ZERO) & shared;
-        self.dof += f32x4::ONE & shared;
-    }
-
-    /// χ² / 2ν, ν = max(1, degrees of freedom − 1).
-    #[inline(always)]
-    fn exponent(&self) -> f32x4 {
-        let nu = (self.dof - f32x4::ONE).fast_max(f32x4::ONE);
-        self.chi2.fast_max(f32x4::ZERO) / (nu + nu)
-    }
-}
-
 /// The samples p has in a layer up to which its patch's ring counts fully (w = 1);
 /// beyond, w = RING_SAMPLES / N_p, so that as the count grows the test tends to the two
 /// pixels' own and stays consistent: a patch test alone keeps a neighbour whose patch
 /// looks like p's where p itself differs (a caustic's thin line). Measured at 256²
 /// (docs/filter.md, "The similarity test between patches"): 8, 16, 32, 64.
 pub(super) const RING_SAMPLES: f32 = 16.0;
-
-fn set_lane(v: &mut f32x4, t: usize, value: f32) {
-    let mut a = v.to_array();
-    a[t] = value;
-    *v = f32x4::new(a);
-}
