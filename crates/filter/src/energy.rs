@@ -11,8 +11,22 @@
 //! Rendering", §4.2, Algorithm 1, and piaf's radiance test) has already decided which
 //! clusters lack support; this module only decides where their energy goes.
 //!
-//! **What is spread.** e(q), per pixel and channel: Σ over layers and outlier clusters
-//! of R / the pixel's sample count, what the outliers added to the path-traced pixel.
+//! **What is spread.** e(q), per pixel and channel: what the outliers added to the
+//! path-traced pixel beyond what the filter puts in their place. The Poisson filter
+//! estimates a pixel layer's light as a mean over samples, so that the samples noise
+//! removal takes out are replaced by the mean of the others, not by nothing: of the
+//! outliers' Σ R / n (n the pixel's sample count) the filter has already kept
+//! (n_out / n) · m, m the mean radiance of the layer's other samples at q. So, per
+//! layer, e = Σ_out R / n − (n_out / n) · m. Where that is negative (in a channel: the
+//! flagged samples darker than the kept ones, whose mean then raised the pixel) e is 0:
+//! taking light back from the neighbours could make them negative. With a window of one
+//! pixel and bright outliers (fireflies) the image then has the path-traced image's
+//! energy exactly (`a_one_pixel_window_keeps_the_path_traced_energy`). Counted in full,
+//! e gave `spheres` at σ = 1, 16 spp, 1.117 × the reference's mean luminance against
+//! the path-traced image's 0.969 (1.003 now: at σ = 1 with d = 16 noise removal flags
+//! 13 % of the samples, dark ones too); at σ = 11, the share replaced is about 7 % of
+//! e. OIDN's input, from which the outliers are only taken out, spreads them in full
+//! ([`rejected_radiance_with_layers`]).
 //!
 //! **Where it goes: where the other fireflies are.** Rare bright paths (caustics, light
 //! through glass or water) are a light transport of their own: where they land is not
@@ -248,24 +262,27 @@ pub(crate) fn reflecting_pixels(capture: &Capture) -> Vec<bool> {
         .collect()
 }
 
-/// e(p) per channel and layer: Σ over the layer's outlier clusters of R / the pixel's
-/// sample count, rounded to f32 (the precision a band's e is kept in between tiled
-/// filtering and stitching). Each pixel's e is its own clusters' alone.
+/// e(p) per channel and layer after the Poisson filter (the module doc, "What is
+/// spread"): Σ over the layer's outlier clusters of R / the pixel's sample count n, less
+/// (n_out / n) · the mean radiance of its other samples, and at least 0; rounded to f32
+/// (the precision a band's e is kept in between tiled filtering and stitching). Each
+/// pixel's e is its own clusters' alone.
 pub fn rejected_radiance_by_layer(capture: &Capture) -> Vec<Vec<[f32; 3]>> {
     (0..capture.header().n_layers())
-        .map(|layer| to_f32(layer_rejected_radiance(capture, layer)))
+        .map(|layer| to_f32(layer_rejected_radiance(capture, layer, Removal::Replaced)))
         .collect()
 }
 
-/// [`rejected_radiance_by_layer`], and with it e(p) of the whole pixel, summed over
-/// the layers in f64 and then rounded to f32 (what [`split_by_support`] tests), from
-/// one pass over the clusters.
+/// For an image the outliers are only taken out of (OIDN's input): e(p) per layer,
+/// Σ over the layer's outlier clusters of R / the pixel's sample count, and with it
+/// e(p) of the whole pixel, summed over the layers in f64 and then rounded to f32 (what
+/// [`split_by_support`] tests), from one pass over the clusters.
 pub fn rejected_radiance_with_layers(capture: &Capture) -> (Vec<[f32; 3]>, Vec<Vec<[f32; 3]>>) {
     let h = capture.header();
     let mut total = vec![[0.0f64; 3]; h.n_pixels()];
     let layers = (0..h.n_layers())
         .map(|layer| {
-            let e = layer_rejected_radiance(capture, layer);
+            let e = layer_rejected_radiance(capture, layer, Removal::TakenOut);
             for (t, l) in total.iter_mut().zip(&e) {
                 (0..3).for_each(|ch| t[ch] += l[ch]);
             }
@@ -279,22 +296,56 @@ fn to_f32(e: Vec<[f64; 3]>) -> Vec<[f32; 3]> {
     e.into_iter().map(|e| e.map(|v| v as f32)).collect()
 }
 
+/// What became of the outliers' samples in the image their light is spread over.
+#[derive(Clone, Copy, PartialEq)]
+enum Removal {
+    /// Taken out: the image holds the other samples' Σ R / n.
+    TakenOut,
+    /// Replaced by the mean of the other samples, as the Poisson filter's mean over
+    /// samples does.
+    Replaced,
+}
+
 /// One layer's e(p) in f64: Σ over its outlier clusters of R / the pixel's sample
-/// count. Clusters with a non-finite radiance are left out (as the filter leaves them
-/// out), negative channels count as 0.
-fn layer_rejected_radiance(capture: &Capture, layer: usize) -> Vec<[f64; 3]> {
+/// count n, less, where they were `Removal::Replaced`, (n_out / n) · the mean radiance
+/// of the pixel layer's other samples (those the filter uses), at least 0. Clusters with
+/// a non-finite radiance are left out (as the filter leaves them out), negative
+/// channels count as 0.
+fn layer_rejected_radiance(capture: &Capture, layer: usize, removal: Removal) -> Vec<[f64; 3]> {
     let counts = capture.sample_count();
     let clusters = capture.layer_clusters(layer);
+    let finite = |c: &&piaf_format::ClusterStatistics| c.radiance.iter().all(|v| v.is_finite());
     let mut e = vec![[0.0f64; 3]; capture.header().n_pixels()];
     for (p, e) in e.iter_mut().enumerate() {
         if counts[p] == 0 {
             continue;
         }
-        for c in clusters.of(p).iter().filter(|c| c.is_outlier()) {
-            if c.radiance.iter().all(|v| v.is_finite()) {
-                for (e, r) in e.iter_mut().zip(c.radiance) {
-                    *e += r.max(0.0) as f64 / counts[p] as f64;
-                }
+        let n = counts[p] as f64;
+        let mut n_out = 0u64;
+        for c in clusters
+            .of(p)
+            .iter()
+            .filter(|c| c.is_outlier())
+            .filter(finite)
+        {
+            n_out += c.n_samples() as u64;
+            for (e, r) in e.iter_mut().zip(c.radiance) {
+                *e += r.max(0.0) as f64 / n;
+            }
+        }
+        if removal == Removal::Replaced && n_out > 0 {
+            let (mut kept, mut n_kept) = ([0.0f64; 3], 0u64);
+            let others = clusters
+                .of(p)
+                .iter()
+                .filter(|c| !c.is_outlier() && c.n_samples() > 0);
+            for c in others.filter(finite) {
+                n_kept += c.n_samples() as u64;
+                (0..3).for_each(|ch| kept[ch] += c.radiance[ch].max(0.0) as f64);
+            }
+            if n_kept > 0 {
+                let share = n_out as f64 / n / n_kept as f64;
+                (0..3).for_each(|ch| e[ch] = (e[ch] - share * kept[ch]).max(0.0));
             }
         }
     }
@@ -771,6 +822,76 @@ mod tests {
             let restored = report.restored_local + report.restored_wide;
             assert!((restored - report.rejected).abs() < 1e-9 * report.rejected);
             assert!((after - before - restored).abs() < 1e-4 * restored);
+        }
+    }
+
+    /// A pixel whose every cluster noise removal flagged has, in a window of one pixel,
+    /// nothing left to filter: the filter falls back to its path-traced value, without
+    /// the flagged light, which the energy step alone puts back. It once kept that light
+    /// too, so that at σ = 1 `spheres` (16 spp, 13 % of the samples flagged) had 15 % more
+    /// light than its path-traced image.
+    #[test]
+    fn a_pixel_of_outliers_gives_its_light_once() {
+        let (w, h, spp) = (9, 7, 4);
+        let mut header = CaptureHeader::with_paper_defaults(w as u32, h as u32);
+        header.layers.truncate(1);
+        header.samples_per_pixel = spp;
+        let mut b = CaptureBuilder::new(header);
+        for p in 0..w * h {
+            let r = if p == 31 { 50.0 } else { 0.2 + 0.01 * p as f32 };
+            let mut c =
+                ClusterStatistics::from_parts([r; 3], [2.0 * r; 3], 0.4 * r, 0.6 * r, spp, false)
+                    .unwrap();
+            c.set_outlier(p == 31);
+            b.set_clusters(0, p, &[c]);
+            b.radiance[p] = [r / spp as f32; 3];
+            b.sample_count[p] = spp;
+            b.depth[p] = 2.0;
+            b.normal[p] = [0.0, 0.0, 1.0];
+            b.texture[p] = [0.5; 3];
+        }
+        let capture = Capture::from_data(&b.build().unwrap()).unwrap();
+        let params = FilterParams {
+            window_px: 1,
+            ..FilterParams::paper()
+        };
+        let filtered = poisson_filter(&capture, &params).unwrap();
+        assert_eq!(
+            filtered[31], [0.0; 3],
+            "the flagged light is not in the filtered image"
+        );
+        let mut image = filtered.clone();
+        let report = keep_energy(&capture, &mut image, &EnergyParams::default()).unwrap();
+        let (unfiltered, after) = (total_luminance(capture.radiance()), total_luminance(&image));
+        assert!(
+            (after / unfiltered - 1.0).abs() < 1e-5,
+            "{after} against {unfiltered} unfiltered ({report:?})"
+        );
+    }
+
+    /// With a window of one pixel the Poisson filter gives each pixel layer the mean of
+    /// the samples noise removal kept, so that the outliers' share is already filled in
+    /// by the others: the energy step then brings the image to the path-traced image's
+    /// light exactly, per channel. Spreading the outliers' light in full gave a row of
+    /// 96 fireflies sharing their pixels with 15 kept samples 1/16 of those pixels' light
+    /// too much (3·10⁻⁴ of the image).
+    #[test]
+    fn a_one_pixel_window_keeps_the_path_traced_energy() {
+        let row: Vec<(usize, usize)> = (0..W).map(|x| (x, 40)).collect();
+        let capture = firefly_capture(&row);
+        let params = FilterParams {
+            window_px: 1,
+            ..FilterParams::paper()
+        };
+        let mut image = poisson_filter(&capture, &params).unwrap();
+        keep_energy(&capture, &mut image, &EnergyParams::default()).unwrap();
+        for ch in 0..3 {
+            let sum = |i: &[[f32; 3]]| i.iter().map(|p| p[ch] as f64).sum::<f64>();
+            let (after, unfiltered) = (sum(&image), sum(capture.radiance()));
+            assert!(
+                (after / unfiltered - 1.0).abs() < 1e-5,
+                "channel {ch}: {after} against {unfiltered}"
+            );
         }
     }
 
