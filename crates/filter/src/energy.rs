@@ -24,8 +24,9 @@
 //! energy exactly (`a_one_pixel_window_keeps_the_path_traced_energy`). Counted in full,
 //! e gave `spheres` at σ = 1, 16 spp, 1.117 × the reference's mean luminance against
 //! the path-traced image's 0.969 (1.003 now: at σ = 1 with d = 16 noise removal flags
-//! 13 % of the samples, dark ones too); at σ = 11, the share replaced is about 7 % of
-//! e. OIDN's input, from which the outliers are only taken out, spreads them in full
+//! 13 % of the samples, dark ones too); at σ = 11 and 16 spp the share replaced is
+//! 0.1–3 % of e (`water` 0.1 %, `spheres` 1 %, `bars` 1.3 %, `cornell` 3 %). OIDN's
+//! input, from which the outliers are only taken out, spreads them in full
 //! ([`rejected_radiance_with_layers`]).
 //!
 //! **Where it goes: where the other fireflies are.** Rare bright paths (caustics, light
