@@ -28,12 +28,12 @@ use super::gather::MEAN_TEST_SLACK;
 #[derive(Clone, Copy, Default)]
 #[repr(C)]
 pub(super) struct PSlot {
-    pub count: [f32x4; 2],
-    pub var: [f32x4; 2],
-    pub lum: [f32x4; 2],
-    pub inv_var: [f32x4; 2],
+    count: [f32x4; 2],
+    var: [f32x4; 2],
+    lum: [f32x4; 2],
+    inv_var: [f32x4; 2],
     /// The slot: even slots are gaps, odd slots p's bands.
-    pub slot: usize,
+    slot: usize,
 }
 
 impl PSlot {
