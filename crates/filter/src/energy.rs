@@ -317,9 +317,9 @@ fn layer_rejected_radiance(capture: &Capture, layer: usize, removal: Removal) ->
     let clusters = capture.layer_clusters(layer);
     let finite = |c: &&piaf_format::ClusterStatistics| c.radiance.iter().all(|v| v.is_finite());
     let mut e = vec![[0.0f64; 3]; capture.header().n_pixels()];
-    for (p, e) in e.iter_mut().enumerate() {
+    e.par_iter_mut().enumerate().for_each(|(p, e)| {
         if counts[p] == 0 {
-            continue;
+            return;
         }
         let n = counts[p] as f64;
         let mut n_out = 0u64;
@@ -349,7 +349,7 @@ fn layer_rejected_radiance(capture: &Capture, layer: usize, removal: Removal) ->
                 (0..3).for_each(|ch| e[ch] = (e[ch] - share * kept[ch]).max(0.0));
             }
         }
-    }
+    });
     e
 }
 
@@ -394,17 +394,23 @@ fn spread(
     let mut narrowest = true;
     // Widths until one box pass spans the image; past that, the even spread, which is
     // the limit of ever wider kernels.
+    let mut buffers = Buffers::default();
     while box_radius(sigma) < size.0.max(size.1) && waiting.iter().flatten().any(|&w| w) {
-        let mut source = vec![[0.0f64; 3]; n];
+        let source = &mut buffers.source;
+        source.clear();
+        source.resize(n, [0.0; 3]);
         // The (layer, pixel) of each firefly placed at this width.
         let mut placing = Vec::new();
         for (l, layer) in rejected.iter().enumerate() {
-            for q in 0..n {
-                if waiting[l][q] && support[l].holds(q, energy[l][q], sigma, params.support) {
-                    (0..3).for_each(|ch| source[q][ch] += layer[q][ch]);
-                    waiting[l][q] = false;
-                    placing.push((l, q));
-                }
+            // Each pixel's test reads only the integral images: all of them at once.
+            let holds: Vec<bool> = (0..n)
+                .into_par_iter()
+                .map(|q| waiting[l][q] && support[l].holds(q, energy[l][q], sigma, params.support))
+                .collect();
+            for q in (0..n).filter(|&q| holds[q]) {
+                (0..3).for_each(|ch| source[q][ch] += layer[q][ch]);
+                waiting[l][q] = false;
+                placing.push((l, q));
             }
         }
         let placed = if placing.is_empty() {
@@ -412,7 +418,7 @@ fn spread(
         } else {
             let weights = if narrowest { surface } else { wide };
             scatter(
-                &mut source,
+                &mut buffers,
                 &placing,
                 &mut waiting,
                 &mut added,
@@ -514,12 +520,24 @@ pub struct SupportSplit {
     pub lone: Vec<[f32; 3]>,
 }
 
-/// Scatters `source` (the light of the fireflies `placing`, (layer, pixel)) with the
-/// blur of standard deviation `sigma` onto the pixels of weight `surface`, adding to
+/// The images [`spread`] reuses from width to width: a fresh image of f64 for every
+/// blur faulted in a page every 4 KB (1 GB of new pages at 1024²).
+#[derive(Default)]
+struct Buffers {
+    /// The light placed at this width, then its a(q), then M a.
+    source: Vec<[f64; 3]>,
+    /// (M w)(q).
+    reach: Vec<[f64; 1]>,
+    blocks_1: Vec<ColumnBlock<1>>,
+    blocks_3: Vec<ColumnBlock<3>>,
+}
+
+/// Scatters `buffers.source` (the light of the fireflies `placing`, (layer, pixel)) with
+/// the blur of standard deviation `sigma` onto the pixels of weight `surface`, adding to
 /// `added`; returns the luminance placed. A firefly with no surface pixel within the
 /// kernel's reach goes back to `waiting`.
 fn scatter(
-    source: &mut [[f64; 3]],
+    buffers: &mut Buffers,
     placing: &[(usize, usize)],
     waiting: &mut [Vec<bool>],
     added: &mut [[f64; 3]],
@@ -527,10 +545,17 @@ fn scatter(
     size: (usize, usize),
     sigma: f64,
 ) -> f64 {
+    let Buffers {
+        source,
+        reach,
+        blocks_1,
+        blocks_3,
+    } = buffers;
     let radius = box_radius(sigma);
     // (M w)(q): how much surface q's kernel reaches.
-    let lanes: Vec<[f64; 1]> = surface.iter().map(|&w| [w]).collect();
-    let reach = blur(&lanes, size, radius);
+    reach.clear();
+    reach.extend(surface.iter().map(|&w| [w]));
+    blur_in_place(reach, size, radius, blocks_1);
     for &(layer, q) in placing {
         if reach[q][0] <= 0.0 {
             source[q] = [0.0; 3];
@@ -538,15 +563,17 @@ fn scatter(
         }
     }
     let placed = source.iter().map(luminance_f64).sum();
-    let a: Vec<[f64; 3]> = source
-        .iter()
-        .zip(&reach)
-        .map(|(s, d)| s.map(|v| if v > 0.0 { v / d[0] } else { 0.0 }))
-        .collect();
-    let t = blur(&a, size, radius);
-    for ((added, t), w) in added.iter_mut().zip(&t).zip(surface) {
-        (0..3).for_each(|ch| added[ch] += w * t[ch]);
-    }
+    // a(q), then M a in its place.
+    source
+        .par_iter_mut()
+        .zip(&*reach)
+        .for_each(|(s, d)| *s = s.map(|v| if v > 0.0 { v / d[0] } else { 0.0 }));
+    blur_in_place(source, size, radius, blocks_3);
+    added
+        .par_iter_mut()
+        .zip(&*source)
+        .zip(surface)
+        .for_each(|((added, t), w)| (0..3).for_each(|ch| added[ch] += w * t[ch]));
     placed
 }
 
@@ -628,49 +655,105 @@ fn box_radius(sigma: f64) -> usize {
 /// Three box passes of radius `radius` along rows, then three along columns, of each
 /// of the N values of every pixel; values outside the image count as zero and are not
 /// written. Each pass is a symmetric operator and the row and column passes commute, so
-/// the whole blur is symmetric: what `scatter` spreads with it adds up exactly. Lines
-/// are blurred in parallel, columns as the rows of the transposed image, the three
-/// channels at once: the step took 0.8 s at 1024² (`water`, 16 spp, 2 threads) with
-/// one channel at a time and columns read in place, 0.3 s so.
-fn blur<const N: usize>(
-    values: &[[f64; N]],
-    (w, h): (usize, usize),
-    radius: usize,
-) -> Vec<[f64; N]> {
-    let rows = |image: &mut [[f64; N]], len: usize| {
-        image.par_chunks_mut(len).for_each_init(
-            || (Vec::new(), Vec::new()),
-            |(line, prefix), row| {
-                for _ in 0..3 {
-                    line.clear();
-                    line.extend_from_slice(row);
-                    box_pass(line, prefix, radius, row);
-                }
-            },
-        )
-    };
+/// the whole blur is symmetric: what `scatter` spreads with it adds up exactly.
+#[cfg(test)]
+fn blur<const N: usize>(values: &[[f64; N]], size: (usize, usize), radius: usize) -> Vec<[f64; N]> {
     let mut out = values.to_vec();
-    rows(&mut out, w);
-    let mut columns = transpose(&out, (w, h));
-    rows(&mut columns, h);
-    transpose(&columns, (h, w))
+    blur_in_place(&mut out, size, radius, &mut Vec::new());
+    out
 }
 
-/// The `w` × `h` image `values` (row-major) as an `h` × `w` image, in tiles that stay
-/// in cache.
-fn transpose<const N: usize>(values: &[[f64; N]], (w, h): (usize, usize)) -> Vec<[f64; N]> {
-    const TILE: usize = 32;
-    let mut out = vec![[0.0; N]; values.len()];
-    for y0 in (0..h).step_by(TILE) {
-        for x0 in (0..w).step_by(TILE) {
-            for y in y0..(y0 + TILE).min(h) {
-                for x in x0..(x0 + TILE).min(w) {
-                    out[x * h + y] = values[y * w + x];
-                }
-            }
+/// [`blur`] in place. Rows are blurred in parallel, and so are blocks of
+/// `COLUMN_BLOCK` columns, each down its columns side by side (a block's rows are
+/// contiguous in the image) in a buffer of `blocks` of its own, the channels at once.
+/// The arithmetic per line is [`box_pass`]'s whichever way the line lies, so the values
+/// are those of blurring each line on its own.
+fn blur_in_place<const N: usize>(
+    image: &mut [[f64; N]],
+    (w, h): (usize, usize),
+    radius: usize,
+    blocks: &mut Vec<ColumnBlock<N>>,
+) {
+    image.par_chunks_mut(w).for_each_init(
+        || (vec![[0.0; N]; w], Vec::new()),
+        |(line, prefix), row| {
+            box_pass(row, prefix, radius, line);
+            box_pass(line, prefix, radius, row);
+            line.copy_from_slice(row);
+            box_pass(line, prefix, radius, row);
+        },
+    );
+    let columns = |b: usize| (b * COLUMN_BLOCK, ((b + 1) * COLUMN_BLOCK).min(w));
+    blocks.resize_with(w.div_ceil(COLUMN_BLOCK), ColumnBlock::default);
+    let rows: &[[f64; N]] = image;
+    blocks.par_iter_mut().enumerate().for_each(|(b, block)| {
+        let (x0, x1) = columns(b);
+        block.values.clear();
+        for y in 0..h {
+            block
+                .values
+                .extend_from_slice(&rows[y * w + x0..y * w + x1]);
+        }
+        block.other.clear();
+        block.other.resize(block.values.len(), [0.0; N]);
+        for _ in 0..3 {
+            box_pass_columns(
+                &block.values,
+                &mut block.prefix,
+                radius,
+                x1 - x0,
+                &mut block.other,
+            );
+            std::mem::swap(&mut block.values, &mut block.other);
+        }
+    });
+    image.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        for (b, block) in blocks.iter().enumerate() {
+            let (x0, x1) = columns(b);
+            row[x0..x1].copy_from_slice(&block.values[y * (x1 - x0)..(y + 1) * (x1 - x0)]);
+        }
+    });
+}
+
+/// One block of columns of [`blur_in_place`]: its pixels row after row, a second buffer
+/// for the passes to alternate between, and the prefix sums.
+#[derive(Default)]
+struct ColumnBlock<const N: usize> {
+    values: Vec<[f64; N]>,
+    other: Vec<[f64; N]>,
+    prefix: Vec<[f64; N]>,
+}
+
+/// Columns a task of [`blur_in_place`] blurs side by side: a block row of 16 pixels of three
+/// f64 is six cache lines, and a block of 1024 rows with its prefix sums fits in L2.
+const COLUMN_BLOCK: usize = 16;
+
+/// [`box_pass`] down each of the `width` columns of `lines` (row after row of `width`
+/// pixels) at once, into `out`: per column the same additions in the same order.
+fn box_pass_columns<const N: usize>(
+    lines: &[[f64; N]],
+    prefix: &mut Vec<[f64; N]>,
+    radius: usize,
+    width: usize,
+    out: &mut [[f64; N]],
+) {
+    let n = lines.len() / width;
+    prefix.clear();
+    prefix.resize(width, [0.0; N]);
+    for y in 0..n {
+        for x in 0..width {
+            let (above, v) = (prefix[y * width + x], lines[y * width + x]);
+            prefix.push(std::array::from_fn(|k| above[k] + v[k]));
         }
     }
-    out
+    let scale = 1.0 / (2 * radius + 1) as f64;
+    for y in 0..n {
+        let (lo, hi) = (y.saturating_sub(radius), (y + radius + 1).min(n));
+        for x in 0..width {
+            let (lo, hi) = (&prefix[lo * width + x], &prefix[hi * width + x]);
+            out[y * width + x] = std::array::from_fn(|k| (hi[k] - lo[k]) * scale);
+        }
+    }
 }
 
 /// One box pass over `line` into `out`, from prefix sums: a run of zeros sums to
@@ -1189,6 +1272,46 @@ mod tests {
                 assert!((a[0] - b).abs() < 1e-12, "{a:?} against {b}");
                 assert_eq!(a[1], 2.0 * a[0]);
             }
+        }
+    }
+
+    /// Blocks of columns blurred side by side give every column's values to the bit as
+    /// blurring it alone as one line: over several blocks and a narrower last one.
+    #[test]
+    fn column_blocks_blur_as_lines_do() {
+        let (w, h) = (2 * COLUMN_BLOCK + 5, 23usize);
+        let v: Vec<[f64; 3]> = (0..w * h)
+            .map(|i| {
+                let x = ((i * 7919) % 101) as f64 / 7.0;
+                [x, if i % 3 == 0 { 0.0 } else { x.sqrt() }, 1.0 / (1.0 + x)]
+            })
+            .collect();
+        for radius in [1, 4, 30] {
+            let three_passes = |line: &mut Vec<[f64; 3]>| {
+                let mut prefix = Vec::new();
+                for _ in 0..3 {
+                    let input = line.clone();
+                    box_pass(&input, &mut prefix, radius, line);
+                }
+            };
+            let mut lines = v.clone();
+            for y in 0..h {
+                let mut row = lines[y * w..(y + 1) * w].to_vec();
+                three_passes(&mut row);
+                lines[y * w..(y + 1) * w].copy_from_slice(&row);
+            }
+            for x in 0..w {
+                let mut column: Vec<[f64; 3]> = (0..h).map(|y| lines[y * w + x]).collect();
+                three_passes(&mut column);
+                (0..h).for_each(|y| lines[y * w + x] = column[y]);
+            }
+            let bits =
+                |a: &[[f64; 3]]| -> Vec<u64> { a.iter().flatten().map(|v| v.to_bits()).collect() };
+            assert_eq!(
+                bits(&blur(&v, (w, h), radius)),
+                bits(&lines),
+                "radius {radius}"
+            );
         }
     }
 

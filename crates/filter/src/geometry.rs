@@ -1,6 +1,7 @@
 //! The weights both filters share (Eqn. 9's W_g and W_n): a spatial Gaussian and the
 //! geometry weights from the first-hit normal and depth buffers.
 
+use rayon::prelude::*;
 use wide::f32x4;
 
 /// Widths of the shared weights.
@@ -93,6 +94,7 @@ impl<'a> Geometry<'a> {
         let r = radius as isize;
         let side = 2 * r + 1;
         (0..width * height)
+            .into_par_iter()
             .map(|p| {
                 let (x, y) = ((p % width) as isize, (p / width) as isize);
                 let mut left_out = 0u32;

@@ -31,13 +31,47 @@ pub(super) struct Layer<'a> {
 }
 
 impl<'a> Layer<'a> {
-    pub fn of(capture: &'a Capture, layer: usize, geometry: &Geometry, window_px: u32) -> Self {
+    /// `neighbours`: [`neighbour_weights`] of the capture's geometry (empty for a window
+    /// under 3 pixels, which pools nothing).
+    pub fn of(capture: &'a Capture, layer: usize, neighbours: &[[f32; 8]], window_px: u32) -> Self {
         Self {
             clusters: capture.layer_clusters(layer),
             texture: capture.texture_of_layer(layer),
-            pooled_texture: pooled_texture(capture, layer, geometry, window_px),
+            pooled_texture: pooled_texture(capture, layer, neighbours, window_px),
         }
     }
+}
+
+/// A pixel's eight neighbours (dx, dy), row after row.
+const NEIGHBOURS: [(i32, i32); 8] = [
+    (-1, -1),
+    (0, -1),
+    (1, -1),
+    (-1, 0),
+    (1, 0),
+    (-1, 1),
+    (0, 1),
+    (1, 1),
+];
+
+/// W_g · W_n of each pixel's eight [`NEIGHBOURS`] (0 past the image's edge): the weights
+/// by which every layer's [`pooled_texture`] takes its neighbours' texels, found once for
+/// all layers instead of once per layer.
+pub(super) fn neighbour_weights(geometry: &Geometry, (w, ht): (usize, usize)) -> Vec<[f32; 8]> {
+    let (wi, hi) = (w as i32, ht as i32);
+    (0..w * ht)
+        .into_par_iter()
+        .map(|p| {
+            let (x, y) = (p as i32 % wi, p as i32 / wi);
+            NEIGHBOURS.map(|(dx, dy)| {
+                let (cx, cy) = (x + dx, y + dy);
+                if cx < 0 || cy < 0 || cx >= wi || cy >= hi {
+                    return 0.0;
+                }
+                geometry.weight(p, (cy * wi + cx) as usize, dx, dy)
+            })
+        })
+        .collect()
 }
 
 /// p's texture T_p pooled with the texels of the 3 × 3 pixels around it: (n T_p + τ T̄)
@@ -60,7 +94,7 @@ impl<'a> Layer<'a> {
 pub(super) fn pooled_texture(
     capture: &Capture,
     layer: usize,
-    geometry: &Geometry,
+    neighbours: &[[f32; 8]],
     window_px: u32,
 ) -> Vec<[f32; 3]> {
     let texture = capture.texture_of_layer(layer);
@@ -82,9 +116,9 @@ pub(super) fn pooled_texture(
             let s2 = 4.0 * TEXTURE_SIMILARITY * TEXTURE_SIMILARITY / n;
             let (x, y) = (p as i32 % w, p as i32 / w);
             let (mut sum, mut weights) = ([0.0f32; 3], 0.0f32);
-            for (dx, dy) in (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (dx, dy))) {
+            for (k, (dx, dy)) in NEIGHBOURS.into_iter().enumerate() {
                 let (cx, cy) = (x + dx, y + dy);
-                if (dx, dy) == (0, 0) || cx < 0 || cy < 0 || cx >= w || cy >= ht {
+                if cx < 0 || cy < 0 || cx >= w || cy >= ht {
                     continue;
                 }
                 let c = (cy * w + cx) as usize;
@@ -94,7 +128,7 @@ pub(super) fn pooled_texture(
                 }
                 let difference: f32 = (0..3).map(|ch| (t_p[ch] - t_c[ch]).abs()).sum();
                 let d = difference / (0..3).map(|ch| t_p[ch] + t_c[ch]).sum::<f32>();
-                let weight = geometry.weight(p, c, dx, dy) * (-d * d / s2).exp();
+                let weight = neighbours[p][k] * (-d * d / s2).exp();
                 (0..3).for_each(|ch| sum[ch] += weight * t_c[ch]);
                 weights += weight;
             }
@@ -167,7 +201,9 @@ mod tests {
 
     fn pooled(capture: &Capture, window_px: u32) -> Vec<[f32; 3]> {
         let geometry = Geometry::of(capture, GeometryParams::default_for_window(window_px));
-        pooled_texture(capture, 0, &geometry, window_px)
+        let h = capture.header();
+        let neighbours = neighbour_weights(&geometry, (h.width as usize, h.height as usize));
+        pooled_texture(capture, 0, &neighbours, window_px)
     }
 
     /// A texture of 0.5 whose texels are off by ±20 % (sub-pixel noise of few samples):

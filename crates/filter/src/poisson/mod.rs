@@ -43,7 +43,7 @@ use crate::geometry::{Geometry, LaneWindow};
 use crate::params::{FilterError, FilterParams, Mixing};
 use crate::simd::Instructions;
 use bands::{LANES, LaneBands};
-use layer::{Layer, f_s_over_layers};
+use layer::{Layer, f_s_over_layers, neighbour_weights};
 use stripe::Stripe;
 use target::Target;
 pub use weights::PoissonFilter;
@@ -121,8 +121,13 @@ fn run(
     let max_count = capture.sample_count().iter().copied().max().unwrap_or(0);
     let poisson = PoissonFilter::new(max_count);
     let geometry = Geometry::of(capture, params.geometry);
+    let neighbours = if params.window_px >= 3 {
+        neighbour_weights(&geometry, (w, ht))
+    } else {
+        Vec::new()
+    };
     let layers: Vec<Layer> = layers
-        .map(|l| Layer::of(capture, l, &geometry, params.window_px))
+        .map(|l| Layer::of(capture, l, &neighbours, params.window_px))
         .collect();
     let (emission, sample_count) = (capture.emission(), capture.sample_count());
     let f_s_pixel: Vec<f32> = (0..w * ht)
@@ -344,8 +349,9 @@ mod tests {
         let lit = |i: [f32; 3], t: [f32; 3]| luminance([i[0] * t[0], i[1] * t[1], i[2] * t[2]]);
         let f_s = |r: f32, l: f32| if l > BLACK { r / l } else { 0.0 };
         let add = |a: &mut [f32; 3], b: [f32; 3]| (0..3).for_each(|ch| a[ch] += b[ch]);
+        let neighbours = neighbour_weights(&geometry, (w, ht));
         let all_layers: Vec<Layer> = (0..h.n_layers())
-            .map(|l| Layer::of(capture, l, &geometry, params.window_px))
+            .map(|l| Layer::of(capture, l, &neighbours, params.window_px))
             .collect();
         let mut image = vec![[0.0f32; 3]; w * ht];
         for (p, out) in image.iter_mut().enumerate() {
