@@ -270,7 +270,12 @@ pub fn reject(
         .ok_or(RejectionError::ReadOnly(path))?;
     let mut report = RejectionReport::default();
     for (c, &flag) in clusters.iter_mut().zip(&flags) {
-        c.set_outlier(flag);
+        // Only where the bit changes: in a copy-on-write mapping a write copies its page,
+        // and most clusters are not outliers (at 1024², 16 spp, every page of the cluster
+        // section was copied, a fifth of a second in one thread).
+        if c.is_outlier() != flag {
+            c.set_outlier(flag);
+        }
         let n = c.n_samples() as u64;
         report.n_clusters += 1;
         report.n_samples += n;
@@ -289,7 +294,9 @@ pub fn clear(capture: &mut Capture) -> Result<(), RejectionError> {
         .clusters_mut()
         .ok_or(RejectionError::ReadOnly(path))?
     {
-        c.set_outlier(false);
+        if c.is_outlier() {
+            c.set_outlier(false);
+        }
     }
     Ok(())
 }
