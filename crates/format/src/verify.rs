@@ -25,7 +25,24 @@ impl Capture {
     /// of a pixel layer are sorted and disjoint in luminance (max of one ≤ min of the
     /// next); the counts of every pixel layer sum to that pixel's samples; G-buffers are
     /// finite.
+    ///
+    /// The checksums and the rest read the file independently, so they run side by side
+    /// on two threads (each took about a fifth of a second at 1024², 16 spp); the first
+    /// failure in the order above is the one reported.
     pub fn verify(&self) -> Result<(), CaptureError> {
+        let (checksums, rest) = std::thread::scope(|scope| {
+            let checksums = scope.spawn(|| self.check_checksums());
+            let rest = self.check_cluster_index().and_then(|()| {
+                self.check_invariants()
+                    .map_err(|what| self.error(Problem::Invariant(what)))
+            });
+            (checksums.join(), rest)
+        });
+        checksums.unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+        rest
+    }
+
+    fn check_checksums(&self) -> Result<(), CaptureError> {
         let bytes = self.bytes();
         for e in self.sections() {
             let data = &bytes[e.offset as usize..(e.offset + e.length) as usize];
@@ -38,9 +55,7 @@ impl Capture {
                 }));
             }
         }
-        self.check_cluster_index()?;
-        self.check_invariants()
-            .map_err(|what| self.error(Problem::Invariant(what)))
+        Ok(())
     }
 
     fn check_invariants(&self) -> Result<(), String> {
