@@ -50,6 +50,9 @@ pub use weights::PoissonFilter;
 
 /// Image rows per stripe: each stripe also copies the window's rows above and below it.
 const STRIPE_ROWS: usize = 16;
+/// The parts a stripe's columns are filtered in, each on its own (with the window's
+/// reach of columns on either side).
+const COLUMN_PARTS: usize = 2;
 
 /// Columns of the block of target pixels filtered together (two rows of two): their
 /// windows cover 12 × 12 pixels together, against 14 × 11 for a row of four, so that
@@ -158,34 +161,60 @@ fn run(
         patch_exclusions: &patch_exclusions,
         instructions: Instructions::detect(),
     };
-    let mut image = vec![[0.0f32; 3]; w * ht];
-    image
-        .par_chunks_mut(w * STRIPE_ROWS)
-        .enumerate()
-        .for_each_init(
+    // The work in pieces of a stripe of rows by a part of the columns, each piece's
+    // pixels row after row: the last piece runs alone, so it is kept short (a whole
+    // stripe of 16 rows was a sixteenth of the work at 256²).
+    let part = w.div_ceil(COLUMN_PARTS).next_multiple_of(BLOCK_COLUMNS);
+    let pieces: Vec<((usize, usize), (usize, usize))> = (0..ht.div_ceil(STRIPE_ROWS))
+        .flat_map(|stripe| {
+            let rows = (stripe * STRIPE_ROWS, ((stripe + 1) * STRIPE_ROWS).min(ht));
+            (0..w.div_ceil(part)).map(move |i| (rows, (i * part, ((i + 1) * part).min(w))))
+        })
+        .collect();
+    let filtered: Vec<Vec<[f32; 3]>> = pieces
+        .par_iter()
+        .map_init(
             || Scratch::new(layers.len(), context.lane_window, params.mu),
-            |s, (stripe, rows)| {
-                let y0 = stripe * STRIPE_ROWS;
-                let y1 = y0 + rows.len() / w;
+            |s, &((y0, y1), (x0, x1))| {
                 for (layer, held) in layers.iter().zip(&mut s.stripes) {
                     let rows = (y0.saturating_sub(reach), (y1 + reach).min(ht));
-                    held.fill(layer, w, rows);
+                    let columns = (x0.saturating_sub(reach), (x1 + reach).min(w));
+                    held.fill(layer, w, rows, columns);
                 }
+                let mut piece = vec![[0.0f32; 3]; (y1 - y0) * (x1 - x0)];
                 for y in (y0..y1).step_by(LANES / BLOCK_COLUMNS) {
-                    for x0 in (0..w).step_by(BLOCK_COLUMNS) {
+                    for bx in (x0..x1).step_by(BLOCK_COLUMNS) {
                         let mut out = [[0.0f32; 3]; LANES];
-                        filter_pixels(&context, (x0, y), y1, s, &mut out);
+                        filter_pixels(&context, (bx, y), y1, s, &mut out);
                         for (t, v) in out.iter().enumerate() {
-                            let Some(p) = context.pixel((x0, y), y1, t) else {
+                            let Some(p) = context.pixel((bx, y), y1, t) else {
                                 continue;
                             };
                             let e = if with_emission { emission[p] } else { [0.0; 3] };
-                            rows[p - y0 * w] = [0, 1, 2].map(|ch| v[ch] + e[ch]);
+                            let (px, py) = (p % w, p / w);
+                            piece[(py - y0) * (x1 - x0) + px - x0] =
+                                [0, 1, 2].map(|ch| v[ch] + e[ch]);
                         }
                     }
                 }
+                piece
             },
-        );
+        )
+        .collect();
+    let mut image = vec![[0.0f32; 3]; w * ht];
+    image
+        .par_chunks_mut(w * STRIPE_ROWS)
+        .zip(filtered.par_chunks(w.div_ceil(part)))
+        .zip(pieces.par_chunks(w.div_ceil(part)))
+        .for_each(|((rows, filtered), pieces)| {
+            for (piece, &((y0, y1), (x0, x1))) in filtered.iter().zip(pieces) {
+                for y in y0..y1 {
+                    let at = (y - y0) * w;
+                    rows[at + x0..at + x1]
+                        .copy_from_slice(&piece[(y - y0) * (x1 - x0)..(y - y0 + 1) * (x1 - x0)]);
+                }
+            }
+        });
     Ok(image)
 }
 
@@ -670,13 +699,15 @@ mod tests {
         (Capture::from_data(&data).unwrap(), params)
     }
 
-    /// Blocks of four target pixels, one per SIMD lane, stripes and run sums give what
-    /// one pixel at a time gives: for sizes that leave partial blocks (also at the end
-    /// of a stripe), windows that reach past the image, one pixel wide, a 1×1 window,
-    /// and counts past the weight table.
+    /// Blocks of four target pixels, one per SIMD lane, stripes, parts of their columns
+    /// and run sums give what one pixel at a time gives: for sizes that leave partial
+    /// blocks (also at the end of a stripe), windows that reach past the image and across
+    /// the parts of a stripe, two stripes, one pixel wide, a 1×1 window, and counts past
+    /// the weight table.
     #[test]
     fn four_pixels_at_a_time_agree_with_one_at_a_time() {
         let cases = [
+            (40, 18, 5, 10),
             (9, 7, 5, 1),
             (6, 5, 3, 2),
             (1, 4, 3, 3),

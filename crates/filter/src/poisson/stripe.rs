@@ -46,10 +46,11 @@ pub(super) struct RowClusters<'a> {
     pub columns: &'a [u32],
 }
 
-/// Rows `y0..y0 + rows` of one layer, pixel after pixel.
+/// Rows `y0..y1` of one layer in columns `x0..x0 + width`, pixel after pixel.
 #[derive(Default)]
 pub(super) struct Stripe {
     width: usize,
+    x0: usize,
     y0: usize,
     /// The clusters of the stripe's pixel i (row-major) are `offsets[i]..offsets[i + 1]`
     /// in the four arrays below.
@@ -65,12 +66,20 @@ pub(super) struct Stripe {
 }
 
 impl Stripe {
-    /// Holds rows `y0..y1` of `layer` from now on. Left out, as the filter gives them no
-    /// weight: outliers, clusters without samples or with a value that is not finite
-    /// (only in a damaged capture), and pixels with a black texel, which carry no
-    /// information about illumination.
-    pub fn fill(&mut self, layer: &Layer, width: usize, (y0, y1): (usize, usize)) {
-        self.width = width;
+    /// Holds rows `y0..y1` and columns `x0..x1` of `layer`, an image `width` pixels
+    /// wide, from now on. Left out, as the filter gives them no weight: outliers,
+    /// clusters without samples or with a value that is not finite (only in a damaged
+    /// capture), and pixels with a black texel, which carry no information about
+    /// illumination.
+    pub fn fill(
+        &mut self,
+        layer: &Layer,
+        width: usize,
+        (y0, y1): (usize, usize),
+        (x0, x1): (usize, usize),
+    ) {
+        self.width = x1 - x0;
+        self.x0 = x0;
         self.y0 = y0;
         self.offsets.clear();
         self.min.clear();
@@ -79,7 +88,7 @@ impl Stripe {
         self.columns.clear();
         self.max_pixel_count = 0;
         self.offsets.push(0);
-        for p in y0 * width..y1 * width {
+        for p in (y0..y1).flat_map(|y| y * width + x0..y * width + x1) {
             let texture = layer.texture[p];
             if luminance(texture) > BLACK {
                 let usable = layer.clusters.of(p).iter().filter(|c| {
@@ -109,15 +118,16 @@ impl Stripe {
     /// Whether pixel (x, y) holds a usable cluster.
     #[inline]
     pub fn has_clusters(&self, x: usize, y: usize) -> bool {
-        let i = (y - self.y0) * self.width + x;
+        let i = (y - self.y0) * self.width + x - self.x0;
         self.offsets[i + 1] > self.offsets[i]
     }
 
-    /// The clusters of row `y` in columns `x0..=x1`.
+    /// The clusters of row `y` in columns `x0..=x1` (image columns, within those held).
     #[inline]
     pub fn row(&self, y: usize, x0: usize, x1: usize) -> RowClusters<'_> {
         let first = (y - self.y0) * self.width;
-        let range = self.offsets[first + x0] as usize..self.offsets[first + x1 + 1] as usize;
+        let (a, b) = (first + x0 - self.x0, first + x1 + 1 - self.x0);
+        let range = self.offsets[a] as usize..self.offsets[b] as usize;
         RowClusters {
             min: &self.min[range.clone()],
             max: &self.max[range.clone()],
