@@ -521,7 +521,8 @@ pub struct SupportSplit {
 }
 
 /// The images [`spread`] reuses from width to width: a fresh image of f64 for every
-/// blur faulted in a page every 4 KB (1 GB of new pages at 1024²).
+/// blur faulted in a new page every 4 KB (at 1024², 16 spp, 150 000 of the 370 000 page
+/// faults of a `piaf filter`).
 #[derive(Default)]
 struct Buffers {
     /// The light placed at this width, then its a(q), then M a.

@@ -27,7 +27,7 @@ impl Capture {
     /// finite.
     ///
     /// The checksums and the rest read the file independently, so they run side by side
-    /// on two threads (each took about a fifth of a second at 1024², 16 spp); the first
+    /// on two threads (about 0.15 s and 0.1 s at 1024², 16 spp); the first
     /// failure in the order above is the one reported.
     pub fn verify(&self) -> Result<(), CaptureError> {
         let (checksums, rest) = std::thread::scope(|scope| {
