@@ -183,14 +183,14 @@ pub fn spread_rejected(
     }
     let surface = receivers(capture);
     let lit: Vec<f64> = surface
-        .iter()
-        .zip(filtered.iter())
+        .par_iter()
+        .zip(&*filtered)
         .map(|(w, f)| w * luminance_f64(&f.map(f64::from)).max(0.0))
         .collect();
     let follows_the_image = at_most_one_bounce(h);
     let rejected: Vec<Vec<[f64; 3]>> = rejected
         .iter()
-        .map(|l| l.iter().map(|e| e.map(f64::from)).collect())
+        .map(|l| l.par_iter().map(|e| e.map(f64::from)).collect())
         .collect();
     let mut added = vec![[0.0f64; 3]; size.0 * size.1];
     let mut report = EnergyReport::default();
@@ -207,19 +207,20 @@ pub fn spread_rejected(
             continue;
         }
         let (group_added, r) = spread(&group, &surface, wide, size, params);
-        for (a, g) in added.iter_mut().zip(&group_added) {
-            (0..3).for_each(|ch| a[ch] += g[ch]);
-        }
+        added
+            .par_iter_mut()
+            .zip(&group_added)
+            .for_each(|(a, g)| (0..3).for_each(|ch| a[ch] += g[ch]));
         report.rejected += r.rejected;
         report.restored_local += r.restored_local;
         report.restored_wide += r.restored_wide;
         report.lost += r.lost;
     }
-    for (f, a) in filtered.iter_mut().zip(&added) {
+    filtered.par_iter_mut().zip(&added).for_each(|(f, a)| {
         if *a != [0.0; 3] {
             *f = [0, 1, 2].map(|ch| f[ch] + a[ch] as f32);
         }
-    }
+    });
     Ok(report)
 }
 
@@ -239,7 +240,7 @@ fn at_most_one_bounce(header: &piaf_format::CaptureHeader) -> Vec<bool> {
 /// (`spheres`' black mortar, 1 % of the image: docs/filter.md, "Not on black texels").
 fn receivers(capture: &Capture) -> Vec<f64> {
     reflecting_pixels(capture)
-        .into_iter()
+        .into_par_iter()
         .map(|r| if r { 1.0 } else { 0.0 })
         .collect()
 }
@@ -257,7 +258,7 @@ pub(crate) fn reflecting_pixels(capture: &Capture) -> Vec<bool> {
     let layers = textures.len() / n.max(1);
     capture
         .depth()
-        .iter()
+        .par_iter()
         .enumerate()
         .map(|(p, &d)| d > 0.0 && (0..layers).any(|l| textures[l * n + p].iter().any(|&t| t > 0.0)))
         .collect()
@@ -374,7 +375,7 @@ fn spread(
     let n = surface.len();
     let energy: Vec<Vec<f64>> = rejected
         .iter()
-        .map(|layer| layer.iter().map(luminance_f64).collect())
+        .map(|layer| layer.par_iter().map(luminance_f64).collect())
         .collect();
     let mut report = EnergyReport {
         rejected: energy.iter().flatten().sum(),
@@ -620,11 +621,22 @@ impl Integral {
     fn of(values: &[f64], (width, height): (usize, usize)) -> Self {
         let stride = width + 1;
         let mut sums = vec![0.0f64; stride * (height + 1)];
-        for y in 0..height {
-            let mut row = 0.0;
-            for x in 0..width {
-                row += values[y * width + x];
-                sums[(y + 1) * stride + x + 1] = sums[y * stride + x + 1] + row;
+        // Each row's running sums, rows in parallel, then each row of sums as the one
+        // above plus them: the same additions as row by row.
+        sums[stride..]
+            .par_chunks_mut(stride)
+            .zip(values.par_chunks(width))
+            .for_each(|(out, row)| {
+                let mut sum = 0.0;
+                for (o, &v) in out[1..].iter_mut().zip(row) {
+                    sum += v;
+                    *o = sum;
+                }
+            });
+        for y in 1..height {
+            let (above, row) = sums[y * stride..(y + 2) * stride].split_at_mut(stride);
+            for (o, &a) in row.iter_mut().zip(&*above) {
+                *o += a;
             }
         }
         Self {
