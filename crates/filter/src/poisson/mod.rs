@@ -642,9 +642,9 @@ mod tests {
                 }
                 let total: f64 = den.iter().sum();
                 // The filter's window sums are f32: a window whose weights all lie below
-                // f32's range (random normals and depths, thousands of samples) gives
-                // it nothing, and p falls back to its path-traced value.
-                let v = if total as f32 > 0.0 {
+                // f32's normal range (random normals and depths, thousands of samples)
+                // gives it nothing, and p falls back to its path-traced value.
+                let v = if total >= f32::MIN_POSITIVE as f64 {
                     [0, 1, 2].map(|ch| num.iter().map(|n| n[ch]).sum::<f64>() / total)
                 } else {
                     let spp = capture.sample_count()[p].max(1) as f64;
@@ -706,8 +706,11 @@ mod tests {
     /// the weight table.
     #[test]
     fn four_pixels_at_a_time_agree_with_one_at_a_time() {
+        // Seed 9: a pixel with no band of its own in a layer whose window's weights are
+        // all subnormal in f32.
         let cases = [
             (40, 18, 5, 10),
+            (40, 18, 5, 9),
             (9, 7, 5, 1),
             (6, 5, 3, 2),
             (1, 4, 3, 3),

@@ -157,7 +157,10 @@ impl Target {
             }
             total_den += den;
         }
-        if total_den <= 0.0 {
+        // Below f32's normal range the window's f32 sums keep a few bits at most (a
+        // pixel with no band of its own among neighbours of subnormal weight): such a
+        // window gives nothing, as one of weight 0 does.
+        if total_den < f32::MIN_POSITIVE as f64 {
             return None;
         }
         let tau = match mixing {
