@@ -771,7 +771,8 @@ fn box_pass_columns<const N: usize>(
 
 /// One box pass over `line` into `out`, from prefix sums: a run of zeros sums to
 /// exactly zero (a running sum that adds and subtracts would leave rounding residue
-/// there).
+/// there). The same arithmetic as [`box_pass_columns`] for one column, kept apart for
+/// the rows: that with a width of 1 made the energy step 1.3 × slower at 1024².
 fn box_pass<const N: usize>(
     line: &[[f64; N]],
     prefix: &mut Vec<[f64; N]>,

@@ -165,10 +165,11 @@ fn run(
     // pixels row after row: the last piece runs alone, so it is kept short (a whole
     // stripe of 16 rows was a sixteenth of the work at 256²).
     let part = w.div_ceil(COLUMN_PARTS).next_multiple_of(BLOCK_COLUMNS);
+    let per_stripe = w.div_ceil(part);
     let pieces: Vec<((usize, usize), (usize, usize))> = (0..ht.div_ceil(STRIPE_ROWS))
         .flat_map(|stripe| {
             let rows = (stripe * STRIPE_ROWS, ((stripe + 1) * STRIPE_ROWS).min(ht));
-            (0..w.div_ceil(part)).map(move |i| (rows, (i * part, ((i + 1) * part).min(w))))
+            (0..per_stripe).map(move |i| (rows, (i * part, ((i + 1) * part).min(w))))
         })
         .collect();
     let filtered: Vec<Vec<[f32; 3]>> = pieces
@@ -204,8 +205,8 @@ fn run(
     let mut image = vec![[0.0f32; 3]; w * ht];
     image
         .par_chunks_mut(w * STRIPE_ROWS)
-        .zip(filtered.par_chunks(w.div_ceil(part)))
-        .zip(pieces.par_chunks(w.div_ceil(part)))
+        .zip(filtered.par_chunks(per_stripe))
+        .zip(pieces.par_chunks(per_stripe))
         .for_each(|((rows, filtered), pieces)| {
             for (piece, &((y0, y1), (x0, x1))) in filtered.iter().zip(pieces) {
                 for y in y0..y1 {
