@@ -84,10 +84,12 @@ impl Texture {
         }
     }
 
-    fn texel(&self, x: i64, y_from_bottom: i64) -> Vec3 {
-        let x = x.rem_euclid(self.width as i64) as usize;
-        let y = y_from_bottom.rem_euclid(self.height as i64) as usize;
-        self.texels[(self.height - 1 - y) * self.width + x]
+    /// Texel column or row `i` and the one after it, wrapped into 0..n (repeat). One
+    /// integer division for both: four texels' eight divisions were a tenth of a
+    /// textured render.
+    fn wrapped_pair(i: i64, n: usize) -> (usize, usize) {
+        let a = i.rem_euclid(n as i64) as usize;
+        (a, if a + 1 == n { 0 } else { a + 1 })
     }
 
     /// Bilinear lookup at texture coordinates `uv` (repeat wrap).
@@ -108,10 +110,13 @@ impl Texture {
         let y = uv.y * self.height as f32 - 0.5;
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = (x - x0, y - y0);
-        let (x0, y0) = (x0 as i64, y0 as i64);
-        let (x1, y1) = (x0 + 1, y0 + 1);
-        let a = self.texel(x0, y0).lerp(self.texel(x1, y0), fx);
-        let b = self.texel(x0, y1).lerp(self.texel(x1, y1), fx);
+        let (x0, x1) = Self::wrapped_pair(x0 as i64, self.width);
+        let (y0, y1) = Self::wrapped_pair(y0 as i64, self.height);
+        // Rows are stored from the top, y counts from the bottom.
+        let row = |y: usize| &self.texels[(self.height - 1 - y) * self.width..][..self.width];
+        let (bottom, top) = (row(y0), row(y1));
+        let a = bottom[x0].lerp(bottom[x1], fx);
+        let b = top[x0].lerp(top[x1], fx);
         a.lerp(b, fy)
     }
 }
