@@ -73,12 +73,13 @@ fn a_1x1_window_without_rejection_reproduces_the_path_traced_image() {
     let mut c = Capture::from_data(&data).unwrap();
     piaf_rejection::clear(&mut c).unwrap();
     // Every mixture of the bands: the consistent one, the paper's, p's own (τ = 0),
-    // and between.
+    // and between; and the consistent one on fixed bins.
     let mixings = [
         Mixing::Consistent,
         Mixing::Paper,
         Mixing::Prior(0.0),
         Mixing::Prior(8.0),
+        Mixing::Binned,
     ];
     for mixing in mixings {
         let params = FilterParams {
@@ -124,9 +125,22 @@ fn one_by_one_window_is_path_traced(c: &Capture, params: &FilterParams) {
 fn constant_irradiance_comes_back_constant() {
     let c = plane(24, 24, 8, |_, _| 0.7, |_, _, _| 2.0);
     let want = 2.0 * 0.7 / std::f32::consts::PI;
-    for method in [Method::Poisson, Method::CrossBilateral, Method::None] {
-        for v in filter(&c, method, &FilterParams::paper()).unwrap() {
-            assert!((lum(v) - want).abs() < 1e-5, "{method:?}: {v:?} vs {want}");
+    let binned = FilterParams {
+        mixing: Mixing::Binned,
+        ..FilterParams::paper()
+    };
+    for (method, params) in [
+        (Method::Poisson, FilterParams::paper()),
+        (Method::Poisson, binned),
+        (Method::CrossBilateral, FilterParams::paper()),
+        (Method::None, FilterParams::paper()),
+    ] {
+        for v in filter(&c, method, &params).unwrap() {
+            assert!(
+                (lum(v) - want).abs() < 1e-5,
+                "{method:?} {:?}: {v:?} vs {want}",
+                params.mixing
+            );
         }
     }
 }
@@ -159,11 +173,15 @@ fn a_rare_bright_band_keeps_its_share_at_256_spp() {
         mean_over(&image, 40, 10..30) / want - 1.0
     };
     let (consistent, paper) = (error(Mixing::Consistent), error(Mixing::Paper));
-    eprintln!("relative error of the mean: consistent {consistent:+.4}, paper {paper:+.4}");
+    let binned = error(Mixing::Binned);
+    eprintln!(
+        "relative error of the mean: consistent {consistent:+.4}, binned {binned:+.4}, paper {paper:+.4}"
+    );
     assert!(
         consistent.abs() < 0.01,
         "consistent mixing: {consistent:+.4}"
     );
+    assert!(binned.abs() < 0.01, "binned mixing: {binned:+.4}");
     assert!(
         paper < -0.05,
         "the paper's mixing was measured 10 % low: {paper:+.4}"
@@ -178,7 +196,7 @@ fn a_penumbra_converges_as_the_sample_count_grows() {
     let (w, h) = (64u32, 24u32);
     let lit_share = move |x: u32| (x as f32 + 0.5) / w as f32;
     let want = |x: u32| lit_share(x) * 0.6 / std::f32::consts::PI;
-    let rms_error = |spp: u32| {
+    let rms_error = |spp: u32, mixing: Mixing| {
         let irr = move |x, _, rng: &mut SampleStream| {
             if rng.uniform() < lit_share(x) {
                 1.0
@@ -187,7 +205,11 @@ fn a_penumbra_converges_as_the_sample_count_grows() {
             }
         };
         let c = plane(w, h, spp, |_, _| 0.6, irr);
-        let image = filter(&c, Method::Poisson, &FilterParams::paper()).unwrap();
+        let params = FilterParams {
+            mixing,
+            ..FilterParams::paper()
+        };
+        let image = filter(&c, Method::Poisson, &params).unwrap();
         let mut sum = 0.0;
         let mut n = 0;
         for y in 6..h - 6 {
@@ -199,12 +221,14 @@ fn a_penumbra_converges_as_the_sample_count_grows() {
         }
         (sum / n as f32).sqrt()
     };
-    let errors = [16, 64, 256].map(rms_error);
-    eprintln!("penumbra RMS error at 16, 64, 256 spp: {errors:?}");
-    assert!(
-        errors[1] < errors[0] && errors[2] < errors[1],
-        "the error must fall with the sample count: {errors:?}"
-    );
+    for mixing in [Mixing::Consistent, Mixing::Binned] {
+        let errors = [16, 64, 256].map(|spp| rms_error(spp, mixing));
+        eprintln!("{mixing:?}: penumbra RMS error at 16, 64, 256 spp: {errors:?}");
+        assert!(
+            errors[1] < errors[0] && errors[2] < errors[1],
+            "{mixing:?}: the error must fall with the sample count: {errors:?}"
+        );
+    }
 }
 
 /// Lit (noisy irradiance around 1) left of x = 16, in shadow (0) right of it.
@@ -224,6 +248,20 @@ fn a_hard_shadow_edge_stays_sharp_under_the_poisson_filter_and_blurs_under_cross
     let lit = 0.8 / std::f32::consts::PI;
     let poisson = filter(&c, Method::Poisson, &FilterParams::paper()).unwrap();
     let cross = filter(&c, Method::CrossBilateral, &FilterParams::paper()).unwrap();
+    let binned = FilterParams {
+        mixing: Mixing::Binned,
+        ..FilterParams::paper()
+    };
+    let binned = filter(&c, Method::Poisson, &binned).unwrap();
+    for y in 0..16 {
+        let (first_dark, last_lit) = (y * 32 + 16, y * 32 + 15);
+        assert!(
+            lum(binned[first_dark]) < 0.01 * lit && lum(binned[last_lit]) > 0.9 * lit,
+            "the binned mixing blurs the edge: {:?} {:?}",
+            binned[last_lit],
+            binned[first_dark]
+        );
+    }
     for y in 0..16 {
         let first_dark = y * 32 + 16;
         let last_lit = first_dark - 1;
@@ -330,11 +368,21 @@ fn no_nan_inf_or_negative_for_any_capture_or_window() {
                 },
             )
             .unwrap();
-            for method in [Method::Poisson, Method::CrossBilateral, Method::None] {
-                for v in filter(&c, method, &FilterParams::with_window(window)).unwrap() {
+            let binned = FilterParams {
+                mixing: Mixing::Binned,
+                ..FilterParams::with_window(window)
+            };
+            for (method, params) in [
+                (Method::Poisson, FilterParams::with_window(window)),
+                (Method::Poisson, binned),
+                (Method::CrossBilateral, FilterParams::with_window(window)),
+                (Method::None, FilterParams::with_window(window)),
+            ] {
+                for v in filter(&c, method, &params).unwrap() {
                     assert!(
                         v.iter().all(|x| x.is_finite() && *x >= 0.0),
-                        "{method:?} σ={window}: {v:?}"
+                        "{method:?} {:?} σ={window}: {v:?}",
+                        params.mixing
                     );
                 }
             }

@@ -34,6 +34,10 @@ pub enum MixingArg {
     Consistent,
     /// The paper's reading: each band by its Poisson-weighted count in the window.
     Paper,
+    /// The consistent mixing on fixed luminance bins: its cost does not grow with the
+    /// sample count, so it is faster where pixels hold many clusters (docs/filter.md,
+    /// "The binned mixing").
+    Binned,
 }
 
 impl MethodArg {
@@ -76,8 +80,9 @@ pub struct FilterArgs {
     #[arg(long, conflicts_with = "no_rejection")]
     pub density: Option<u32>,
     /// How the filtered luminance bands are mixed: `consistent` (the default, whose
-    /// error falls as the sample count grows) or `paper` (the paper's reading, to
-    /// reproduce its results); docs/filter.md.
+    /// error falls as the sample count grows), `paper` (the paper's reading, to
+    /// reproduce its results) or `binned` (the consistent estimator on fixed luminance
+    /// bins, whose cost does not grow with the sample count); docs/filter.md.
     #[arg(long, value_enum, default_value_t = MixingArg::Consistent)]
     pub mixing: MixingArg,
     /// Mix the filtered luminance bands by p's own sample counts, shrunk toward the
@@ -157,6 +162,7 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
             (Some(tau), _) => Mixing::Prior(tau),
             (None, MixingArg::Consistent) => Mixing::Consistent,
             (None, MixingArg::Paper) => Mixing::Paper,
+            (None, MixingArg::Binned) => Mixing::Binned,
         },
         patch_radius: a.patch_radius,
         rejection: !a.no_rejection,

@@ -11,8 +11,8 @@
 //! (`image_without_outliers`) and the per-pixel albedo (`albedo`); `oidn` runs it on a
 //! capture.
 
-// One `unsafe` block, in `poisson::gather`: the call of the copy compiled for
-// x86-64-v3, made only where the CPU has it (`simd`).
+// `unsafe` only for the calls of the copies compiled for x86-64-v3 (`poisson::gather`,
+// `poisson::patches`, `poisson::binned`), made only where the CPU has it (`simd`).
 #![deny(unsafe_code)]
 
 mod cross_bilateral;

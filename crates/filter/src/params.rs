@@ -62,7 +62,7 @@ impl FilterParams {
     /// pixels up to σ/2 plus this many pixels away.
     pub fn patch_radius_used(&self) -> u32 {
         match self.mixing {
-            Mixing::Consistent => self.patch_radius,
+            Mixing::Consistent | Mixing::Binned => self.patch_radius,
             _ => 0,
         }
     }
@@ -113,6 +113,11 @@ pub enum Mixing {
     /// sample count grows ω keeps only neighbours whose samples are distributed as p's
     /// (docs/filter.md).
     Consistent,
+    /// The consistent mixing's estimator on fixed luminance bins instead of p's bands:
+    /// each pixel's histogram of its samples over the bins, and its patch's, is made
+    /// once, so that a target's work does not grow with the clusters of its window
+    /// (docs/filter.md, "The binned mixing").
+    Binned,
     /// The paper's reading (docs/filter.md): Σ_K Σ_c W·R̂ / Σ_K Σ_c W·N, each band
     /// in proportion to its Poisson-weighted count in the window. Biased by a factor
     /// that depends on the band and does not fall with the sample count (docs/filter.md).

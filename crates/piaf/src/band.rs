@@ -85,6 +85,11 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
             "OIDN filters the whole image at once (its network sees every pixel) and has no bands: filter without --rows",
         ));
     }
+    if request.method == FilterMethod::Poisson && params.mixing == piaf_filter::Mixing::Binned {
+        return Err(Error::parameter(
+            "the binned mixing places its luminance bins by the light of the whole image, which a band does not see: filter without --rows",
+        ));
+    }
     let h = capture.header();
     let (width, height) = (h.width, h.height);
     check_rows(&rows, height)?;
@@ -455,6 +460,14 @@ mod tests {
             let e = filter_band(&capture, &request, bad).unwrap_err();
             assert_eq!(e.kind(), crate::ErrorKind::Parameter, "{e}");
         }
+        // The binned mixing's bins follow the whole image's light: no bands.
+        let binned = FilterRequest {
+            mixing: Mixing::Binned,
+            ..request
+        };
+        let e = filter_band(&capture, &binned, 0..4).unwrap_err();
+        assert_eq!(e.kind(), crate::ErrorKind::Parameter, "{e}");
+        assert!(e.to_string().contains("without --rows"), "{e}");
         assert_eq!(parse_rows("2..7").unwrap(), 2..7);
         assert!(parse_rows("2-7").is_err());
         assert!(parse_rows("..7").is_err());

@@ -66,10 +66,13 @@ impl FilterMethod {
     }
 }
 
-/// The two mixings that have a name (`--mixing`, `mixing=`); the mixture prior is given
+/// The mixings that have a name (`--mixing`, `mixing=`); the mixture prior is given
 /// by its τ instead (`--mixture-prior`, `mixture_prior=`).
-pub const MIXING_NAMES: [(&str, Mixing); 2] =
-    [("consistent", Mixing::Consistent), ("paper", Mixing::Paper)];
+pub const MIXING_NAMES: [(&str, Mixing); 3] = [
+    ("consistent", Mixing::Consistent),
+    ("paper", Mixing::Paper),
+    ("binned", Mixing::Binned),
+];
 
 /// The mixing for a name of [`MIXING_NAMES`], or the mixture prior of weight `prior`
 /// samples when that is given (it replaces the named mixing, as on the command line).

@@ -376,8 +376,9 @@ impl PyCapture {
     /// library's, `piaf.FILTER_DEFAULTS` (the paper's setting with the consistent
     /// mixing; density None: the capture's samples per pixel clamped to 4..16). `method`:
     /// "poisson", "cross-bilateral", "oidn" (builds with the `oidn` feature) or "none";
-    /// `mixing`: "consistent" or "paper"; `mixture_prior`: τ, replacing `mixing`;
-    /// `patch_radius`: r of the consistent mixing's patch test (0..=2). The
+    /// `mixing`: "consistent", "paper" or "binned"; `mixture_prior`: τ, replacing
+    /// `mixing`; `patch_radius`: r of the patch test of the consistent and binned
+    /// mixings (0..=2). The
     /// capture's own arrays are not changed. Releases the GIL while it runs.
     #[pyo3(signature = (
         method = FilterRequest::default().method.name(),

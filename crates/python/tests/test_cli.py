@@ -31,6 +31,7 @@ def test_inspect_equals_the_command_line(capture_path, cli):
         ([], {}),
         (["--density", "2", "--sigma", "5"], dict(density=2, sigma=5)),
         (["--mixing", "paper", "--mu", "0.25"], dict(mixing="paper", mu=0.25)),
+        (["--mixing", "binned"], dict(mixing="binned")),
         (["--mixture-prior", "2"], dict(mixture_prior=2.0)),
         (["--patch-radius", "0"], dict(patch_radius=0)),
         (["--no-rejection"], dict(rejection=False)),

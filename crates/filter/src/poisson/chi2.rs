@@ -21,6 +21,7 @@
 use wide::f32x4;
 
 use super::gather::MEAN_TEST_SLACK;
+use super::lanes::Lanes;
 
 /// p's side of one slot some cluster of the block's region lies in, for the patches'
 /// test (`[0]`, with its ring's weight w) and the pixels' (`[1]`, w = 0): Ñ_p, V_p,
@@ -89,60 +90,6 @@ pub(super) fn exponent(p: &[PSlot], w: f32x4, c: Patch) -> f32x4 {
         }
     }
     patches.exponent().fast_max(pixels.exponent())
-}
-
-/// The operations χ² needs, on four lanes or eight.
-trait Lanes: Copy + Default {
-    fn splat(v: f32) -> Self;
-    fn add(self, o: Self) -> Self;
-    fn sub(self, o: Self) -> Self;
-    fn mul(self, o: Self) -> Self;
-    fn div(self, o: Self) -> Self;
-    fn max(self, o: Self) -> Self;
-    fn and(self, mask: Self) -> Self;
-    /// All ones where self > o, else 0.
-    fn gt(self, o: Self) -> Self;
-    /// `if_true` where the mask is set, `if_false` elsewhere.
-    fn select(self, if_true: Self, if_false: Self) -> Self;
-}
-
-impl Lanes for f32x4 {
-    #[inline(always)]
-    fn splat(v: f32) -> Self {
-        f32x4::splat(v)
-    }
-    #[inline(always)]
-    fn add(self, o: Self) -> Self {
-        self + o
-    }
-    #[inline(always)]
-    fn sub(self, o: Self) -> Self {
-        self - o
-    }
-    #[inline(always)]
-    fn mul(self, o: Self) -> Self {
-        self * o
-    }
-    #[inline(always)]
-    fn div(self, o: Self) -> Self {
-        self / o
-    }
-    #[inline(always)]
-    fn max(self, o: Self) -> Self {
-        self.fast_max(o)
-    }
-    #[inline(always)]
-    fn and(self, mask: Self) -> Self {
-        self & mask
-    }
-    #[inline(always)]
-    fn gt(self, o: Self) -> Self {
-        self.simd_gt(o)
-    }
-    #[inline(always)]
-    fn select(self, if_true: Self, if_false: Self) -> Self {
-        self.select(if_true, if_false)
-    }
 }
 
 /// A χ² statistic and its degrees of freedom, summed slot by slot, lane by lane.
@@ -220,86 +167,12 @@ impl EightLanes {
 
 #[cfg(target_arch = "x86_64")]
 mod avx {
-    use std::arch::x86_64::{
-        __m128, __m256, _CMP_GT_OQ, _mm256_add_ps, _mm256_and_ps, _mm256_blendv_ps,
-        _mm256_broadcast_ps, _mm256_castps256_ps128, _mm256_cmp_ps, _mm256_div_ps,
-        _mm256_extractf128_ps, _mm256_max_ps, _mm256_mul_ps, _mm256_set_m128, _mm256_set1_ps,
-        _mm256_sub_ps,
-    };
+    use std::arch::x86_64::{_mm256_castps256_ps128, _mm256_extractf128_ps, _mm256_set_m128};
 
     use wide::f32x4;
 
-    use super::{Chi2, Lanes, PSlot, Patch};
-
-    /// Eight lanes: 0–3 the patches' test, 4–7 the pixels'.
-    #[derive(Clone, Copy)]
-    struct F8(__m256);
-
-    impl Default for F8 {
-        #[inline(always)]
-        fn default() -> Self {
-            Self(bytemuck::Zeroable::zeroed())
-        }
-    }
-
-    // Each operation is the one `wide` runs for four lanes (`max` keeps the second
-    // operand where either is NaN, as `fast_max` does), so every lane is the same.
-    //
-    // SAFETY (each `unsafe` block of this module): an `F8` is made and used only
-    // inside `exponent`, which is compiled for AVX and runs only where the CPU has it
-    // (`EightLanes`, the one way to call it); these operations are inlined into it.
-    #[allow(unsafe_code)]
-    impl Lanes for F8 {
-        #[inline(always)]
-        fn splat(v: f32) -> Self {
-            Self(unsafe { _mm256_set1_ps(v) })
-        }
-        #[inline(always)]
-        fn add(self, o: Self) -> Self {
-            Self(unsafe { _mm256_add_ps(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn sub(self, o: Self) -> Self {
-            Self(unsafe { _mm256_sub_ps(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn mul(self, o: Self) -> Self {
-            Self(unsafe { _mm256_mul_ps(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn div(self, o: Self) -> Self {
-            Self(unsafe { _mm256_div_ps(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn max(self, o: Self) -> Self {
-            Self(unsafe { _mm256_max_ps(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn and(self, mask: Self) -> Self {
-            Self(unsafe { _mm256_and_ps(self.0, mask.0) })
-        }
-        #[inline(always)]
-        fn gt(self, o: Self) -> Self {
-            Self(unsafe { _mm256_cmp_ps::<_CMP_GT_OQ>(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn select(self, if_true: Self, if_false: Self) -> Self {
-            Self(unsafe { _mm256_blendv_ps(if_false.0, if_true.0, self.0) })
-        }
-    }
-
-    /// The same value in both halves.
-    #[inline(always)]
-    #[allow(unsafe_code)]
-    fn both(v: &f32x4) -> F8 {
-        // SAFETY: as for the operations above.
-        F8(unsafe { _mm256_broadcast_ps(bytemuck::cast_ref::<f32x4, __m128>(v)) })
-    }
-
-    #[inline(always)]
-    fn pair(v: &[f32x4; 2]) -> F8 {
-        F8(bytemuck::cast::<[f32x4; 2], __m256>(*v))
-    }
+    use super::super::lanes::{F8, Lanes, both, pair};
+    use super::{Chi2, PSlot, Patch};
 
     /// `super::exponent`, both tests at once.
     #[target_feature(enable = "avx")]

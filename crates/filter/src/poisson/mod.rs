@@ -27,8 +27,10 @@
 //! window row's clusters are read and put in slots once for all four.
 
 mod bands;
+mod binned;
 mod chi2;
 mod gather;
+mod lanes;
 mod layer;
 mod patches;
 mod stripe;
@@ -172,36 +174,70 @@ fn run(
             (0..per_stripe).map(move |i| (rows, (i * part, ((i + 1) * part).min(w))))
         })
         .collect();
-    let filtered: Vec<Vec<[f32; 3]>> = pieces
-        .par_iter()
-        .map_init(
-            || Scratch::new(layers.len(), context.lane_window, params.mu),
-            |s, &((y0, y1), (x0, x1))| {
-                for (layer, held) in layers.iter().zip(&mut s.stripes) {
-                    let rows = (y0.saturating_sub(reach), (y1 + reach).min(ht));
-                    let columns = (x0.saturating_sub(reach), (x1 + reach).min(w));
-                    held.fill(layer, w, rows, columns);
-                }
-                let mut piece = vec![[0.0f32; 3]; (y1 - y0) * (x1 - x0)];
-                for y in (y0..y1).step_by(LANES / BLOCK_COLUMNS) {
-                    for bx in (x0..x1).step_by(BLOCK_COLUMNS) {
-                        let mut out = [[0.0f32; 3]; LANES];
-                        filter_pixels(&context, (bx, y), y1, s, &mut out);
-                        for (t, v) in out.iter().enumerate() {
-                            let Some(p) = context.pixel((bx, y), y1, t) else {
-                                continue;
-                            };
-                            let e = if with_emission { emission[p] } else { [0.0; 3] };
-                            let (px, py) = (p % w, p / w);
-                            piece[(py - y0) * (x1 - x0) + px - x0] =
-                                [0, 1, 2].map(|ch| v[ch] + e[ch]);
-                        }
+    let filtered: Vec<Vec<[f32; 3]>> = if params.mixing == Mixing::Binned {
+        let scales: Vec<binned::BinScale> = layers
+            .iter()
+            .map(|l| binned::BinScale::of(l, w * ht))
+            .collect();
+        let context = binned::Context {
+            layers: &layers,
+            scales: &scales,
+            size: (w, ht),
+            half,
+            mu: params.mu,
+            geometry: &geometry,
+            sample_count,
+            f_s_pixel: &f_s_pixel,
+            patch_radius,
+            patch_exclusions: &patch_exclusions,
+            instructions: context.instructions,
+        };
+        pieces
+            .par_iter()
+            .map_init(binned::Scratch::default, |s, &piece| {
+                let mut out = binned::filter_piece(&context, piece, s);
+                if with_emission {
+                    let ((y0, y1), (x0, x1)) = piece;
+                    let rows = (y0..y1).flat_map(|y| (x0..x1).map(move |x| y * w + x));
+                    for (o, p) in out.iter_mut().zip(rows) {
+                        (0..3).for_each(|ch| o[ch] += emission[p][ch]);
                     }
                 }
-                piece
-            },
-        )
-        .collect();
+                out
+            })
+            .collect()
+    } else {
+        pieces
+            .par_iter()
+            .map_init(
+                || Scratch::new(layers.len(), context.lane_window, params.mu),
+                |s, &((y0, y1), (x0, x1))| {
+                    for (layer, held) in layers.iter().zip(&mut s.stripes) {
+                        let rows = (y0.saturating_sub(reach), (y1 + reach).min(ht));
+                        let columns = (x0.saturating_sub(reach), (x1 + reach).min(w));
+                        held.fill(layer, w, rows, columns);
+                    }
+                    let mut piece = vec![[0.0f32; 3]; (y1 - y0) * (x1 - x0)];
+                    for y in (y0..y1).step_by(LANES / BLOCK_COLUMNS) {
+                        for bx in (x0..x1).step_by(BLOCK_COLUMNS) {
+                            let mut out = [[0.0f32; 3]; LANES];
+                            filter_pixels(&context, (bx, y), y1, s, &mut out);
+                            for (t, v) in out.iter().enumerate() {
+                                let Some(p) = context.pixel((bx, y), y1, t) else {
+                                    continue;
+                                };
+                                let e = if with_emission { emission[p] } else { [0.0; 3] };
+                                let (px, py) = (p % w, p / w);
+                                piece[(py - y0) * (x1 - x0) + px - x0] =
+                                    [0, 1, 2].map(|ch| v[ch] + e[ch]);
+                            }
+                        }
+                    }
+                    piece
+                },
+            )
+            .collect()
+    };
     let mut image = vec![[0.0f32; 3]; w * ht];
     image
         .par_chunks_mut(w * STRIPE_ROWS)
@@ -766,9 +802,11 @@ mod tests {
     fn every_instruction_set_gives_the_same_image() {
         for (width, height, window, seed) in [(37, 23, 11, 7), (9, 7, 5, 8)] {
             let (capture, params) = random_case(width, height, window, seed);
-            for patch_radius in [0, 1] {
+            let cases = [0, 1].map(|r| (r, Mixing::Consistent));
+            for (patch_radius, mixing) in cases.into_iter().chain([(1, Mixing::Binned)]) {
                 let params = FilterParams {
                     patch_radius,
+                    mixing,
                     ..params
                 };
                 let best = poisson_filter(&capture, &params).unwrap();
@@ -779,7 +817,7 @@ mod tests {
                         .flatten()
                         .zip(baseline.iter().flatten())
                         .all(|(a, b)| a.to_bits() == b.to_bits()),
-                    "{width}×{height}, σ {window}, patch radius {patch_radius}"
+                    "{width}×{height}, σ {window}, patch radius {patch_radius}, {mixing:?}"
                 );
             }
         }

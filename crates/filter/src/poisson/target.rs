@@ -165,8 +165,9 @@ impl Target {
         }
         let tau = match mixing {
             // Σ W·R̂_cp / Σ W·N_c, a weighted mean over samples (docs/filter.md); with
-            // the consistent mixing W is ω, the same for all of a pixel's bands.
-            Mixing::Paper | Mixing::Consistent => {
+            // the consistent mixing W is ω, the same for all of a pixel's bands (the
+            // binned mixing has its own step 4, `binned::finish`).
+            Mixing::Paper | Mixing::Consistent | Mixing::Binned => {
                 return Some(total_num.map(|v| (v / total_den) as f32));
             }
             Mixing::Prior(tau) => tau as f64,
