@@ -93,7 +93,7 @@ impl BinScale {
             .fold(
                 || vec![0u64; QUARTERS],
                 |mut h, p| {
-                    for c in usable(layer, p) {
+                    for c in layer.usable(p) {
                         let m = mean_luminance(c);
                         if m > 0.0 {
                             let q = ((m.log2() + 128.0) * 4.0).clamp(0.0, (QUARTERS - 1) as f32);
@@ -146,22 +146,6 @@ fn mean_luminance(c: &ClusterStatistics) -> f32 {
     luminance(c.irradiance) / c.n_samples() as f32
 }
 
-/// The clusters of pixel `p` the filter uses, as `stripe::Stripe::fill` chooses them:
-/// none for a black texel, no outliers, none without samples or with a value that is
-/// not finite.
-fn usable<'a>(layer: &'a Layer, p: usize) -> impl Iterator<Item = &'a ClusterStatistics> {
-    let lit = luminance(layer.texture[p]) > BLACK;
-    layer.clusters.of(p).iter().filter(move |c| {
-        lit && !c.is_outlier()
-            && c.n_samples() > 0
-            && [c.min, c.max]
-                .iter()
-                .chain(&c.irradiance)
-                .chain(&c.radiance)
-                .all(|v| v.is_finite())
-    })
-}
-
 /// What stays the same for every piece of the image.
 pub(super) struct Context<'a> {
     pub layers: &'a [Layer<'a>],
@@ -202,7 +186,7 @@ impl Histograms {
 /// Working memory, reused from piece to piece.
 #[derive(Default)]
 pub(super) struct Scratch {
-    histograms: Vec<Histograms>,
+    histograms: Histograms,
     /// The piece's targets' window geometry exponents −ln W_g·W_n (+∞ for nothing to
     /// weigh), target after target.
     geometry: Vec<f32>,
@@ -277,8 +261,7 @@ fn filter_piece_with<L: Lanes>(
             window_geometry(context.geometry, (x, y), (w, ht), half, &mut s.geometry);
         }
     }
-    s.histograms.resize_with(1, Histograms::default);
-    let h = &mut s.histograms[0];
+    let h = &mut s.histograms;
     let mut out = vec![[0.0f32; 3]; targets];
     for (layer, scale) in context.layers.iter().zip(context.scales) {
         fill_histograms(layer, scale, w, region, h);
@@ -327,7 +310,7 @@ fn fill_histograms(
     for (p, (bins, occupied)) in pixels.zip(cells) {
         let t = layer.texture[p];
         // A black texel or a pixel of outliers only has no samples: nothing to weigh.
-        for c in usable(layer, p) {
+        for c in layer.usable(p) {
             let i = c.irradiance;
             let values = [
                 c.n_samples() as f32,
@@ -651,7 +634,7 @@ fn finish(
     let t_p = layer.texture[p];
     let pooled = layer.pooled_texture[p];
     let (mut own_r, mut own_i, mut n_p) = ([0.0f32; 3], [0.0f32; 3], 0.0f32);
-    for c in usable(layer, p) {
+    for c in layer.usable(p) {
         for ch in 0..3 {
             own_r[ch] += c.radiance[ch];
             own_i[ch] += c.irradiance[ch];

@@ -4,7 +4,7 @@
 //! from `mod.rs`, which uses those three, so that no file of the filter uses another that
 //! uses it back.
 
-use piaf_format::{Capture, LayerClusters, luminance};
+use piaf_format::{Capture, ClusterStatistics, LayerClusters, luminance};
 use rayon::prelude::*;
 
 use crate::geometry::Geometry;
@@ -39,6 +39,24 @@ impl<'a> Layer<'a> {
             texture: capture.texture_of_layer(layer),
             pooled_texture: pooled_texture(capture, layer, neighbours, window_px),
         }
+    }
+}
+
+impl Layer<'_> {
+    /// The clusters of pixel `p` the filter weighs: none where its texel is black (such
+    /// pixels carry no information about illumination), and no outliers, clusters
+    /// without samples or with a value that is not finite (only in a damaged capture).
+    pub fn usable(&self, p: usize) -> impl Iterator<Item = &ClusterStatistics> {
+        let lit = luminance(self.texture[p]) > BLACK;
+        self.clusters.of(p).iter().filter(move |c| {
+            lit && !c.is_outlier()
+                && c.n_samples() > 0
+                && [c.min, c.max]
+                    .iter()
+                    .chain(&c.irradiance)
+                    .chain(&c.radiance)
+                    .all(|v| v.is_finite())
+        })
     }
 }
 

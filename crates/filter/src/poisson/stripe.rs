@@ -91,15 +91,7 @@ impl Stripe {
         for p in (y0..y1).flat_map(|y| y * width + x0..y * width + x1) {
             let texture = layer.texture[p];
             if luminance(texture) > BLACK {
-                let usable = layer.clusters.of(p).iter().filter(|c| {
-                    !c.is_outlier()
-                        && c.n_samples() > 0
-                        && [c.min, c.max]
-                            .iter()
-                            .chain(&c.irradiance)
-                            .chain(&c.radiance)
-                            .all(|v| v.is_finite())
-                });
+                let usable = layer.usable(p);
                 let mut count = 0u32;
                 for c in usable {
                     count = count.saturating_add(c.n_samples());
