@@ -438,26 +438,20 @@ fn filter_target<L: Lanes>(
         .sum();
     let ring = (RING_SAMPLES / n_p.max(1.0)).min(1.0);
     let patches = context.patch_radius > 0;
+    // p's patch ring: its patch's count less its own (none with r = 0).
+    let ring_n = |v: usize| {
+        if patches {
+            pv[PATCH_N * VECTORS + v] - pv[N * VECTORS + v]
+        } else {
+            f32x4::ZERO
+        }
+    };
     let (ring4, ring2) = (f32x4::splat(ring), f32x4::splat(ring * ring));
     let own = Own {
         n: std::array::from_fn(|v| pv[N * VECTORS + v]),
         lum: std::array::from_fn(|v| pv[LUM_I * VECTORS + v]),
-        patch_n: std::array::from_fn(|v| {
-            let ring_n = if patches {
-                pv[PATCH_N * VECTORS + v] - pv[N * VECTORS + v]
-            } else {
-                f32x4::ZERO
-            };
-            pv[N * VECTORS + v] + ring4 * ring_n
-        }),
-        patch_var: std::array::from_fn(|v| {
-            let ring_n = if patches {
-                pv[PATCH_N * VECTORS + v] - pv[N * VECTORS + v]
-            } else {
-                f32x4::ZERO
-            };
-            pv[N * VECTORS + v] + ring2 * ring_n
-        }),
+        patch_n: std::array::from_fn(|v| pv[N * VECTORS + v] + ring4 * ring_n(v)),
+        patch_var: std::array::from_fn(|v| pv[N * VECTORS + v] + ring2 * ring_n(v)),
     };
     // The vectors of bins either test can have a term in: those in use in the window's
     // pixels or their patches.
