@@ -741,3 +741,64 @@ fn a_neighbours_glossy_highlight_does_not_light_a_pixel_that_missed_it() {
         "the neighbour of the highlight: filtered {got}, path traced {path_traced}"
     );
 }
+
+/// `data` mirrored left to right: every per-pixel array and each pixel's clusters taken
+/// from the pixel at the same row and the mirrored column.
+fn mirrored(data: &piaf_format::CaptureData) -> piaf_format::CaptureData {
+    let (w, h) = (data.header.width as usize, data.header.height as usize);
+    let n = w * h;
+    let from = |p: usize| (p / w) * w + (w - 1 - p % w);
+    let mut m = data.clone();
+    m.clusters.clear();
+    m.cluster_index = vec![0];
+    for layer in 0..data.header.n_layers() {
+        for p in 0..n {
+            m.clusters
+                .extend_from_slice(data.clusters_of(layer, from(p)));
+            m.cluster_index.push(m.clusters.len() as u32);
+            m.texture[layer * n + p] = data.texture[layer * n + from(p)];
+        }
+    }
+    for p in 0..n {
+        m.depth[p] = data.depth[from(p)];
+        m.normal[p] = data.normal[from(p)];
+        m.emission[p] = data.emission[from(p)];
+        m.radiance[p] = data.radiance[from(p)];
+        m.sample_count[p] = data.sample_count[from(p)];
+    }
+    m
+}
+
+/// The filters treat the image's columns alike: the mirrored capture gives the mirrored
+/// image (to float rounding, the window's sums added in another order). A window or a
+/// histogram indexed one column off, or read past a piece's edge, breaks it.
+#[test]
+fn a_mirrored_capture_gives_the_mirrored_image() {
+    for (w, h, seed) in [(37u32, 21u32, 3u64), (70, 9, 4)] {
+        let data = random_capture(w, h, 3, 6, 16, seed);
+        let (capture, flipped) = (
+            Capture::from_data(&data).unwrap(),
+            Capture::from_data(&mirrored(&data)).unwrap(),
+        );
+        for mixing in [Mixing::Consistent, Mixing::Binned] {
+            let params = FilterParams {
+                mixing,
+                ..FilterParams::paper()
+            };
+            let (a, b) = (
+                filter(&capture, Method::Poisson, &params).unwrap(),
+                filter(&flipped, Method::Poisson, &params).unwrap(),
+            );
+            let w = w as usize;
+            for (p, v) in a.iter().enumerate() {
+                let u = b[(p / w) * w + (w - 1 - p % w)];
+                for ch in 0..3 {
+                    assert!(
+                        (v[ch] - u[ch]).abs() <= 1e-4 * v[ch].abs().max(1e-3),
+                        "{w}×{h}, {mixing:?}, pixel {p}: {v:?} against the mirror's {u:?}"
+                    );
+                }
+            }
+        }
+    }
+}
