@@ -195,15 +195,7 @@ fn run(
         pieces
             .par_iter()
             .map_init(binned::Scratch::default, |s, &piece| {
-                let mut out = binned::filter_piece(&context, piece, s);
-                if with_emission {
-                    let ((y0, y1), (x0, x1)) = piece;
-                    let rows = (y0..y1).flat_map(|y| (x0..x1).map(move |x| y * w + x));
-                    for (o, p) in out.iter_mut().zip(rows) {
-                        (0..3).for_each(|ch| o[ch] += emission[p][ch]);
-                    }
-                }
-                out
+                binned::filter_piece(&context, piece, s)
             })
             .collect()
     } else {
@@ -226,10 +218,8 @@ fn run(
                                 let Some(p) = context.pixel((bx, y), y1, t) else {
                                     continue;
                                 };
-                                let e = if with_emission { emission[p] } else { [0.0; 3] };
                                 let (px, py) = (p % w, p / w);
-                                piece[(py - y0) * (x1 - x0) + px - x0] =
-                                    [0, 1, 2].map(|ch| v[ch] + e[ch]);
+                                piece[(py - y0) * (x1 - x0) + px - x0] = *v;
                             }
                         }
                     }
@@ -252,6 +242,13 @@ fn run(
                 }
             }
         });
+    // The image is the filtered layers plus what the camera sees emitted.
+    if with_emission {
+        image
+            .par_iter_mut()
+            .zip(emission)
+            .for_each(|(v, e)| *v = [0, 1, 2].map(|ch| v[ch] + e[ch]));
+    }
     Ok(image)
 }
 

@@ -5,7 +5,7 @@
 use piaf_format::{ClusterStatistics, luminance};
 use wide::f32x4;
 
-use super::layer::{BLACK, Layer, f_s_of};
+use super::layer::{Layer, f_s_of};
 
 /// What the filter adds up of one usable window cluster, in 32 bytes: Σ Î and the
 /// count N, and the luminances f̂_s of a gap is made of (Eqn. 12).
@@ -90,18 +90,15 @@ impl Stripe {
         self.offsets.push(0);
         for p in (y0..y1).flat_map(|y| y * width + x0..y * width + x1) {
             let texture = layer.texture[p];
-            if luminance(texture) > BLACK {
-                let usable = layer.usable(p);
-                let mut count = 0u32;
-                for c in usable {
-                    count = count.saturating_add(c.n_samples());
-                    self.min.push(c.min);
-                    self.max.push(c.max);
-                    self.clusters.push(WindowCluster::of(c, texture));
-                    self.columns.push((p % width) as u32);
-                }
-                self.max_pixel_count = self.max_pixel_count.max(count);
+            let mut count = 0u32;
+            for c in layer.usable(p) {
+                count = count.saturating_add(c.n_samples());
+                self.min.push(c.min);
+                self.max.push(c.max);
+                self.clusters.push(WindowCluster::of(c, texture));
+                self.columns.push((p % width) as u32);
             }
+            self.max_pixel_count = self.max_pixel_count.max(count);
             // Fewer than 2^32 clusters: the capture's own index is u32.
             self.offsets.push(self.clusters.len() as u32);
         }
