@@ -279,7 +279,7 @@ fn filter_piece_with<L: Lanes>(
                 let geometry = &s.geometry[t * side * side..(t + 1) * side * side];
                 let scratch = (&mut s.omega, &mut s.weighed, &mut s.cells);
                 let v = filter_target::<L>(context, layer, h, region, (x, y), geometry, scratch)
-                    .unwrap_or_else(|| super::path_traced(layer, p, context.sample_count[p]));
+                    .unwrap_or_else(|| layer.path_traced(p, context.sample_count[p]));
                 for ch in 0..3 {
                     out[t][ch] += v[ch];
                 }

@@ -58,6 +58,21 @@ impl Layer<'_> {
                     .all(|v| v.is_finite())
         })
     }
+
+    /// The path-traced value of pixel `p` (of `spp` samples) without its outlier
+    /// clusters, where the filter finds nothing to weigh: their light is noise removal's
+    /// to drop, and the energy step's to spread back (counted here too, it was in the
+    /// image twice: `a_pixel_of_outliers_gives_its_light_once`).
+    pub fn path_traced(&self, p: usize, spp: u32) -> [f32; 3] {
+        let spp = spp.max(1) as f32;
+        let mut raw = [0.0f32; 3];
+        for c in self.clusters.of(p).iter().filter(|c| !c.is_outlier()) {
+            for (acc, r) in raw.iter_mut().zip(c.radiance) {
+                *acc += r / spp;
+            }
+        }
+        raw
+    }
 }
 
 /// A pixel's eight neighbours (dx, dy), row after row.

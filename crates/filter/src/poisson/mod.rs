@@ -368,26 +368,12 @@ fn filter_pixels(
             let Some(p) = pixel(t) else { continue };
             let v = s.targets[t]
                 .finish(mixing)
-                .unwrap_or_else(|| path_traced(layer, p, sample_count[p]));
+                .unwrap_or_else(|| layer.path_traced(p, sample_count[p]));
             for ch in 0..3 {
                 out[ch] += v[ch];
             }
         }
     }
-}
-
-/// The path-traced value of pixel `p` in `layer` without its outlier clusters: their
-/// light is noise removal's to drop, and the energy step's to spread back (counted here
-/// too, it was in the image twice: `a_pixel_of_outliers_gives_its_light_once`).
-fn path_traced(layer: &Layer, p: usize, spp: u32) -> [f32; 3] {
-    let spp = spp.max(1) as f32;
-    let mut raw = [0.0f32; 3];
-    for c in layer.clusters.of(p).iter().filter(|c| !c.is_outlier()) {
-        for (acc, r) in raw.iter_mut().zip(c.radiance) {
-            *acc += r / spp;
-        }
-    }
-    raw
 }
 
 #[cfg(test)]
