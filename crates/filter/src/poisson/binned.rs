@@ -8,8 +8,8 @@
 //! ([`BinScale`]; bin 0 holds black samples). A cluster between two bin centres is shared between them in
 //! proportion (linearly in log luminance), so that a sample's bin moves smoothly with its
 //! luminance. Per pixel and bin the histogram holds N, Σ Î, lum Σ R̂, lum Σ Î·T and
-//! lum Σ Î, and per patch of (2r + 1)² pixels N and lum Σ Î, all made once per piece
-//! of the image. A target then reads only its window's histograms:
+//! lum Σ Î, and per patch of (2r + 1)² pixels N, all made once per piece of the image.
+//! A target then reads only its window's histograms:
 //!
 //! - ω_c = W_g·W_n · exp(−max(χ²_pix / 2ν_pix, χ²_patch / 2ν_patch)), the two tests of
 //!   `patches` on the bins: χ² = Σ_k (N_p − N_c)² / (N_p + N_c) plus, in each bin both
@@ -17,7 +17,7 @@
 //!   mean luminances less [`MEAN_TOLERANCE`] of p's, over its standard error ((µ · mean)²
 //!   / 3 per sample); the patches' counts Ñ = N + w·N_ring with w = [`RING_SAMPLES`] /
 //!   N_p (at most 1). Degrees of freedom as p's bands and gaps would count them (in
-//!   `filter_target`).
+//!   `filter_group`).
 //! - Per bin the window's sums S = Σ_c ω_c · (N, Σ Î, lum Σ R̂, lum Σ Î·T).
 //! - L_p = (Σ R̂_p + T̃_p · Σ_k f_k · S_Î,k) / (N_p + Σ_k S_N,k) (Eqn. 13 summed over
 //!   bins, as the consistent mixing sums its slots), f_k p's own f̂_s in bin k where p
@@ -27,14 +27,18 @@
 //!   samples (the bound of a gap's f̂_s).
 //!
 //! A target's work is its window's pixels times the bins in use there, whatever the
-//! clusters per pixel: it does not grow with the sample count.
+//! clusters per pixel: it does not grow with the sample count. Eight neighbouring
+//! targets of a row run together, one to a lane (`filter_group`): the histograms are
+//! laid out so that their eight pixels, and the eight window pixels at one offset from
+//! them, are each one load, and every lane is the same arithmetic in the same order
+//! on either instruction set.
 
 use piaf_format::{ClusterStatistics, luminance};
 use rayon::prelude::*;
 use wide::f32x4;
 
 use super::gather::MEAN_TEST_SLACK;
-use super::lanes::Lanes;
+use super::lanes::LaneBits;
 use super::layer::{BLACK, Layer, f_s_of};
 use super::patches::RING_SAMPLES;
 use super::target::COLOUR_PRIOR;
@@ -48,8 +52,8 @@ pub(super) const BINS: usize = 16;
 pub(super) const BINS_PER_OCTAVE: f32 = 1.0;
 
 /// The rows of a pixel's histogram, each [`BINS`] long: N, Σ Î (three), lum Σ R̂,
-/// lum Σ Î·T (T the pixel's texel), which a window sums; lum Σ Î, and the patch's N and
-/// lum Σ Î, which the tests compare.
+/// lum Σ Î·T (T the pixel's texel), which a window sums; lum Σ Î and the patch's N,
+/// which the tests compare.
 const N: usize = 0;
 const IRRADIANCE: usize = 1;
 const LUM_R: usize = 4;
@@ -58,8 +62,7 @@ const LUM_LIT: usize = 5;
 const SUMMED: usize = 6;
 const LUM_I: usize = 6;
 const PATCH_N: usize = 7;
-const PATCH_LUM: usize = 8;
-const ROWS: usize = 9;
+const ROWS: usize = 8;
 
 /// The difference of two means in a bin the mean test forgives, as a share of p's: a
 /// bin an octave wide holds light that varies across the window, which a test of the
@@ -162,40 +165,69 @@ pub(super) struct Context<'a> {
     pub instructions: Instructions,
 }
 
-/// Vectors of four bins in a histogram row.
-const VECTORS: usize = BINS / 4;
-const _: () = assert!(BINS.is_multiple_of(8) && BINS <= 32);
-/// A pixel's histogram, in vectors.
-const HISTOGRAM: usize = ROWS * VECTORS;
+/// Targets filtered together, one to a lane: eight neighbours in a row of the piece.
+const GROUP: usize = 8;
+/// The bins' bits.
+const ALL_BINS: u32 = (1 << BINS) - 1;
+const _: () = assert!(BINS <= 16);
 
-/// One layer's histograms over a piece's region, pixel after pixel.
+/// One layer's histograms over a piece's region: the piece's windows, their patches,
+/// and the columns of its last group of targets. Per row of the region, per histogram
+/// row and bin, a run of the region's columns, so that the eight targets of a group and
+/// the eight window pixels at one offset from them are each one load. Cells outside the
+/// image hold nothing.
 #[derive(Default)]
-struct Histograms {
-    values: Vec<f32x4>,
-    /// The bins that hold samples, in each pixel and in its patch (its own with r = 0).
+struct Grid {
+    /// The image column and row of the region's first cell (before the image near its
+    /// edges).
+    origin: (isize, isize),
+    /// Cells in a row of the region.
+    stride: usize,
+    /// Value (row r of the histogram, bin k) of cell (gx, gy):
+    /// `values[gy * plane + (r * BINS + k) * stride + gx]`.
+    values: Vec<f32>,
+    /// The bins that hold samples, in each cell's pixel and in its patch (its own with
+    /// r = 0): `occupied[gy * stride + gx]`.
     occupied: Vec<u32>,
     patch_occupied: Vec<u32>,
 }
 
-impl Histograms {
-    fn of(&self, c: usize) -> &[f32x4] {
-        &self.values[c * HISTOGRAM..(c + 1) * HISTOGRAM]
+impl Grid {
+    fn plane(&self) -> usize {
+        ROWS * BINS * self.stride
+    }
+
+    /// Pixel (x, y)'s index in `occupied`, and in `values` of its row 0, bin 0.
+    fn cell(&self, x: usize, y: usize) -> (usize, usize) {
+        let gx = (x as isize - self.origin.0) as usize;
+        let gy = (y as isize - self.origin.1) as usize;
+        (gy * self.stride + gx, gy * self.plane() + gx)
+    }
+
+    /// The index in `values` of row `row`, bin `k` of the cell whose row 0, bin 0 is at
+    /// `base`.
+    fn value(&self, base: usize, row: usize, k: usize) -> usize {
+        base + (row * BINS + k) * self.stride
     }
 }
 
 /// Working memory, reused from piece to piece.
 #[derive(Default)]
 pub(super) struct Scratch {
-    histograms: Histograms,
-    /// The piece's targets' window geometry exponents −ln W_g·W_n (+∞ for nothing to
-    /// weigh), target after target.
+    grid: Grid,
+    /// The piece's groups' window geometry exponents −ln W_g·W_n (+∞ for nothing to
+    /// weigh): per group, per window offset, one per lane.
     geometry: Vec<f32>,
-    /// A target's exponents of ω, then ω.
+    /// A group's ω per window offset, one per lane.
     omega: Vec<f32>,
-    /// The window pixels with a weight, and their ω.
-    weighed: Vec<(usize, f32)>,
-    /// A target's window pixels' places in the region.
-    cells: Vec<usize>,
+    /// The window offsets where some lane has a weight, and where the window pixel's
+    /// values lie from lane 0's first (in `Grid::values`).
+    weighed: Vec<(usize, usize)>,
+    /// Per column of a group's windows, the bins in use in its pixels or their patches.
+    columns: Vec<u32>,
+    /// The patch sums of a row of pixels, and which of their patch pixels count.
+    patch_row: Vec<f32>,
+    patch_mask: Vec<f32>,
 }
 
 /// The filtered layers, summed, of the pixels in rows `y0..y1` and columns `x0..x1`,
@@ -222,66 +254,59 @@ pub(super) fn filter_piece(
     filter_piece_with::<super::lanes::F4x2>(context, piece, s)
 }
 
-/// Where a piece's region lies: its columns and rows, and the index of an image pixel in
-/// it.
-#[derive(Clone, Copy)]
-struct Region {
-    columns: (usize, usize),
-    rows: (usize, usize),
-}
-
-impl Region {
-    fn at(&self, x: usize, y: usize) -> usize {
-        (y - self.rows.0) * (self.columns.1 - self.columns.0) + x - self.columns.0
-    }
-}
-
 /// [`filter_piece`]'s body, compiled once for each instruction set, on eight lanes `L`
-/// (AVX's where the CPU has it): the same image to the bit.
+/// (AVX's where the CPU has it): every lane is the same arithmetic, so the same image
+/// to the bit.
 #[inline(always)]
-fn filter_piece_with<L: Lanes>(
+fn filter_piece_with<L: LaneBits>(
     context: &Context,
     ((y0, y1), (x0, x1)): ((usize, usize), (usize, usize)),
     s: &mut Scratch,
 ) -> Vec<[f32; 3]> {
     let (w, ht) = context.size;
-    let (half, r) = (context.half, context.patch_radius);
-    // The region: the piece's windows, and their patches r pixels further.
-    let reach = half + r;
-    let region = Region {
-        columns: (x0.saturating_sub(reach), (x1 + reach).min(w)),
-        rows: (y0.saturating_sub(reach), (y1 + reach).min(ht)),
-    };
-    // Every target's window geometry, once for all layers.
+    let half = context.half;
     let side = 2 * half + 1;
-    let targets = (y1 - y0) * (x1 - x0);
+    let window = side * side;
+    let groups = (x1 - x0).div_ceil(GROUP);
+    // Every group's window geometry, once for all layers.
     s.geometry.clear();
+    s.geometry
+        .resize((y1 - y0) * groups * window * GROUP, f32::INFINITY);
+    let mut exponents = Vec::with_capacity(window);
     for y in y0..y1 {
         for x in x0..x1 {
-            window_geometry(context.geometry, (x, y), (w, ht), half, &mut s.geometry);
+            let (group, lane) = ((x - x0) / GROUP, (x - x0) % GROUP);
+            exponents.clear();
+            window_geometry(context.geometry, (x, y), (w, ht), half, &mut exponents);
+            let at = ((y - y0) * groups + group) * window * GROUP + lane;
+            for (o, &e) in exponents.iter().enumerate() {
+                s.geometry[at + o * GROUP] = e;
+            }
         }
     }
-    let h = &mut s.histograms;
-    let mut out = vec![[0.0f32; 3]; targets];
+    let mut out = vec![[0.0f32; 3]; (y1 - y0) * (x1 - x0)];
     for (layer, scale) in context.layers.iter().zip(context.scales) {
-        fill_histograms(layer, scale, w, region, h);
-        if r > 0 {
+        fill_grid(context, layer, scale, ((y0, y1), (x0, x1)), &mut s.grid);
+        if context.patch_radius > 0 {
             // The window's pixels lie within `half` of a target, their patches within
             // the region.
             let columns = (x0.saturating_sub(half), (x1 + half).min(w));
             let rows = (y0.saturating_sub(half), (y1 + half).min(ht));
-            patch_sums(context, columns, rows, region, h);
+            patch_sums(context, columns, rows, s);
         }
         for y in y0..y1 {
-            for x in x0..x1 {
-                let p = y * w + x;
-                let t = (y - y0) * (x1 - x0) + x - x0;
-                let geometry = &s.geometry[t * side * side..(t + 1) * side * side];
-                let scratch = (&mut s.omega, &mut s.weighed, &mut s.cells);
-                let v = filter_target::<L>(context, layer, h, region, (x, y), geometry, scratch)
-                    .unwrap_or_else(|| layer.path_traced(p, context.sample_count[p]));
-                for ch in 0..3 {
-                    out[t][ch] += v[ch];
+            for group in 0..groups {
+                let xg = x0 + group * GROUP;
+                let at = ((y - y0) * groups + group) * window * GROUP;
+                let geometry = &s.geometry[at..at + window * GROUP];
+                let values = filter_group::<L>(context, layer, &s.grid, (xg, y), x1, geometry, {
+                    (&mut s.omega, &mut s.weighed, &mut s.columns)
+                });
+                for (lane, v) in values.iter().enumerate().take(x1 - xg) {
+                    let t = (y - y0) * (x1 - x0) + xg + lane - x0;
+                    for ch in 0..3 {
+                        out[t][ch] += v[ch];
+                    }
                 }
             }
         }
@@ -289,47 +314,56 @@ fn filter_piece_with<L: Lanes>(
     out
 }
 
-/// The histograms of the region's pixels, and the bins each holds samples in.
+/// The histograms of the region of the piece's pixels in rows `y0..y1` and columns
+/// `x0..x1`, and the bins each pixel holds samples in.
 #[inline(always)]
-fn fill_histograms(
+fn fill_grid(
+    context: &Context,
     layer: &Layer,
     scale: &BinScale,
-    width: usize,
-    region: Region,
-    h: &mut Histograms,
+    ((y0, y1), (x0, x1)): ((usize, usize), (usize, usize)),
+    g: &mut Grid,
 ) {
-    let ((rx0, rx1), (ry0, ry1)) = (region.columns, region.rows);
-    let pixels = (rx1 - rx0) * (ry1 - ry0);
-    h.values.clear();
-    h.values.resize(pixels * HISTOGRAM, f32x4::ZERO);
-    h.occupied.clear();
-    h.occupied.resize(pixels, 0);
-    let values: &mut [f32] = bytemuck::cast_slice_mut(&mut h.values);
-    let cells = values.chunks_exact_mut(HISTOGRAM * 4).zip(&mut h.occupied);
-    let pixels = (ry0..ry1).flat_map(|y| (rx0..rx1).map(move |x| y * width + x));
-    for (p, (bins, occupied)) in pixels.zip(cells) {
-        let t = layer.texture[p];
-        // A black texel or a pixel of outliers only has no samples: nothing to weigh.
-        for c in layer.usable(p) {
-            let i = c.irradiance;
-            let values = [
-                c.n_samples() as f32,
-                i[0],
-                i[1],
-                i[2],
-                luminance(c.radiance),
-                luminance([i[0] * t[0], i[1] * t[1], i[2] * t[2]]),
-                luminance(i),
-            ];
-            let (k, share) = scale.bins(mean_luminance(c));
-            for (row, v) in values.into_iter().enumerate() {
-                bins[row * BINS + k] += (1.0 - share) * v;
-                bins[row * BINS + k + 1] += share * v;
+    let (w, ht) = context.size;
+    let reach = context.half + context.patch_radius;
+    g.origin = (x0 as isize - reach as isize, y0 as isize - reach as isize);
+    // The last group's lanes past x1 read window pixels too (and are not kept).
+    g.stride = (x1 - x0).next_multiple_of(GROUP) + 2 * reach;
+    let rows = y1 - y0 + 2 * reach;
+    g.values.clear();
+    g.values.resize(rows * g.plane(), 0.0);
+    g.occupied.clear();
+    g.occupied.resize(rows * g.stride, 0);
+    for y in y0.saturating_sub(reach)..(y1 + reach).min(ht) {
+        for x in x0.saturating_sub(reach)..(x1 + reach).min(w) {
+            let p = y * w + x;
+            let (cell, base) = g.cell(x, y);
+            let t = layer.texture[p];
+            let mut occupied = 0u32;
+            // A black texel or a pixel of outliers only has no samples: nothing to weigh.
+            for c in layer.usable(p) {
+                let i = c.irradiance;
+                let values = [
+                    c.n_samples() as f32,
+                    i[0],
+                    i[1],
+                    i[2],
+                    luminance(c.radiance),
+                    luminance([i[0] * t[0], i[1] * t[1], i[2] * t[2]]),
+                    luminance(i),
+                ];
+                let (k, share) = scale.bins(mean_luminance(c));
+                for (row, v) in values.into_iter().enumerate() {
+                    let at = g.value(base, row, k);
+                    g.values[at] += (1.0 - share) * v;
+                    g.values[at + g.stride] += share * v;
+                }
+                occupied |= (1 << k) | (((share > 0.0) as u32) << (k + 1));
             }
-            *occupied |= (1 << k) | (((share > 0.0) as u32) << (k + 1));
+            g.occupied[cell] = occupied;
         }
     }
-    h.patch_occupied.clone_from(&h.occupied);
+    g.patch_occupied.clone_from(&g.occupied);
 }
 
 /// The patch rows of the histograms of the pixels in `columns` and `rows`: N and lum Σ Î
@@ -339,43 +373,57 @@ fn patch_sums(
     context: &Context,
     (px0, px1): (usize, usize),
     (py0, py1): (usize, usize),
-    region: Region,
-    h: &mut Histograms,
+    s: &mut Scratch,
 ) {
     let (w, ht) = context.size;
     let r = context.patch_radius as isize;
     let side = 2 * r + 1;
+    let g = &mut s.grid;
+    let (plane, stride) = (g.plane() as isize, g.stride as isize);
+    let n = px1 - px0;
     for y in py0..py1 {
-        for x in px0..px1 {
-            let left_out = context.patch_exclusions[y * w + x];
-            let (mut n, mut lum) = ([f32x4::ZERO; VECTORS], [f32x4::ZERO; VECTORS]);
-            let mut occupied = 0u32;
-            for ey in -r..=r {
-                for ex in -r..=r {
+        let (cell, base) = g.cell(px0, y);
+        let sums = &mut s.patch_row;
+        sums.clear();
+        sums.resize(BINS * n, 0.0);
+        let mut occupied = vec![0u32; n];
+        // The patch's pixels in the order the patch test has always summed them, so
+        // that each pixel's sums are as before, for the row's pixels at once.
+        for ey in -r..=r {
+            for ex in -r..=r {
+                let bit = (ey + r) * side + ex + r;
+                let mask = &mut s.patch_mask;
+                mask.clear();
+                mask.extend((px0..px1).map(|x| {
                     let (qx, qy) = (x as isize + ex, y as isize + ey);
-                    let bit = (ey + r) * side + ex + r;
-                    if qx < 0
+                    let out = qx < 0
                         || qy < 0
                         || qx >= w as isize
                         || qy >= ht as isize
-                        || left_out & (1 << bit) != 0
-                    {
-                        continue;
+                        || context.patch_exclusions[y * w + x] & (1 << bit) != 0;
+                    if out { 0.0 } else { 1.0 }
+                }));
+                let from = (base as isize + ey * plane + ex) as usize;
+                for k in 0..BINS {
+                    let source = &g.values[g.value(from, N, k)..][..n];
+                    let sum = &mut sums[k * n..][..n];
+                    // 0 or 1 times a finite value: the sum is as if skipped.
+                    for ((sum, v), m) in sum.iter_mut().zip(source).zip(mask.iter()) {
+                        *sum += m * v;
                     }
-                    let q = region.at(qx as usize, qy as usize);
-                    occupied |= h.occupied[q];
-                    let bins = h.of(q);
-                    for v in 0..VECTORS {
-                        n[v] += bins[N * VECTORS + v];
-                        lum[v] += bins[LUM_I * VECTORS + v];
+                }
+                let from = (cell as isize + ey * stride + ex) as usize;
+                for (j, m) in mask.iter().enumerate() {
+                    if *m > 0.0 {
+                        occupied[j] |= g.occupied[from + j];
                     }
                 }
             }
-            let cell = region.at(x, y);
-            h.patch_occupied[cell] = occupied;
-            let bins = &mut h.values[cell * HISTOGRAM..(cell + 1) * HISTOGRAM];
-            bins[PATCH_N * VECTORS..(PATCH_N + 1) * VECTORS].copy_from_slice(&n);
-            bins[PATCH_LUM * VECTORS..(PATCH_LUM + 1) * VECTORS].copy_from_slice(&lum);
+        }
+        g.patch_occupied[cell..cell + n].copy_from_slice(&occupied);
+        for k in 0..BINS {
+            let at = g.value(base, PATCH_N, k);
+            g.values[at..at + n].copy_from_slice(&sums[k * n..][..n]);
         }
     }
 }
@@ -405,215 +453,246 @@ fn window_geometry(
     }
 }
 
-/// p's side of the tests, per bin: its counts, the lum Σ Î of its samples, and its
-/// patch's Ñ and V.
-struct Own {
-    n: [f32x4; VECTORS],
-    lum: [f32x4; VECTORS],
-    patch_n: [f32x4; VECTORS],
-    patch_var: [f32x4; VECTORS],
+/// Values `at..at + 8` of `values`, which `filter_group` has checked lie within the
+/// region.
+#[inline(always)]
+fn load<L: LaneBits>(values: &[f32], at: usize) -> L {
+    debug_assert!(at + GROUP <= values.len());
+    // SAFETY: `filter_group` asserts that its last read lies within `values`, and every
+    // read is at a window pixel's value, before that.
+    #[allow(unsafe_code)]
+    unsafe {
+        L::load_unchecked(values, at)
+    }
 }
 
-/// Target (x, y)'s filtered value in `layer` from the region's histograms `h`
-/// (`geometry`: its window's, [`window_geometry`]; `omega` working memory): `None`
-/// where nothing usable remains.
+/// The number of bits set in each lane's bits, as a float.
 #[inline(always)]
-fn filter_target<L: Lanes>(
+fn popcount<L: LaneBits>(x: L) -> L {
+    let x = x.sub_bits(x.shr_bits::<1>().and(L::splat_bits(0x5555_5555)));
+    let fours = L::splat_bits(0x3333_3333);
+    let x = x.and(fours).add_bits(x.shr_bits::<2>().and(fours));
+    let x = x
+        .add_bits(x.shr_bits::<4>())
+        .and(L::splat_bits(0x0f0f_0f0f));
+    let x = x.add_bits(x.shr_bits::<8>());
+    let x = x.add_bits(x.shr_bits::<16>());
+    x.and(L::splat_bits(0x3f)).bits_to_float()
+}
+
+/// Per lane, the bits just below the top of each run of `gaps`' bits (p's gaps) that
+/// `terms` has a bit in: adding a run's bits of `terms` to the run carries one bit past
+/// its top exactly when there is one, and the runs are apart.
+#[inline(always)]
+fn gaps_met<L: LaneBits>(gaps: L, terms: L) -> L {
+    let carries = gaps
+        .add_bits(terms.and(gaps))
+        .and(gaps.xor(L::splat_bits(!0)));
+    carries.shr_bits::<1>()
+}
+
+/// The filtered values in `layer` of targets (xg, y) … (xg + 7, y), those before `x1`,
+/// from the piece's histograms `g` (`geometry`: their windows', one per lane per
+/// offset). A target with nothing usable in its window gets its path-traced value.
+#[inline(always)]
+fn filter_group<L: LaneBits>(
     context: &Context,
     layer: &Layer,
-    h: &Histograms,
-    region: Region,
-    (x, y): (usize, usize),
+    g: &Grid,
+    (xg, y): (usize, usize),
+    x1: usize,
     geometry: &[f32],
-    (omega, weighed, cells): (&mut Vec<f32>, &mut Vec<(usize, f32)>, &mut Vec<usize>),
-) -> Option<[f32; 3]> {
-    let (w, ht) = context.size;
+    (omega, weighed, columns): (&mut Vec<f32>, &mut Vec<(usize, usize)>, &mut Vec<u32>),
+) -> [[f32; 3]; GROUP] {
+    let w = context.size.0;
     let half = context.half;
     let side = 2 * half + 1;
-    let cell = region.at(x, y);
-    let pv = h.of(cell);
-    let n_p: f32 = pv[N * VECTORS..(N + 1) * VECTORS]
-        .iter()
-        .map(|v| v.reduce_add())
-        .sum();
-    let ring = (RING_SAMPLES / n_p.max(1.0)).min(1.0);
-    let patches = context.patch_radius > 0;
-    // p's patch ring: its patch's count less its own (none with r = 0).
-    let ring_n = |v: usize| {
-        if patches {
-            pv[PATCH_N * VECTORS + v] - pv[N * VECTORS + v]
-        } else {
-            f32x4::ZERO
-        }
+    let lanes = (x1 - xg).min(GROUP);
+    let (cell_p, base_p) = g.cell(xg, y);
+    // The first window pixel of lane 0 (the region reaches `half` and more past the
+    // piece on every side).
+    let before = |at: usize, row: usize| at.checked_sub(half * row + half);
+    let (Some(cell_w), Some(base_w)) = (before(cell_p, g.stride), before(base_p, g.plane())) else {
+        unreachable!("the region reaches `half` and more before a piece's targets");
     };
-    let (ring4, ring2) = (f32x4::splat(ring), f32x4::splat(ring * ring));
-    let own = Own {
-        n: std::array::from_fn(|v| pv[N * VECTORS + v]),
-        lum: std::array::from_fn(|v| pv[LUM_I * VECTORS + v]),
-        patch_n: std::array::from_fn(|v| pv[N * VECTORS + v] + ring4 * ring_n(v)),
-        patch_var: std::array::from_fn(|v| pv[N * VECTORS + v] + ring2 * ring_n(v)),
-    };
-    // The vectors of bins either test can have a term in: those in use in the window's
-    // pixels or their patches.
-    let (wx0, wy0) = (x.saturating_sub(half), y.saturating_sub(half));
-    let (wx1, wy1) = ((x + half + 1).min(w), (y + half + 1).min(ht));
-    let mut in_use = 0u32;
-    for cy in wy0..wy1 {
-        for cx in wx0..wx1 {
-            let c = region.at(cx, cy);
-            in_use |= h.occupied[c] | h.patch_occupied[c];
-        }
+    // Every value the group reads lies within the region (`fill_grid`), so `load` need
+    // not check each read.
+    let last = base_w + (side - 1) * (g.plane() + 1) + (ROWS * BINS - 1) * g.stride + GROUP;
+    assert!(
+        last <= g.values.len(),
+        "a group's windows lie within its region"
+    );
+    // The bins either test can have a term in, per target: those in use in its
+    // window's pixels or their patches; and over the group.
+    columns.clear();
+    columns.extend((0..GROUP - 1 + side).map(|j| {
+        (0..side).fold(0, |m, dy| {
+            let c = cell_w + dy * g.stride + j;
+            m | g.occupied[c] | g.patch_occupied[c]
+        })
+    }));
+    let in_use: [u32; GROUP] =
+        std::array::from_fn(|t| columns[t..t + side].iter().fold(0, |m, &c| m | c));
+    let group_bins = in_use[..lanes].iter().fold(0, |m, &c| m | c);
+    let mut out: [[f32; 3]; GROUP] = std::array::from_fn(|t| {
+        let p = y * w + (xg + t).min(x1 - 1);
+        layer.path_traced(p, context.sample_count[p])
+    });
+    if group_bins == 0 {
+        return out;
     }
-    if in_use == 0 {
-        return None;
-    }
-    // In whole steps of `L`'s lanes.
-    let step = 4 * L::FOURS;
-    let v0 = in_use.trailing_zeros() as usize / step * L::FOURS;
-    let v1 = ((u32::BITS - in_use.leading_zeros()) as usize).div_ceil(step) * L::FOURS;
-    let mean_test = 3.0 / (context.mu * context.mu);
-    // p's bins, and the runs of bins between them (its gaps).
-    let (p_bins, p_patch_bins) = (h.occupied[cell], h.patch_occupied[cell]);
-    let mut gap_runs = [0u32; BINS / 2 + 1];
-    let mut n_gaps = 0;
-    let all = (1u32 << BINS) - 1;
-    let near = (p_bins | p_bins << 1 | p_bins >> 1) & all;
-    let mut rest = !near & all;
+    let mut bins = [0usize; BINS];
+    let mut n_bins = 0;
+    let mut rest = group_bins;
     while rest != 0 {
-        let start = rest.trailing_zeros();
-        let run = (rest >> start).trailing_ones();
-        let mask = (((1u64 << run) - 1) << start) as u32;
-        gap_runs[n_gaps] = mask;
-        n_gaps += 1;
-        rest &= !mask;
+        bins[n_bins] = rest.trailing_zeros() as usize;
+        n_bins += 1;
+        rest &= rest - 1;
     }
-    // Each window pixel's place in the region (0 past the image, where its geometry
-    // weight is 0).
-    cells.clear();
+    let bins = &bins[..n_bins];
+    let (zero, one) = (L::splat(0.0), L::splat(1.0));
+    let patches = context.patch_radius > 0;
+    // p's side of the tests, per bin: its counts, the lum Σ Î of its samples, and its
+    // patch's Ñ and V; the patch's counts Ñ = N + w·N_ring, w = RING_SAMPLES / N_p at
+    // most 1.
+    // (No closures over lanes here: a closure is not compiled for the instruction set
+    // of the function it is in, so its operations would be calls.)
+    let mut own_n = [zero; BINS];
+    let mut n_p = zero;
+    for &k in bins {
+        own_n[k] = L::load_at(&g.values[g.value(base_p, N, k)..]);
+        n_p = n_p.add(own_n[k]);
+    }
+    let ring = L::splat(RING_SAMPLES).div(n_p.max(one));
+    let ring = ring.gt(one).select(one, ring);
+    let ring2 = ring.mul(ring);
+    let (mut own_lum, mut patch_n, mut patch_var) = ([zero; BINS], [zero; BINS], [zero; BINS]);
+    for &k in bins {
+        own_lum[k] = L::load_at(&g.values[g.value(base_p, LUM_I, k)..]);
+        // p's patch ring: its patch's count less its own (none with r = 0).
+        let ring_n = if patches {
+            L::load_at(&g.values[g.value(base_p, PATCH_N, k)..]).sub(own_n[k])
+        } else {
+            zero
+        };
+        patch_n[k] = own_n[k].add(ring.mul(ring_n));
+        patch_var[k] = own_n[k].add(ring2.mul(ring_n));
+    }
+    // p's bins, those next to them (`near`), and the runs of bins between (its gaps).
+    let p_bins = L::load_bits(&g.occupied[cell_p..]);
+    let p_patch_bins = L::load_bits(&g.patch_occupied[cell_p..]);
+    let all = L::splat_bits(ALL_BINS);
+    let near = p_bins
+        .or(p_bins.shl_bits::<1>())
+        .or(p_bins.shr_bits::<1>())
+        .and(all);
+    let gaps = near.xor(all);
+    let not_black = L::splat_bits(!1);
+    let (ring_w, ring2_w) = (ring, ring2);
+    let mean_test = L::splat(3.0 / (context.mu * context.mu));
+    let (slack, tolerance) = (L::splat(MEAN_TEST_SLACK), L::splat(MEAN_TOLERANCE));
+    let (two, infinity) = (L::splat(2.0), L::splat(f32::INFINITY));
+    let tiny = f32x4::splat(f32::MIN_POSITIVE);
+    omega.clear();
+    omega.resize(side * side * GROUP, 0.0);
+    weighed.clear();
     for dy in 0..side {
         for dx in 0..side {
-            let (cx, cy) = ((x + dx).wrapping_sub(half), (y + dy).wrapping_sub(half));
-            cells.push(if cx < w && cy < ht {
-                region.at(cx, cy)
-            } else {
-                0
-            });
+            let o = dy * side + dx;
+            let e_g = L::load_at(&geometry[o * GROUP..]);
+            let (cell_c, base_c) = (cell_w + dy * g.stride + dx, base_w + dy * g.plane() + dx);
+            let c_bins = L::load_bits(&g.occupied[cell_c..]);
+            let weighable = infinity.gt(e_g).and(c_bins.bits_to_float().gt(zero));
+            if !weighable.any() {
+                continue;
+            }
+            // χ² of the pixels' test and of the patches' test, summed bin by bin.
+            let (mut pixel, mut patch) = (zero, zero);
+            for &k in bins {
+                let (a, b) = (own_n[k], load::<L>(&g.values, g.value(base_c, N, k)));
+                let sum = a.add(b);
+                let counted = sum.gt(zero);
+                let d = a.sub(b);
+                // The mean test where both have samples: (|m_a − m_b| − τ m_a)² /
+                // (v_a (1/a + 1/b)) with v_a = (µ m_a)² / 3 and τ = MEAN_TOLERANCE.
+                let (la, lb) = (own_lum[k], load::<L>(&g.values, g.value(base_c, LUM_I, k)));
+                let shared = a.gt(zero).and(b.gt(zero)).and(la.gt(zero));
+                // (|m_a − m_b| − τ m_a) · a b = |L_a b − L_b a| − τ L_a b, at least 0.
+                let e = la.mul(b).sub(lb.mul(a));
+                let e = e.max(zero.sub(e)).sub(tolerance.mul(la).mul(b)).max(zero);
+                // One division for both terms: 1 / (N_p + N_c) times b L_a² where both
+                // have samples.
+                let spread = shared.select(b.mul(la).mul(la), one);
+                let inverse = one.div(counted.select(sum, one).mul(spread));
+                pixel = pixel.add(d.mul(d).mul(spread).mul(inverse).and(counted));
+                let t2 = mean_test.mul(a).mul(e).mul(e).mul(inverse);
+                pixel = pixel.add(t2.sub(slack).max(zero).and(shared));
+                if patches {
+                    let c_patch = load::<L>(&g.values, g.value(base_c, PATCH_N, k));
+                    let ring_b = c_patch.sub(b);
+                    let var = patch_var[k].add(b).add(ring2_w.mul(ring_b));
+                    let in_patch = var.gt(zero);
+                    let d = patch_n[k].sub(b.add(ring_w.mul(ring_b)));
+                    patch = patch.add(d.mul(d).div(in_patch.select(var, one)).and(in_patch));
+                }
+            }
+            // Degrees of freedom as p's bands and gaps count them
+            // (`gather::similarities`): each bin p has samples in or next to and either
+            // has a term in, and each run of bins between them that c has samples in,
+            // as one (a gap's per-bin terms sum to its pooled one there, where p's
+            // counts are 0); plus a mean test per bin both have samples in. One bit a
+            // term: the bins' 16 bits, the gaps' tops below p's, the mean tests above.
+            let pixel_terms = c_bins
+                .and(near)
+                .or(gaps_met(gaps, c_bins))
+                .or(p_bins.and(c_bins).and(not_black).shl_bits::<16>());
+            let patch_bins = p_patch_bins.or(L::load_bits(&g.patch_occupied[cell_c..]));
+            let patch_terms = patch_bins.and(near).or(gaps_met(gaps, patch_bins));
+            let pixel_dof = two.mul(popcount(pixel_terms).sub(one).max(one));
+            let patch_dof = two.mul(popcount(patch_terms).sub(one).max(one));
+            let e = pixel.div(pixel_dof).max(patch.div(patch_dof));
+            let e = weighable.select(e_g.add(e), infinity);
+            let mut halves = [f32x4::ZERO; 2];
+            e.store(&mut halves);
+            for h in &mut halves {
+                let weight = exp_neg(*h);
+                *h = weight & weight.simd_ge(tiny);
+            }
+            let weight = L::load(&halves);
+            if weight.gt(zero).any() {
+                weight.store_at(&mut omega[o * GROUP..]);
+                weighed.push((o, base_c));
+            }
         }
     }
-    // The exponent of ω for every window pixel, then ω.
-    omega.clear();
-    omega.resize(side * side, f32::INFINITY);
-    for ((&g, e), &c) in geometry.iter().zip(omega.iter_mut()).zip(cells.iter()) {
-        if !g.is_finite() {
-            continue;
-        }
-        if h.occupied[c] == 0 {
-            continue;
-        }
-        let [pixel, patch] = chi2::<L>(&own, h.of(c), (v0, v1), ring, patches, mean_test);
-        // Degrees of freedom as p's bands and gaps count them (`gather::similarities`):
-        // each bin p has samples in and either has a term in, and each run of bins
-        // between them that c has samples in, as one (a gap's per-bin terms sum to its
-        // pooled one there, where p's counts are 0); plus a mean test per bin both
-        // have samples in.
-        let dof = |terms: u32| {
-            let gaps = gap_runs[..n_gaps]
-                .iter()
-                .filter(|&&run| run & terms != 0)
-                .count();
-            ((terms & near).count_ones() as usize + gaps) as f32
-        };
-        let pixel_dof = dof(h.occupied[c]) + (p_bins & h.occupied[c] & !1).count_ones() as f32;
-        let patch_dof = dof(p_patch_bins | h.patch_occupied[c]);
-        let e_pixel = pixel / (2.0 * (pixel_dof - 1.0).max(1.0));
-        let e_patch = patch / (2.0 * (patch_dof - 1.0).max(1.0));
-        *e = g + e_pixel.max(e_patch);
-    }
-    let tiny = f32x4::splat(f32::MIN_POSITIVE);
-    for e in omega.chunks_mut(4) {
-        let mut lanes = [f32::INFINITY; 4];
-        lanes[..e.len()].copy_from_slice(e);
-        let weight = exp_neg(f32x4::new(lanes));
-        let weight = (weight & weight.simd_ge(tiny)).to_array();
-        e.copy_from_slice(&weight[..e.len()]);
-    }
-    // The window's sums per bin: the pixels with a weight first, then each vector of
-    // bins over them, its rows' sums held in registers.
-    weighed.clear();
-    weighed.extend(
-        omega
-            .iter()
-            .zip(cells.iter())
-            .filter(|(w, _)| **w > 0.0)
-            .map(|(&w, &c)| (c, w)),
-    );
-    let mut sums = [f32x4::ZERO; SUMMED * VECTORS];
-    for v in (v0..v1).step_by(L::FOURS) {
-        let mut rows = [L::default(); SUMMED];
-        for &(c, weight) in weighed.iter() {
-            let (cv, weight) = (h.of(c), L::splat(weight));
+    // The window's sums per bin, its rows' sums held in registers.
+    let mut sums = [[0.0f32; GROUP]; SUMMED * BINS];
+    for &k in bins {
+        let mut rows = [zero; SUMMED];
+        for &(o, base_c) in weighed.iter() {
+            let weight = L::load_at(&omega[o * GROUP..]);
             for (row, sum) in rows.iter_mut().enumerate() {
-                *sum = sum.add(weight.mul(L::load(&cv[row * VECTORS + v..])));
+                *sum = sum.add(weight.mul(load::<L>(&g.values, g.value(base_c, row, k))));
             }
         }
         for (row, sum) in rows.into_iter().enumerate() {
-            sum.store(&mut sums[row * VECTORS + v..]);
+            sum.store_at(&mut sums[row * BINS + k]);
         }
     }
-    finish(
-        context,
-        layer,
-        y * w + x,
-        bytemuck::cast_slice(pv),
-        bytemuck::cast_slice(&sums),
-    )
-}
-
-/// χ² of the pixels' test and of the patches' test over the vectors of bins `v0..v1`
-/// (`Own`; the window pixel's histogram `c`), in steps of `L`'s lanes. Each bin's terms
-/// are summed in its own lane, and the lanes at the end.
-#[inline(always)]
-fn chi2<L: Lanes>(
-    own: &Own,
-    c: &[f32x4],
-    (v0, v1): (usize, usize),
-    ring: f32,
-    patches: bool,
-    mean_test: f32,
-) -> [f32; 2] {
-    let (zero, one) = (L::splat(0.0), L::splat(1.0));
-    let (ring, ring2) = (L::splat(ring), L::splat(ring * ring));
-    let (mean_test, slack) = (L::splat(mean_test), L::splat(MEAN_TEST_SLACK));
-    let tolerance = L::splat(MEAN_TOLERANCE);
-    let (mut pixel, mut patch) = (zero, zero);
-    for v in (v0..v1).step_by(L::FOURS) {
-        let (a, b) = (L::load(&own.n[v..]), L::load(&c[N * VECTORS + v..]));
-        let sum = a.add(b);
-        let counted = sum.gt(zero);
-        let d = a.sub(b);
-        pixel = pixel.add(d.mul(d).div(counted.select(sum, one)).and(counted));
-        // The mean test where both have samples: (|m_a − m_b| − τ m_a)² / (v_a (1/a +
-        // 1/b)) with v_a = (µ m_a)² / 3 and τ = MEAN_TOLERANCE.
-        let (la, lb) = (L::load(&own.lum[v..]), L::load(&c[LUM_I * VECTORS + v..]));
-        let shared = a.gt(zero).and(b.gt(zero)).and(la.gt(zero));
-        // (|m_a − m_b| − τ m_a) · a b = |L_a b − L_b a| − τ L_a b, at least 0.
-        let e = la.mul(b).sub(lb.mul(a));
-        let e = e.max(zero.sub(e)).sub(tolerance.mul(la).mul(b)).max(zero);
-        let t2 = mean_test
-            .mul(a)
-            .mul(e)
-            .mul(e)
-            .div(shared.select(b.mul(la).mul(la).mul(sum), one));
-        pixel = pixel.add(t2.sub(slack).max(zero).and(shared));
-        if patches {
-            let ring_b = L::load(&c[PATCH_N * VECTORS + v..]).sub(b);
-            let var = L::load(&own.patch_var[v..]).add(b).add(ring2.mul(ring_b));
-            let in_patch = var.gt(zero);
-            let d = L::load(&own.patch_n[v..]).sub(b.add(ring.mul(ring_b)));
-            patch = patch.add(d.mul(d).div(in_patch.select(var, one)).and(in_patch));
+    for (t, out) in out.iter_mut().enumerate().take(lanes) {
+        if in_use[t] == 0 {
+            continue;
+        }
+        let own: [f32; SUMMED * BINS] = std::array::from_fn(|i| {
+            let (row, k) = (i / BINS, i % BINS);
+            g.values[g.value(base_p + t, row, k)]
+        });
+        let window: [f32; SUMMED * BINS] = std::array::from_fn(|i| sums[i][t]);
+        if let Some(v) = finish(context, layer, y * w + xg + t, &own, &window) {
+            *out = v;
         }
     }
-    [pixel.sum(), patch.sum()]
+    out
 }
 
 /// L_p from p's own clusters and the window's sums per bin (module doc).
