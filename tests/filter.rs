@@ -188,6 +188,38 @@ fn a_rare_bright_band_keeps_its_share_at_256_spp() {
     );
 }
 
+/// The same light at every pixel, its samples spread over four octaves (log-uniform):
+/// at 256 spp each pixel's clusters split them differently, a few wide clusters here,
+/// more narrow ones there. The binned mixing must still see the pixels as alike and
+/// average over its window; with each cluster put at its mean alone, the histograms of
+/// such neighbours differed by more the more samples they held, and the filter left the
+/// image nearly as noisy as path tracing.
+#[test]
+fn the_binned_mixing_averages_light_its_pixels_cluster_differently() {
+    let irr = |_, _, rng: &mut SampleStream| 0.25 * 16f32.powf(rng.uniform());
+    let c = plane(32, 32, 256, |_, _| 0.5, irr);
+    let params = FilterParams {
+        mixing: Mixing::Binned,
+        ..FilterParams::paper()
+    };
+    let image = filter(&c, Method::Poisson, &params).unwrap();
+    let spread = |img: &[[f32; 3]]| {
+        let inner: Vec<f32> = (8..24)
+            .flat_map(|y| (8..24).map(move |x| y * 32 + x))
+            .map(|p| lum(img[p]))
+            .collect();
+        let mean = inner.iter().sum::<f32>() / inner.len() as f32;
+        let var = inner.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / inner.len() as f32;
+        var.sqrt() / mean
+    };
+    let (filtered, traced) = (spread(&image), spread(c.radiance()));
+    eprintln!("relative spread: binned {filtered:.4}, path tracing {traced:.4}");
+    assert!(
+        filtered < 0.35 * traced,
+        "binned {filtered:.4} against path tracing {traced:.4}"
+    );
+}
+
 /// A penumbra: the share of lit samples ramps from 0 to 1 across 64 pixels, so every
 /// window holds several proportions. The consistent mixing's error falls as the sample
 /// count grows (the paper's rises: each band's effective window shrinks with n).

@@ -5,9 +5,11 @@
 //! its work per target grows with the window's clusters and p's bands. Here every
 //! pixel layer's clusters are put once into [`BINS`] bins of the per-sample luminance of
 //! their Î, [`BINS_PER_OCTAVE`] to an octave below the top of the layer's light
-//! ([`BinScale`]; bin 0 holds black samples). A cluster between two bin centres is shared between them in
-//! proportion (linearly in log luminance), so that a sample's bin moves smoothly with its
-//! luminance. Per pixel and bin the histogram holds N, Σ Î, lum Σ R̂, lum Σ Î·T and
+//! ([`BinScale`]; bin 0 holds black samples). A cluster's samples are spread over part
+//! of its range of luminance ([`SPREAD`]), each point shared between the two bin
+//! centres about it (linearly in log luminance), so that a sample's bin moves smoothly
+//! with its luminance and neighbours that clustered the same light differently still
+//! have alike histograms. Per pixel and bin the histogram holds N, Σ Î, lum Σ R̂, lum Σ Î·T and
 //! lum Σ Î, and per patch of (2r + 1)² pixels N, all made once per piece of the image.
 //! A target then reads only its window's histograms:
 //!
@@ -132,18 +134,59 @@ impl BinScale {
         }
     }
 
-    /// The two bins a per-sample mean luminance `m` is shared between, and the share of
-    /// the second: bin 0 alone for black, the top bin alone above it.
-    fn bins(&self, m: f32) -> (usize, f32) {
+    /// The shares of cluster `c`'s samples in each bin (they sum to 1): bin 0 for black
+    /// samples; otherwise spread evenly in log luminance over [`SPREAD`] of the range
+    /// of its samples' luminance about their mean (their min and max, in log
+    /// luminance), each point shared between the two bins about it, linearly in log
+    /// luminance (the top bin alone above it).
+    fn shares(&self, c: &ClusterStatistics) -> [f32; BINS] {
+        let mut shares = [0.0f32; BINS];
+        let m = mean_luminance(c);
         if m.is_nan() || m <= 0.0 {
-            return (0, 0.0);
+            shares[0] = 1.0;
+            return shares;
         }
-        let top = (BINS - 1) as f32;
-        let x = ((m.log2() - self.lowest) * BINS_PER_OCTAVE + 1.0).clamp(1.0, top);
-        let k = (x as usize).min(BINS - 2);
-        (k, x - k as f32)
+        let mean = m.log2();
+        // A cluster's min is 0 where it holds a black sample: its range then starts at
+        // its mean.
+        let below = if c.min > 0.0 {
+            c.min.log2().min(mean)
+        } else {
+            mean
+        };
+        let above = if c.max > 0.0 {
+            c.max.log2().max(mean)
+        } else {
+            mean
+        };
+        let (l0, l1) = (
+            mean + SPREAD * (below - mean),
+            mean + SPREAD * (above - mean),
+        );
+        // Points a quarter of a bin apart at most, in the middles of equal parts.
+        let points = ((l1 - l0) * BINS_PER_OCTAVE * 4.0).ceil().max(1.0) as usize;
+        let each = 1.0 / points as f32;
+        for i in 0..points {
+            let l = l0 + (i as f32 + 0.5) * each * (l1 - l0);
+            let top = (BINS - 1) as f32;
+            let x = ((l - self.lowest) * BINS_PER_OCTAVE + 1.0).clamp(1.0, top);
+            let k = (x as usize).min(BINS - 2);
+            let share = x - k as f32;
+            shares[k] += (1.0 - share) * each;
+            shares[k + 1] += share * each;
+        }
+        shares
     }
 }
+
+/// The share of a cluster's range of luminance, in log luminance about its mean, that
+/// its samples are spread over in the bins (`BinScale::shares`). With all of them at
+/// the mean, a large cluster is one point, and two neighbours whose samples have the
+/// same light but fell into clusters differently have histograms that differ by more
+/// the more samples they hold: on `water` at 256 spp its weights fell to nothing and
+/// left caustic samples unfiltered (docs/filter.md, "The binned mixing": 0, 0.25, 0.5,
+/// 0.65, 0.8, 1 measured).
+const SPREAD: f32 = 0.65;
 
 fn mean_luminance(c: &ClusterStatistics) -> f32 {
     luminance(c.irradiance) / c.n_samples() as f32
@@ -352,13 +395,16 @@ fn fill_grid(
                     luminance([i[0] * t[0], i[1] * t[1], i[2] * t[2]]),
                     luminance(i),
                 ];
-                let (k, share) = scale.bins(mean_luminance(c));
-                for (row, v) in values.into_iter().enumerate() {
-                    let at = g.value(base, row, k);
-                    g.values[at] += (1.0 - share) * v;
-                    g.values[at + g.stride] += share * v;
+                let shares = scale.shares(c);
+                for (k, &share) in shares.iter().enumerate() {
+                    if share > 0.0 {
+                        for (row, v) in values.into_iter().enumerate() {
+                            let at = g.value(base, row, k);
+                            g.values[at] += share * v;
+                        }
+                        occupied |= 1 << k;
+                    }
                 }
-                occupied |= (1 << k) | (((share > 0.0) as u32) << (k + 1));
             }
             g.occupied[cell] = occupied;
         }
