@@ -19,7 +19,8 @@
 //!   mean luminances less [`MEAN_TOLERANCE`] of p's, over its standard error ((µ · mean)²
 //!   / 3 per sample); the patches' counts Ñ = N + w·N_ring with w = [`RING_SAMPLES`] /
 //!   N_p (at most 1). Degrees of freedom as p's bands and gaps would count them (in
-//!   `filter_group`).
+//!   `filter_group`), ν_patch that count less 1 (at least 1) and ν_pix that count plus
+//!   [`PIXEL_DOF_EXTRA`].
 //! - Per bin the window's sums S = Σ_c ω_c · (N, Σ Î, lum Σ R̂, lum Σ Î·T).
 //! - L_p = (Σ R̂_p + T̃_p · Σ_k f_k · S_Î,k) / (N_p + Σ_k S_N,k) (Eqn. 13 summed over
 //!   bins, as the consistent mixing sums its slots), f_k p's own f̂_s in bin k where p
@@ -73,6 +74,15 @@ const ROWS: usize = 8;
 /// 0.0273, 0.0273, 0.0273, 0.0277; without any mean test `spheres` had 1.3 to 2.4 times
 /// the error at every count). Beyond it the test grows with the count as before.
 const MEAN_TOLERANCE: f32 = 0.5;
+
+/// What the pixels' test adds to its count of degrees of freedom ν, where the patches'
+/// test takes ν − 1 (at least 1): the exponent is χ² / 2(ν + 2). With few samples
+/// a pixel's samples are one to a cluster, each shared between two bins, and ν − 1
+/// rejected neighbours that had the same light: relMSE against the default's on the
+/// seed-1 256² captures with ν − 1, ν + 1, ν + 2, ν + 4: `cornell` 2 spp 1.10, 0.96,
+/// 0.94, 0.94; `bars` 2 spp 1.01, 0.81, 0.77, 0.75; `spheres` 16 spp 1.07, 1.04, 1.02,
+/// 1.00; `bars` 256 spp 1.01 at each (docs/filter.md, "The binned mixing").
+const PIXEL_DOF_EXTRA: f32 = 2.0;
 
 /// The share of a layer's samples (those of lit clusters) that may lie above its top
 /// bin's luminance, in it.
@@ -638,6 +648,7 @@ fn filter_group<L: LaneBits>(
     let mean_test = L::splat(3.0 / (context.mu * context.mu));
     let (slack, tolerance) = (L::splat(MEAN_TEST_SLACK), L::splat(MEAN_TOLERANCE));
     let (two, infinity) = (L::splat(2.0), L::splat(f32::INFINITY));
+    let pixel_dof_extra = L::splat(PIXEL_DOF_EXTRA);
     let tiny = f32x4::splat(f32::MIN_POSITIVE);
     omega.clear();
     omega.resize(side * side * GROUP, 0.0);
@@ -694,7 +705,7 @@ fn filter_group<L: LaneBits>(
                 .or(p_bins.and(c_bins).and(not_black).shl_bits::<16>());
             let patch_bins = p_patch_bins.or(L::load_bits(&g.patch_occupied[cell_c..]));
             let patch_terms = patch_bins.and(near).or(gaps_met(gaps, patch_bins));
-            let pixel_dof = two.mul(popcount(pixel_terms).sub(one).max(one));
+            let pixel_dof = two.mul(popcount(pixel_terms).add(pixel_dof_extra));
             let patch_dof = two.mul(popcount(patch_terms).sub(one).max(one));
             let e = pixel.div(pixel_dof).max(patch.div(patch_dof));
             let e = weighable.select(e_g.add(e), infinity);
