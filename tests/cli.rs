@@ -797,3 +797,25 @@ fn rr_depth_is_recorded_and_kept_by_resume() {
         (8, 7)
     );
 }
+
+#[test]
+fn eval_with_an_unknown_mixing_is_a_usage_error_that_names_the_mixings() {
+    let dir = temp_dir();
+    let out = dir.path().join("eval");
+    let out = out.to_str().unwrap();
+    for extra in [&[][..], &["--stability"][..]] {
+        let mut args = vec!["eval", "--mixing", "bands", "--out", out];
+        args.extend(extra);
+        let o = piaf(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains(
+                r#"unknown mixing "bands": expected one of "consistent", "paper", "binned""#
+            ),
+            "{args:?}: {}",
+            stderr(&o)
+        );
+        // Nothing is rendered or written before the arguments are checked.
+        assert!(!std::path::Path::new(out).exists());
+    }
+}

@@ -27,6 +27,10 @@ pub struct EvalArgs {
     /// folder. `--out docs` regenerates the committed pages.
     #[arg(long, default_value_os_t = EvalOptions::default().out)]
     pub out: PathBuf,
+    /// The Poisson filter's mixing: consistent (the default's), binned or paper, to
+    /// measure another than the default's; the pages then name it.
+    #[arg(long, default_value = "consistent")]
+    pub mixing: String,
 }
 
 /// A wall time for a person: seconds under a minute (a run on cached references can
@@ -42,8 +46,9 @@ fn duration(seconds: f64) -> String {
 pub fn run_eval(args: &EvalArgs) -> Result<()> {
     let log = ErrLog::default();
     let start = Instant::now();
+    let mixing = piaf::mixing_from_name(&args.mixing, None)?;
     if args.stability {
-        let (page, _) = piaf::stability(args.quick, &args.out, &log)?;
+        let (page, _) = piaf::stability(args.quick, mixing, &args.out, &log)?;
         eprintln!(
             "piaf: wrote {} in {}",
             page.display(),
@@ -58,6 +63,7 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
             .clone()
             .unwrap_or_else(|| EvalOptions::default().scenes),
         out: args.out.clone(),
+        mixing,
     };
     let page = piaf::eval(&options, &log)?;
     eprintln!(

@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use piaf_filter::{EnergyParams, FilterParams, keep_energy};
+use piaf_filter::{EnergyParams, FilterParams, Mixing, keep_energy};
 use piaf_format::Capture;
 use piaf_rejection::{RejectionParams, reject};
 
@@ -71,6 +71,17 @@ impl Method {
 }
 
 /// One method's image of a render, and the time its own stages took.
+/// The name (`piaf eval --mixing`) of a mixing other than the default, which the pages
+/// then state; `None` for the default.
+pub fn mixing_note(mixing: Mixing) -> Option<&'static str> {
+    match mixing {
+        Mixing::Consistent => None,
+        Mixing::Binned => Some("binned"),
+        Mixing::Paper => Some("paper"),
+        Mixing::Prior(_) => Some("prior"),
+    }
+}
+
 pub struct MethodRun {
     pub method: Method,
     pub image: Vec<[f32; 3]>,
@@ -85,10 +96,19 @@ fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
 }
 
 /// Every method of [`Method::available`], in order, on one render: its path-traced
-/// `image` and its `capture`, whose outlier bits the noise removal sets on the way.
-pub fn run_methods(capture: &mut Capture, image: &[[f32; 3]]) -> Result<Vec<MethodRun>, EvalError> {
+/// `image` and its `capture`, whose outlier bits the noise removal sets on the way. The
+/// Poisson filter mixes with `mixing` (`piaf eval --mixing`; the default's is
+/// [`Mixing::Consistent`]).
+pub fn run_methods(
+    capture: &mut Capture,
+    image: &[[f32; 3]],
+    mixing: Mixing,
+) -> Result<Vec<MethodRun>, EvalError> {
     use piaf_filter::{Method as Filter, filter};
-    let params = FilterParams::paper();
+    let params = FilterParams {
+        mixing,
+        ..FilterParams::paper()
+    };
     let run = |method, image, rejection_s, filter_s| MethodRun {
         method,
         image,

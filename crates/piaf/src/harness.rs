@@ -71,12 +71,17 @@ pub fn eval(options: &EvalOptions, log: &dyn Log) -> Result<PathBuf> {
     Ok(piaf_eval::error_against_time(options, log)?)
 }
 
-/// The stability suite (`quick`: 48², 256-spp references; else 128², 4096): writes
-/// `stability.md` and `stability.json` into `out`.
-pub fn stability(quick: bool, out: &Path, log: &dyn Log) -> Result<(PathBuf, Vec<Outcome>)> {
+/// The stability suite (`quick`: 48², 256-spp references; else 128², 4096), the Poisson
+/// filter with `mixing`: writes `stability.md` and `stability.json` into `out`.
+pub fn stability(
+    quick: bool,
+    mixing: piaf_filter::Mixing,
+    out: &Path,
+    log: &dyn Log,
+) -> Result<(PathBuf, Vec<Outcome>)> {
     create_out(out)?;
     let (size, reference_spp) = if quick { (48, 256) } else { (128, 4096) };
-    let outcomes = piaf_eval::stability(size, reference_spp, out, log)?;
+    let outcomes = piaf_eval::stability(size, reference_spp, mixing, out, log)?;
     Ok((out.join("stability.md"), outcomes))
 }
 
