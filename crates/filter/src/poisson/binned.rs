@@ -325,16 +325,11 @@ fn filter_piece_with<L: LaneBits>(
     s.geometry.clear();
     s.geometry
         .resize((y1 - y0) * groups * window * GROUP, f32::INFINITY);
-    let mut exponents = Vec::with_capacity(window);
     for y in y0..y1 {
-        for x in x0..x1 {
-            let (group, lane) = ((x - x0) / GROUP, (x - x0) % GROUP);
-            exponents.clear();
-            window_geometry(context.geometry, (x, y), (w, ht), half, &mut exponents);
-            let at = ((y - y0) * groups + group) * window * GROUP + lane;
-            for (o, &e) in exponents.iter().enumerate() {
-                s.geometry[at + o * GROUP] = e;
-            }
+        for group in 0..groups {
+            let at = ((y - y0) * groups + group) * window * GROUP;
+            let out = &mut s.geometry[at..at + window * GROUP];
+            group_geometry::<L>(context, (x0 + group * GROUP, y), x1, out);
         }
     }
     let mut out = vec![[0.0f32; 3]; (y1 - y0) * (x1 - x0)];
@@ -484,27 +479,78 @@ fn patch_sums(
     }
 }
 
-/// −ln W_g·W_n of every pixel of the window around (x, y), row after row, appended to
-/// `out` (+∞ past the image and at p itself, whose own samples enter apart).
+/// −ln W_g·W_n between targets (xg, y) … (xg + 7, y) and their window pixels, per
+/// window offset (row after row) one per lane, into `out`: `Geometry::exponent`'s
+/// arithmetic in the same order on each lane, so the same value to the bit; +∞ past
+/// the image, at the target itself (whose own samples enter apart) and in lanes past
+/// `x1`.
 #[inline(always)]
-fn window_geometry(
-    geometry: &Geometry,
-    (x, y): (usize, usize),
-    (w, ht): (usize, usize),
-    half: usize,
-    out: &mut Vec<f32>,
+fn group_geometry<L: LaneBits>(
+    context: &Context,
+    (xg, y): (usize, usize),
+    x1: usize,
+    out: &mut [f32],
 ) {
-    let p = y * w + x;
-    let h = half as isize;
-    for dy in -h..=h {
-        for dx in -h..=h {
-            let (cx, cy) = (x as isize + dx, y as isize + dy);
-            let inside = cx >= 0 && cy >= 0 && cx < w as isize && cy < ht as isize;
-            out.push(if !inside || (dx == 0 && dy == 0) {
-                f32::INFINITY
-            } else {
-                geometry.exponent(p, cy as usize * w + cx as usize, dx as i32, dy as i32)
-            });
+    let geometry = context.geometry;
+    let g = &geometry.params;
+    let (w, ht) = context.size;
+    let half = context.half;
+    let side = 2 * half + 1;
+    let targets = (x1 - xg).min(GROUP);
+    // Lanes past the piece read its last target's buffers, and are +∞.
+    let p_of = |t: usize| y * w + xg + t.min(targets - 1);
+    let p_depth: [f32; GROUP] = std::array::from_fn(|t| geometry.depth[p_of(t)]);
+    let p_normal: [[f32; 3]; GROUP] = std::array::from_fn(|t| geometry.normal[p_of(t)]);
+    let (two_depth, two_normal) = (
+        L::splat(2.0 * g.depth_sigma * g.depth_sigma),
+        L::splat(2.0 * g.normal_sigma * g.normal_sigma),
+    );
+    let (infinity, all) = (L::splat(f32::INFINITY), u32::MAX);
+    for dy in 0..side {
+        let cy = (y + dy).wrapping_sub(half);
+        for dx in 0..side {
+            let o = dy * side + dx;
+            let (ox, oy) = (dx as i32 - half as i32, dy as i32 - half as i32);
+            if cy >= ht || (ox == 0 && oy == 0) {
+                L::splat(f32::INFINITY).store_at(&mut out[o * GROUP..]);
+                continue;
+            }
+            let spatial =
+                (ox * ox + oy * oy) as f32 / (2.0 * g.spatial_sigma_px * g.spatial_sigma_px);
+            // Per lane: the two depths (1 and 1 where both missed: no depth term), the
+            // normals' differences, and whether the lane has no weight.
+            let (mut dp, mut dc) = ([1.0f32; GROUP], [1.0f32; GROUP]);
+            let mut dn = [[0.0f32; GROUP]; 3];
+            let mut none = [all; GROUP];
+            for t in 0..targets {
+                let cx = (xg + t + dx).wrapping_sub(half);
+                if cx >= w {
+                    continue;
+                }
+                let c = cy * w + cx;
+                let (a, b) = (p_depth[t], geometry.depth[c]);
+                // Depth 0 means no sample hit anything: such pixels only match each
+                // other.
+                if (a == 0.0) != (b == 0.0) {
+                    continue;
+                }
+                none[t] = 0;
+                if a != 0.0 {
+                    (dp[t], dc[t]) = (a, b);
+                }
+                for ch in 0..3 {
+                    dn[ch][t] = p_normal[t][ch] - geometry.normal[c][ch];
+                }
+            }
+            let (dp, dc) = (L::load_at(&dp), L::load_at(&dc));
+            let rel = dp.sub(dc).div(dp);
+            let depth = rel.mul(rel).div(two_depth);
+            let (n0, n1, n2) = (L::load_at(&dn[0]), L::load_at(&dn[1]), L::load_at(&dn[2]));
+            let dn2 = n0.mul(n0).add(n1.mul(n1)).add(n2.mul(n2));
+            let e = L::splat(spatial).add(depth).add(dn2.div(two_normal));
+            L::load_bits(&none)
+                .select(infinity, e)
+                .store_at(&mut out[o * GROUP..]);
         }
     }
 }
