@@ -38,7 +38,9 @@ pub use outliers::image_without_outliers;
 pub use params::{
     DEFAULT_PATCH_RADIUS, FilterError, FilterParams, MAX_PATCH_RADIUS, Method, Mixing,
 };
-pub use poisson::{PoissonFilter, poisson_filter, poisson_filter_layer};
+pub use poisson::{
+    BinScales, PoissonFilter, poisson_filter, poisson_filter_layer, poisson_filter_with_bin_scales,
+};
 
 /// Runs `method` on `capture`.
 pub fn filter(
@@ -51,5 +53,23 @@ pub fn filter(
         Method::Poisson => poisson_filter(capture, params),
         Method::CrossBilateral => cross_bilateral(capture, params),
         Method::None => Ok(capture.radiance().to_vec()),
+    }
+}
+
+/// [`filter`], the binned mixing's bins placed by `scales` ([`BinScales::of`] the whole
+/// capture, where `capture` is a band of its rows) instead of by `capture`'s own; the
+/// other methods and mixings do not use them.
+pub fn filter_with_bin_scales(
+    capture: &piaf_format::Capture,
+    method: Method,
+    params: &FilterParams,
+    scales: &BinScales,
+) -> Result<Vec<[f32; 3]>, FilterError> {
+    params.check()?;
+    match method {
+        Method::Poisson if params.mixing == Mixing::Binned => {
+            poisson_filter_with_bin_scales(capture, params, scales)
+        }
+        _ => filter(capture, method, params),
     }
 }

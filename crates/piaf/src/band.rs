@@ -7,7 +7,10 @@
 //! y′ needs noise removal's window, rows y′ − h .. y′ + h. A band y0..y1 therefore reads
 //! rows y0 − 2h .. y1 + 2h with noise removal, y0 − h .. y1 + h without (its *halo*), and
 //! filters that copy as a capture of its own: each pixel's value is computed exactly as
-//! in the whole image, from the same inputs in the same order.
+//! in the whole image, from the same inputs in the same order. With the binned mixing
+//! it also reads every cluster of the capture once, for where that mixing's bins lie
+//! (`piaf_filter::BinScales`, from the whole capture's light), which the copy's filter
+//! is given.
 //!
 //! **What it cannot do alone.** Keeping the energy noise removal drops spreads it over
 //! the whole image (with widths that grow until the image's size, `piaf_filter`'s
@@ -85,11 +88,6 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
             "OIDN filters the whole image at once (its network sees every pixel) and has no bands: filter without --rows",
         ));
     }
-    if request.method == FilterMethod::Poisson && params.mixing == piaf_filter::Mixing::Binned {
-        return Err(Error::parameter(
-            "the binned mixing places its luminance bins by the light of the whole image, which a band does not see: filter without --rows",
-        ));
-    }
     let h = capture.header();
     let (width, height) = (h.width, h.height);
     check_rows(&rows, height)?;
@@ -115,7 +113,18 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
         energy_keep: false,
         ..*request
     };
-    let whole = filter_after_noise_removal(&copy, &without_energy, &params, rejection)?;
+    // The binned mixing places its bins by the light of the whole capture: a pass over
+    // all its clusters, which a band reads for that alone.
+    let bin_scales = (request.method == FilterMethod::Poisson
+        && params.mixing == piaf_filter::Mixing::Binned)
+        .then(|| piaf_filter::BinScales::of(capture));
+    let whole = filter_after_noise_removal(
+        &copy,
+        &without_energy,
+        &params,
+        rejection,
+        bin_scales.as_ref(),
+    )?;
     let w = width as usize;
     let band = (rows.start - filtered_rows.start) as usize * w
         ..(rows.end - filtered_rows.start) as usize * w;
@@ -378,6 +387,17 @@ mod tests {
                 energy_keep: false,
                 ..FilterRequest::default()
             },
+            // Bins placed by the light of the whole capture, which a band does not hold.
+            FilterRequest {
+                mixing: Mixing::Binned,
+                ..FilterRequest::default()
+            },
+            FilterRequest {
+                mixing: Mixing::Binned,
+                rejection: false,
+                sigma: 5,
+                ..FilterRequest::default()
+            },
             // Patches of 5 × 5 pixels reach further than the window.
             FilterRequest {
                 patch_radius: 2,
@@ -460,14 +480,6 @@ mod tests {
             let e = filter_band(&capture, &request, bad).unwrap_err();
             assert_eq!(e.kind(), crate::ErrorKind::Parameter, "{e}");
         }
-        // The binned mixing's bins follow the whole image's light: no bands.
-        let binned = FilterRequest {
-            mixing: Mixing::Binned,
-            ..request
-        };
-        let e = filter_band(&capture, &binned, 0..4).unwrap_err();
-        assert_eq!(e.kind(), crate::ErrorKind::Parameter, "{e}");
-        assert!(e.to_string().contains("without --rows"), "{e}");
         assert_eq!(parse_rows("2..7").unwrap(), 2..7);
         assert!(parse_rows("2-7").is_err());
         assert!(parse_rows("..7").is_err());

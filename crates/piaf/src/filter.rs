@@ -244,7 +244,7 @@ impl FilterRequest {
 pub fn filter_capture(capture: &mut Capture, request: &FilterRequest) -> Result<Filtered> {
     let (params, rejection) = request.check(capture.header().samples_per_pixel)?;
     let rejection = remove_noise(capture, rejection)?;
-    filter_after_noise_removal(capture, request, &params, rejection)
+    filter_after_noise_removal(capture, request, &params, rejection, None)
 }
 
 /// Noise removal with `rejection` (the checked parameters of a request): sets the outlier
@@ -270,6 +270,7 @@ pub(crate) fn filter_after_noise_removal(
     request: &FilterRequest,
     params: &FilterParams,
     rejection: Option<RejectionRun>,
+    bin_scales: Option<&piaf_filter::BinScales>,
 ) -> Result<Filtered> {
     let t = Instant::now();
     let h = capture.header().clone();
@@ -312,7 +313,12 @@ pub(crate) fn filter_after_noise_removal(
             } else {
                 format!("{name} (σ = {}, µ = {}{mixing})", request.sigma, request.mu)
             };
-            let mut image = piaf_filter::filter(capture, filter, params)?;
+            let mut image = match bin_scales {
+                Some(scales) => {
+                    piaf_filter::filter_with_bin_scales(capture, filter, params, scales)?
+                }
+                None => piaf_filter::filter(capture, filter, params)?,
+            };
             let energy = match energy_step {
                 Some(p) => Some(piaf_filter::keep_energy(capture, &mut image, p)?),
                 None => None,

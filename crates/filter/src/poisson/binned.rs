@@ -88,29 +88,55 @@ const PIXEL_DOF_EXTRA: f32 = 2.0;
 /// bin's luminance, in it.
 const TOP_SHARE: f64 = 0.001;
 
+/// Where the bins of every layer of a capture lie, for the binned mixing
+/// ([`crate::Mixing::Binned`]): from the capture as it is, every cluster with samples
+/// of a pixel whose texel is not black, outliers too, so that a band of the image's
+/// rows, given the whole capture's (`crate::filter_with_bin_scales`), places them as
+/// the whole image does, whatever noise removal flags.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BinScales(pub(super) Vec<BinScale>);
+
+impl BinScales {
+    /// The scales of every layer of `capture`: a pass over its clusters.
+    pub fn of(capture: &piaf_format::Capture) -> Self {
+        Self(
+            (0..capture.header().n_layers())
+                .map(|l| BinScale::of(capture, l))
+                .collect(),
+        )
+    }
+}
+
 /// Where a layer's bins lie: bin position x = (log2 m − `lowest`) · BINS_PER_OCTAVE + 1
 /// for a per-sample mean luminance m > 0.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct BinScale {
     lowest: f32,
 }
 
 impl BinScale {
-    /// The scale of `layer`: the top bin an octave above the luminance that all but
-    /// [`TOP_SHARE`] of its samples lie below, so that a few fireflies do not squeeze
-    /// the rest of the light into the bottom bins (with the brightest cluster at the
-    /// top, `water` at 256 spp filtered with twice the error it has at 64 spp).
-    pub fn of(layer: &Layer, pixels: usize) -> Self {
+    /// The scale of `layer` of `capture`: the top bin an octave above the luminance that
+    /// all but [`TOP_SHARE`] of its samples lie below, so that a few fireflies do not
+    /// squeeze the rest of the light into the bottom bins (with the brightest cluster
+    /// at the top, `water` at 256 spp filtered with twice the error it has at 64 spp).
+    fn of(capture: &piaf_format::Capture, layer: usize) -> Self {
         // Samples per quarter octave of log2 m, over a range no luminance leaves.
         const QUARTERS: usize = 4 * 2 * 128;
+        let (clusters, texture) = (
+            capture.layer_clusters(layer),
+            capture.texture_of_layer(layer),
+        );
+        let h = capture.header();
+        let pixels = h.width as usize * h.height as usize;
         let histogram = (0..pixels)
             .into_par_iter()
             .fold(
                 || vec![0u64; QUARTERS],
                 |mut h, p| {
-                    for c in layer.usable(p) {
+                    let lit = luminance(texture[p]) > BLACK;
+                    for c in clusters.of(p).iter().filter(|c| lit && c.n_samples() > 0) {
                         let m = mean_luminance(c);
-                        if m > 0.0 {
+                        if m > 0.0 && m.is_finite() {
                             let q = ((m.log2() + 128.0) * 4.0).clamp(0.0, (QUARTERS - 1) as f32);
                             h[q as usize] += c.n_samples() as u64;
                         }
@@ -205,6 +231,7 @@ fn mean_luminance(c: &ClusterStatistics) -> f32 {
 /// What stays the same for every piece of the image.
 pub(super) struct Context<'a> {
     pub layers: &'a [Layer<'a>],
+    /// One per layer of `layers`, in order.
     pub scales: &'a [BinScale],
     pub size: (usize, usize),
     pub half: usize,

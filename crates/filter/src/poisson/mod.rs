@@ -28,6 +28,7 @@
 
 mod bands;
 mod binned;
+pub use binned::BinScales;
 mod chi2;
 mod gather;
 mod lanes;
@@ -65,7 +66,24 @@ pub fn poisson_filter(
     capture: &Capture,
     params: &FilterParams,
 ) -> Result<Vec<[f32; 3]>, FilterError> {
-    run(capture, params, 0..capture.header().n_layers(), true)
+    run(capture, params, 0..capture.header().n_layers(), true, None)
+}
+
+/// [`poisson_filter`] with the binned mixing's bins placed by `scales` (those of the
+/// whole capture where `capture` is a band of its rows) instead of by `capture`'s own.
+pub fn poisson_filter_with_bin_scales(
+    capture: &Capture,
+    params: &FilterParams,
+    scales: &BinScales,
+) -> Result<Vec<[f32; 3]>, FilterError> {
+    let layers = capture.header().n_layers();
+    if scales.0.len() != layers {
+        return Err(FilterError::Params(format!(
+            "bin scales for {} layers given to a capture of {layers}",
+            scales.0.len()
+        )));
+    }
+    run(capture, params, 0..layers, true, Some(scales))
 }
 
 /// One filtered layer, without emission (for tests and per-layer output).
@@ -77,7 +95,7 @@ pub fn poisson_filter_layer(
     if layer >= capture.header().n_layers() {
         return Err(FilterError::Params(format!("layer {layer} does not exist")));
     }
-    run(capture, params, layer..layer + 1, false)
+    run(capture, params, layer..layer + 1, false, None)
 }
 
 /// Per-thread working memory, reused from stripe to stripe, never allocated per pixel.
@@ -118,7 +136,9 @@ fn run(
     params: &FilterParams,
     layers: std::ops::Range<usize>,
     with_emission: bool,
+    bin_scales: Option<&BinScales>,
 ) -> Result<Vec<[f32; 3]>, FilterError> {
+    let layer_range = layers.clone();
     params.check()?;
     capture.check_cluster_index()?;
     let h = capture.header();
@@ -175,13 +195,18 @@ fn run(
         })
         .collect();
     let filtered: Vec<Vec<[f32; 3]>> = if params.mixing == Mixing::Binned {
-        let scales: Vec<binned::BinScale> = layers
-            .iter()
-            .map(|l| binned::BinScale::of(l, w * ht))
-            .collect();
+        let own;
+        let scales = match bin_scales {
+            Some(s) => s,
+            None => {
+                own = BinScales::of(capture);
+                &own
+            }
+        };
+        let scales = &scales.0[layer_range];
         let context = binned::Context {
             layers: &layers,
-            scales: &scales,
+            scales,
             size: (w, ht),
             half,
             mu: params.mu,
