@@ -202,9 +202,9 @@ impl BinScale {
         // Points a quarter of a bin apart at most, in the middles of equal parts.
         let points = ((l1 - l0) * BINS_PER_OCTAVE * 4.0).ceil().max(1.0) as usize;
         let each = 1.0 / points as f32;
+        let top = (BINS - 1) as f32;
         for i in 0..points {
             let l = l0 + (i as f32 + 0.5) * each * (l1 - l0);
-            let top = (BINS - 1) as f32;
             let x = ((l - self.lowest) * BINS_PER_OCTAVE + 1.0).clamp(1.0, top);
             let k = (x as usize).min(BINS - 2);
             let share = x - k as f32;
@@ -305,9 +305,11 @@ pub(super) struct Scratch {
     weighed: Vec<(usize, usize)>,
     /// Per column of a group's windows, the bins in use in its pixels or their patches.
     columns: Vec<u32>,
-    /// The patch sums of a row of pixels, and which of their patch pixels count.
+    /// The patch sums of a row of pixels, which of their patch pixels count, and the
+    /// bins in use in their patches.
     patch_row: Vec<f32>,
     patch_mask: Vec<f32>,
+    patch_bins: Vec<u32>,
 }
 
 /// The filtered layers, summed, of the pixels in rows `y0..y1` and columns `x0..x1`,
@@ -356,7 +358,7 @@ fn filter_piece_with<L: LaneBits>(
         for group in 0..groups {
             let at = ((y - y0) * groups + group) * window * GROUP;
             let out = &mut s.geometry[at..at + window * GROUP];
-            group_geometry::<L>(context, (x0 + group * GROUP, y), x1, out);
+            group_geometry(context, (x0 + group * GROUP, y), x1, out);
         }
     }
     let mut out = vec![[0.0f32; 3]; (y1 - y0) * (x1 - x0)];
@@ -444,8 +446,8 @@ fn fill_grid(
     g.patch_occupied.clone_from(&g.occupied);
 }
 
-/// The patch rows of the histograms of the pixels in `columns` and `rows`: N and lum Σ Î
-/// summed over the patch (`Geometry::patch_exclusions`), and the bins in use there.
+/// The patch row of the histograms of the pixels in `columns` and `rows`: N summed over
+/// the patch (`Geometry::patch_exclusions`), and the bins in use there.
 #[inline(always)]
 fn patch_sums(
     context: &Context,
@@ -464,9 +466,10 @@ fn patch_sums(
         let sums = &mut s.patch_row;
         sums.clear();
         sums.resize(BINS * n, 0.0);
-        let mut occupied = vec![0u32; n];
-        // The patch's pixels in the order the patch test has always summed them, so
-        // that each pixel's sums are as before, for the row's pixels at once.
+        let occupied = &mut s.patch_bins;
+        occupied.clear();
+        occupied.resize(n, 0);
+        // The patch's pixels in the patch test's order, for the row's pixels at once.
         for ey in -r..=r {
             for ex in -r..=r {
                 let bit = (ey + r) * side + ex + r;
@@ -498,7 +501,7 @@ fn patch_sums(
                 }
             }
         }
-        g.patch_occupied[cell..cell + n].copy_from_slice(&occupied);
+        g.patch_occupied[cell..cell + n].copy_from_slice(occupied);
         for k in 0..BINS {
             let at = g.value(base, PATCH_N, k);
             g.values[at..at + n].copy_from_slice(&sums[k * n..][..n]);
@@ -507,77 +510,26 @@ fn patch_sums(
 }
 
 /// −ln W_g·W_n between targets (xg, y) … (xg + 7, y) and their window pixels, per
-/// window offset (row after row) one per lane, into `out`: `Geometry::exponent`'s
-/// arithmetic in the same order on each lane, so the same value to the bit; +∞ past
-/// the image, at the target itself (whose own samples enter apart) and in lanes past
-/// `x1`.
-#[inline(always)]
-fn group_geometry<L: LaneBits>(
-    context: &Context,
-    (xg, y): (usize, usize),
-    x1: usize,
-    out: &mut [f32],
-) {
-    let geometry = context.geometry;
-    let g = &geometry.params;
+/// window offset (row after row) one per lane, into `out` (`Geometry::exponent`); +∞
+/// past the image, at the target itself (whose own samples enter apart) and in lanes
+/// past `x1`.
+fn group_geometry(context: &Context, (xg, y): (usize, usize), x1: usize, out: &mut [f32]) {
     let (w, ht) = context.size;
-    let half = context.half;
-    let side = 2 * half + 1;
-    let targets = (x1 - xg).min(GROUP);
-    // Lanes past the piece read its last target's buffers, and are +∞.
-    let p_of = |t: usize| y * w + xg + t.min(targets - 1);
-    let p_depth: [f32; GROUP] = std::array::from_fn(|t| geometry.depth[p_of(t)]);
-    let p_normal: [[f32; 3]; GROUP] = std::array::from_fn(|t| geometry.normal[p_of(t)]);
-    let (two_depth, two_normal) = (
-        L::splat(2.0 * g.depth_sigma * g.depth_sigma),
-        L::splat(2.0 * g.normal_sigma * g.normal_sigma),
-    );
-    let (infinity, all) = (L::splat(f32::INFINITY), u32::MAX);
-    for dy in 0..side {
-        let cy = (y + dy).wrapping_sub(half);
-        for dx in 0..side {
-            let o = dy * side + dx;
-            let (ox, oy) = (dx as i32 - half as i32, dy as i32 - half as i32);
-            if cy >= ht || (ox == 0 && oy == 0) {
-                L::splat(f32::INFINITY).store_at(&mut out[o * GROUP..]);
-                continue;
+    let half = context.half as isize;
+    out.fill(f32::INFINITY);
+    for t in 0..(x1 - xg).min(GROUP) {
+        let (x, p) = (xg + t, y * w + xg + t);
+        let mut o = 0;
+        for dy in -half..=half {
+            for dx in -half..=half {
+                let (cx, cy) = (x as isize + dx, y as isize + dy);
+                let inside = cx >= 0 && cy >= 0 && cx < w as isize && cy < ht as isize;
+                if inside && (dx, dy) != (0, 0) {
+                    let c = cy as usize * w + cx as usize;
+                    out[o * GROUP + t] = context.geometry.exponent(p, c, dx as i32, dy as i32);
+                }
+                o += 1;
             }
-            let spatial =
-                (ox * ox + oy * oy) as f32 / (2.0 * g.spatial_sigma_px * g.spatial_sigma_px);
-            // Per lane: the two depths (1 and 1 where both missed: no depth term), the
-            // normals' differences, and whether the lane has no weight.
-            let (mut dp, mut dc) = ([1.0f32; GROUP], [1.0f32; GROUP]);
-            let mut dn = [[0.0f32; GROUP]; 3];
-            let mut none = [all; GROUP];
-            for t in 0..targets {
-                let cx = (xg + t + dx).wrapping_sub(half);
-                if cx >= w {
-                    continue;
-                }
-                let c = cy * w + cx;
-                let (a, b) = (p_depth[t], geometry.depth[c]);
-                // Depth 0 means no sample hit anything: such pixels only match each
-                // other.
-                if (a == 0.0) != (b == 0.0) {
-                    continue;
-                }
-                none[t] = 0;
-                if a != 0.0 {
-                    (dp[t], dc[t]) = (a, b);
-                }
-                for ch in 0..3 {
-                    dn[ch][t] = p_normal[t][ch] - geometry.normal[c][ch];
-                }
-            }
-            let (dp, dc) = (L::load_at(&dp), L::load_at(&dc));
-            let rel = dp.sub(dc).div(dp);
-            let depth = rel.mul(rel).div(two_depth);
-            let (n0, n1, n2) = (L::load_at(&dn[0]), L::load_at(&dn[1]), L::load_at(&dn[2]));
-            let dn2 = n0.mul(n0).add(n1.mul(n1)).add(n2.mul(n2));
-            let e = L::splat(spatial).add(depth).add(dn2.div(two_normal));
-            L::load_bits(&none)
-                .select(infinity, e)
-                .store_at(&mut out[o * GROUP..]);
         }
     }
 }
@@ -663,11 +615,17 @@ fn filter_group<L: LaneBits>(
     let in_use: [u32; GROUP] =
         std::array::from_fn(|t| columns[t..t + side].iter().fold(0, |m, &c| m | c));
     let group_bins = in_use[..lanes].iter().fold(0, |m, &c| m | c);
-    let mut out: [[f32; 3]; GROUP] = std::array::from_fn(|t| {
-        let p = y * w + (xg + t).min(x1 - 1);
+    // A target with nothing to weigh keeps its path-traced value (lanes past `x1` are
+    // not kept).
+    let path_traced = |t: usize| {
+        let p = y * w + xg + t;
         layer.path_traced(p, context.sample_count[p])
-    });
+    };
+    let mut out = [[0.0f32; 3]; GROUP];
     if group_bins == 0 {
+        for (t, out) in out.iter_mut().enumerate().take(lanes) {
+            *out = path_traced(t);
+        }
         return out;
     }
     let mut bins = [0usize; BINS];
@@ -717,13 +675,12 @@ fn filter_group<L: LaneBits>(
         .and(all);
     let gaps = near.xor(all);
     let not_black = L::splat_bits(!1);
-    let (ring_w, ring2_w) = (ring, ring2);
     let mean_test = L::splat(3.0 / (context.mu * context.mu));
     let (slack, tolerance) = (L::splat(MEAN_TEST_SLACK), L::splat(MEAN_TOLERANCE));
     let (two, infinity) = (L::splat(2.0), L::splat(f32::INFINITY));
     let pixel_dof_extra = L::splat(PIXEL_DOF_EXTRA);
     let tiny = f32x4::splat(f32::MIN_POSITIVE);
-    omega.clear();
+    // Only the offsets in `weighed` are read, each written first.
     omega.resize(side * side * GROUP, 0.0);
     weighed.clear();
     for dy in 0..side {
@@ -752,17 +709,17 @@ fn filter_group<L: LaneBits>(
                 let e = e.max(zero.sub(e)).sub(tolerance.mul(la).mul(b)).max(zero);
                 // One division for both terms: 1 / (N_p + N_c) times b L_a² where both
                 // have samples.
-                let spread = shared.select(b.mul(la).mul(la), one);
-                let inverse = one.div(counted.select(sum, one).mul(spread));
-                pixel = pixel.add(d.mul(d).mul(spread).mul(inverse).and(counted));
+                let b_la2 = shared.select(b.mul(la).mul(la), one);
+                let inverse = one.div(counted.select(sum, one).mul(b_la2));
+                pixel = pixel.add(d.mul(d).mul(b_la2).mul(inverse).and(counted));
                 let t2 = mean_test.mul(a).mul(e).mul(e).mul(inverse);
                 pixel = pixel.add(t2.sub(slack).max(zero).and(shared));
                 if patches {
                     let c_patch = load::<L>(&g.values, g.value(base_c, PATCH_N, k));
                     let ring_b = c_patch.sub(b);
-                    let var = patch_var[k].add(b).add(ring2_w.mul(ring_b));
+                    let var = patch_var[k].add(b).add(ring2.mul(ring_b));
                     let in_patch = var.gt(zero);
-                    let d = patch_n[k].sub(b.add(ring_w.mul(ring_b)));
+                    let d = patch_n[k].sub(b.add(ring.mul(ring_b)));
                     patch = patch.add(d.mul(d).div(in_patch.select(var, one)).and(in_patch));
                 }
             }
@@ -811,6 +768,7 @@ fn filter_group<L: LaneBits>(
     }
     for (t, out) in out.iter_mut().enumerate().take(lanes) {
         if in_use[t] == 0 {
+            *out = path_traced(t);
             continue;
         }
         let own: [f32; SUMMED * BINS] = std::array::from_fn(|i| {
@@ -818,9 +776,8 @@ fn filter_group<L: LaneBits>(
             g.values[g.value(base_p + t, row, k)]
         });
         let window: [f32; SUMMED * BINS] = std::array::from_fn(|i| sums[i][t]);
-        if let Some(v) = finish(context, layer, y * w + xg + t, &own, &window) {
-            *out = v;
-        }
+        *out =
+            finish(context, layer, y * w + xg + t, &own, &window).unwrap_or_else(|| path_traced(t));
     }
     out
 }

@@ -119,31 +119,31 @@ impl Lanes for F4x2 {
     }
     #[inline(always)]
     fn add(self, o: Self) -> Self {
-        Self([self.0[0] + o.0[0], self.0[1] + o.0[1]])
+        self.with(o, |a, b| a + b)
     }
     #[inline(always)]
     fn sub(self, o: Self) -> Self {
-        Self([self.0[0] - o.0[0], self.0[1] - o.0[1]])
+        self.with(o, |a, b| a - b)
     }
     #[inline(always)]
     fn mul(self, o: Self) -> Self {
-        Self([self.0[0] * o.0[0], self.0[1] * o.0[1]])
+        self.with(o, |a, b| a * b)
     }
     #[inline(always)]
     fn div(self, o: Self) -> Self {
-        Self([self.0[0] / o.0[0], self.0[1] / o.0[1]])
+        self.with(o, |a, b| a / b)
     }
     #[inline(always)]
     fn max(self, o: Self) -> Self {
-        Self([self.0[0].fast_max(o.0[0]), self.0[1].fast_max(o.0[1])])
+        self.with(o, f32x4::fast_max)
     }
     #[inline(always)]
     fn and(self, mask: Self) -> Self {
-        Self([self.0[0] & mask.0[0], self.0[1] & mask.0[1]])
+        self.with(mask, |a, b| a & b)
     }
     #[inline(always)]
     fn gt(self, o: Self) -> Self {
-        Self([self.0[0].simd_gt(o.0[0]), self.0[1].simd_gt(o.0[1])])
+        self.with(o, |a, b| a.simd_gt(b))
     }
     #[inline(always)]
     fn select(self, if_true: Self, if_false: Self) -> Self {
