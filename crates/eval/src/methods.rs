@@ -74,12 +74,7 @@ impl Method {
 /// The name (`piaf eval --mixing`) of a mixing other than the default, which the pages
 /// then state; `None` for the default.
 pub fn mixing_note(mixing: Mixing) -> Option<&'static str> {
-    match mixing {
-        Mixing::Consistent => None,
-        Mixing::Binned => Some("binned"),
-        Mixing::Paper => Some("paper"),
-        Mixing::Prior(_) => Some("prior"),
-    }
+    (mixing != FilterParams::paper().mixing).then(|| piaf_filter::mixing_name(mixing))
 }
 
 pub struct MethodRun {

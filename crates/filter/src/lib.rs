@@ -36,7 +36,8 @@ pub use oidn::{
 };
 pub use outliers::image_without_outliers;
 pub use params::{
-    DEFAULT_PATCH_RADIUS, FilterError, FilterParams, MAX_PATCH_RADIUS, Method, Mixing,
+    DEFAULT_PATCH_RADIUS, FilterError, FilterParams, MAX_PATCH_RADIUS, MIXING_NAMES, Method,
+    Mixing, mixing_name,
 };
 pub use poisson::{
     BinScales, PoissonFilter, poisson_filter, poisson_filter_layer, poisson_filter_with_bin_scales,

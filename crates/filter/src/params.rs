@@ -100,6 +100,22 @@ pub const DEFAULT_PATCH_RADIUS: u32 = 1;
 /// The largest [`FilterParams::patch_radius`]: a patch's pixels are the bits of a `u32`.
 pub const MAX_PATCH_RADIUS: u32 = 2;
 
+/// The mixings that have a name (`--mixing`, `mixing=`); the mixture prior is given
+/// by its τ instead (`--mixture-prior`, `mixture_prior=`).
+pub const MIXING_NAMES: [(&str, Mixing); 3] = [
+    ("consistent", Mixing::Consistent),
+    ("paper", Mixing::Paper),
+    ("binned", Mixing::Binned),
+];
+
+/// The name of a mixing ([`MIXING_NAMES`]); `prior` for the mixture prior.
+pub fn mixing_name(mixing: Mixing) -> &'static str {
+    MIXING_NAMES
+        .iter()
+        .find(|&&(_, m)| m == mixing)
+        .map_or("prior", |&(n, _)| n)
+}
+
 /// How the Poisson filter mixes p's bands (its kernel clusters) into one value.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Mixing {

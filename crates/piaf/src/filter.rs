@@ -66,13 +66,7 @@ impl FilterMethod {
     }
 }
 
-/// The mixings that have a name (`--mixing`, `mixing=`); the mixture prior is given
-/// by its τ instead (`--mixture-prior`, `mixture_prior=`).
-pub const MIXING_NAMES: [(&str, Mixing); 3] = [
-    ("consistent", Mixing::Consistent),
-    ("paper", Mixing::Paper),
-    ("binned", Mixing::Binned),
-];
+pub use piaf_filter::{MIXING_NAMES, mixing_name};
 
 /// The mixing for a name of [`MIXING_NAMES`], or the mixture prior of weight `prior`
 /// samples when that is given (it replaces the named mixing, as on the command line).
@@ -88,14 +82,6 @@ pub fn mixing_from_name(name: &str, prior: Option<f32>) -> Result<Mixing> {
             ))
         })?;
     Ok(prior.map_or(named, Mixing::Prior))
-}
-
-/// The name of a mixing ([`MIXING_NAMES`]); `prior` for the mixture prior.
-pub fn mixing_name(mixing: Mixing) -> &'static str {
-    MIXING_NAMES
-        .iter()
-        .find(|&&(_, m)| m == mixing)
-        .map_or("prior", |&(n, _)| n)
 }
 
 fn names<T>(list: &[(&str, T)]) -> String {
