@@ -220,6 +220,47 @@ fn the_binned_mixing_averages_light_its_pixels_cluster_differently() {
     );
 }
 
+/// Half of every pixel's samples are lit (at 1000), half are nearly black, at a
+/// luminance of each pixel's own between 10⁻⁶ and 0.1, all in the bottom bin. The dim
+/// samples carry at most 10⁻⁴ of the light, so their differences must not keep the
+/// neighbours' lit samples out: the binned mixing's mean test forgives a bin that
+/// carries little of p's light. 256 spp; the filtered image's relative spread is 0.27 ×
+/// path tracing's, and 0.43 × with the mean test alone, where a neighbour whose dim
+/// light is several times p's has a χ² in the thousands.
+#[test]
+fn the_binned_mixing_is_not_stopped_by_light_too_dim_to_matter() {
+    let irr = |x: u32, y: u32, rng: &mut SampleStream| {
+        if rng.uniform() < 0.5 {
+            1000.0
+        } else {
+            // A pixel's own, from a hash of its position.
+            let h = (x.wrapping_mul(73_856_093) ^ y.wrapping_mul(19_349_663)) % 1000;
+            1e-6 * 10f32.powf(5.0 * h as f32 / 1000.0)
+        }
+    };
+    let c = plane(32, 32, 256, |_, _| 0.5, irr);
+    let params = FilterParams {
+        mixing: Mixing::Binned,
+        ..FilterParams::paper()
+    };
+    let image = filter(&c, Method::Poisson, &params).unwrap();
+    let spread = |img: &[[f32; 3]]| {
+        let inner: Vec<f32> = (8..24)
+            .flat_map(|y| (8..24).map(move |x| y * 32 + x))
+            .map(|p| lum(img[p]))
+            .collect();
+        let mean = inner.iter().sum::<f32>() / inner.len() as f32;
+        let var = inner.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / inner.len() as f32;
+        var.sqrt() / mean
+    };
+    let (filtered, traced) = (spread(&image), spread(c.radiance()));
+    eprintln!("relative spread: binned {filtered:.4}, path tracing {traced:.4}");
+    assert!(
+        filtered < 0.35 * traced,
+        "binned {filtered:.4} against path tracing {traced:.4}"
+    );
+}
+
 /// A penumbra: the share of lit samples ramps from 0 to 1 across 64 pixels, so every
 /// window holds several proportions. The consistent mixing's error falls as the sample
 /// count grows (the paper's rises: each band's effective window shrinks with n).

@@ -16,7 +16,8 @@
 //! - ω_c = W_g·W_n · exp(−max(χ²_pix / 2ν_pix, χ²_patch / 2ν_patch)), the two tests of
 //!   `patches` on the bins: χ² = Σ_k (N_p − N_c)² / (N_p + N_c) plus, in each bin both
 //!   have samples in, the mean test max(0, t² − slack), t the difference of the two
-//!   mean luminances less [`MEAN_TOLERANCE`] of p's, over its standard error ((µ · mean)²
+//!   mean luminances less [`MEAN_TOLERANCE`] of p's (more in a bin that carries little
+//!   of p's light: [`MEAN_TOLERANCE_OF_LIGHT`]), over its standard error ((µ · mean)²
 //!   / 3 per sample); the patches' counts Ñ = N + w·N_ring with w = [`RING_SAMPLES`] /
 //!   N_p (at most 1). Degrees of freedom as p's bands and gaps would count them (in
 //!   `filter_group`), ν_patch that count less 1 (at least 1) and ν_pix that count plus
@@ -74,6 +75,16 @@ const ROWS: usize = 8;
 /// 0.0273, 0.0273, 0.0273, 0.0277; without any mean test `spheres` had 1.3 to 2.4 times
 /// the error at every count). Beyond it the test grows with the count as before.
 const MEAN_TOLERANCE: f32 = 0.5;
+
+/// The share of p's own light in a layer by which the mean test also forgives a bin's
+/// difference: in bin k the tolerance is τ + η · lum Σ R̂_p / lum Σ R̂_p,k, so that a
+/// difference in a bin that carries little of p's light, which changes p's estimate by
+/// at most η of it, does not reject the neighbour's every bin. On `water` at 128 spp a
+/// pixel of caustic light kept its 3 samples at 100 × its light because its 2 samples
+/// at 1/10 000 of it, in the bottom bin (which holds everything below it), were 10 ×
+/// dimmer than its neighbours' there: the mean test gave them a χ² of about 1 000
+/// (docs/filter.md, "The binned mixing": η = 0.01 and 0.03 measured).
+const MEAN_TOLERANCE_OF_LIGHT: f32 = 0.01;
 
 /// What the pixels' test adds to its count of degrees of freedom ν, where the patches'
 /// test takes ν − 1 (at least 1): the exponent is χ² / 2(ν + 2). With few samples
@@ -653,6 +664,21 @@ fn filter_group<L: LaneBits>(
     let ring = L::splat(RING_SAMPLES).div(n_p.max(one));
     let ring = ring.gt(one).select(one, ring);
     let ring2 = ring.mul(ring);
+    // The mean test's tolerance per bin, τ + η · lum Σ R̂_p / lum Σ R̂_p,k; none needed
+    // where p's samples in the bin carry no light (its f̂_s there is 0).
+    let mut own_r = [zero; BINS];
+    let mut r_p = zero;
+    for &k in bins {
+        own_r[k] = L::load_at(&g.values[g.value(base_p, LUM_R, k)..]);
+        r_p = r_p.add(own_r[k]);
+    }
+    let (tolerance, of_light) = (L::splat(MEAN_TOLERANCE), L::splat(MEAN_TOLERANCE_OF_LIGHT));
+    let mut tolerances = [tolerance; BINS];
+    for &k in bins {
+        let lit = own_r[k].gt(zero);
+        let forgiven = of_light.mul(r_p).div(lit.select(own_r[k], one));
+        tolerances[k] = lit.select(tolerance.add(forgiven), L::splat(f32::MAX));
+    }
     let (mut own_lum, mut patch_n, mut patch_var) = ([zero; BINS], [zero; BINS], [zero; BINS]);
     for &k in bins {
         own_lum[k] = L::load_at(&g.values[g.value(base_p, LUM_I, k)..]);
@@ -676,7 +702,7 @@ fn filter_group<L: LaneBits>(
     let gaps = near.xor(all);
     let not_black = L::splat_bits(!1);
     let mean_test = L::splat(3.0 / (context.mu * context.mu));
-    let (slack, tolerance) = (L::splat(MEAN_TEST_SLACK), L::splat(MEAN_TOLERANCE));
+    let slack = L::splat(MEAN_TEST_SLACK);
     let (two, infinity) = (L::splat(2.0), L::splat(f32::INFINITY));
     let pixel_dof_extra = L::splat(PIXEL_DOF_EXTRA);
     let tiny = f32x4::splat(f32::MIN_POSITIVE);
@@ -700,13 +726,16 @@ fn filter_group<L: LaneBits>(
                 let sum = a.add(b);
                 let counted = sum.gt(zero);
                 let d = a.sub(b);
-                // The mean test where both have samples: (|m_a − m_b| − τ m_a)² /
-                // (v_a (1/a + 1/b)) with v_a = (µ m_a)² / 3 and τ = MEAN_TOLERANCE.
+                // The mean test where both have samples: (|m_a − m_b| − τ_k m_a)² /
+                // (v_a (1/a + 1/b)) with v_a = (µ m_a)² / 3 and τ_k the bin's tolerance.
                 let (la, lb) = (own_lum[k], load::<L>(&g.values, g.value(base_c, LUM_I, k)));
                 let shared = a.gt(zero).and(b.gt(zero)).and(la.gt(zero));
-                // (|m_a − m_b| − τ m_a) · a b = |L_a b − L_b a| − τ L_a b, at least 0.
+                // (|m_a − m_b| − τ_k m_a) · a b = |L_a b − L_b a| − τ_k L_a b, at least 0.
                 let e = la.mul(b).sub(lb.mul(a));
-                let e = e.max(zero.sub(e)).sub(tolerance.mul(la).mul(b)).max(zero);
+                let e = e
+                    .max(zero.sub(e))
+                    .sub(tolerances[k].mul(la).mul(b))
+                    .max(zero);
                 // One division for both terms: 1 / (N_p + N_c) times b L_a² where both
                 // have samples.
                 let b_la2 = shared.select(b.mul(la).mul(la), one);
