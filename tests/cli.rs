@@ -810,7 +810,7 @@ fn eval_with_an_unknown_mixing_is_a_usage_error_that_names_the_mixings() {
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
         assert!(
             stderr(&o).contains(
-                r#"unknown mixing "bands": expected one of "consistent", "paper", "binned""#
+                r#"unknown mixing "bands": expected one of "binned", "consistent", "paper""#
             ),
             "{args:?}: {}",
             stderr(&o)

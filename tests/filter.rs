@@ -509,10 +509,9 @@ fn a_firefly_is_flagged_and_a_caustic_is_kept() {
 
 /// The bundled `bars` and `spheres` at 16 spp against a 1024-spp render of another seed
 /// (128 × 128 to keep the suite fast). Asserted: the Poisson filter beats the unfiltered
-/// image on both, and the cross-bilateral filter on `spheres`. On `bars` it does not beat
-/// the cross-bilateral filter (measured 0.0280 against 0.0248 with the consistent
-/// mixing, 0.0296 with the paper's); that result is reported in docs/filter.md and
-/// printed here, not asserted away.
+/// image and the cross-bilateral filter on both (measured on `bars`: 0.0204 against
+/// 0.0248 with the default, binned mixing; the consistent mixing, 0.0280 when
+/// measured, and the paper's, 0.0296, did not beat it).
 #[test]
 fn poisson_filter_on_rendered_bars_and_spheres_at_16_spp() {
     use piaf_tracer::{RenderControl, RenderSettings, Scene, render};
@@ -550,12 +549,10 @@ fn poisson_filter_on_rendered_bars_and_spheres_at_16_spp() {
             poisson < none,
             "{name}: Poisson {poisson} vs unfiltered {none}"
         );
-        if name == "spheres" {
-            assert!(
-                poisson < cross,
-                "{name}: Poisson {poisson} vs cross-bilateral {cross}"
-            );
-        }
+        assert!(
+            poisson < cross,
+            "{name}: Poisson {poisson} vs cross-bilateral {cross}"
+        );
     }
 }
 

@@ -30,14 +30,15 @@ pub enum MethodArg {
 /// `--mixing`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum MixingArg {
-    /// One similarity weight per window pixel for all its bands (consistent).
+    /// One similarity weight per window pixel for all its bands (consistent), on
+    /// fixed luminance bins: its cost does not grow with the sample count (the
+    /// default; docs/filter.md, "The binned mixing").
+    Binned,
+    /// The same estimator on each target's own bands: its cost grows with the clusters
+    /// of the window.
     Consistent,
     /// The paper's reading: each band by its Poisson-weighted count in the window.
     Paper,
-    /// The consistent mixing on fixed luminance bins: its cost does not grow with the
-    /// sample count, so it is faster where pixels hold many clusters (docs/filter.md,
-    /// "The binned mixing").
-    Binned,
 }
 
 impl MethodArg {
@@ -79,17 +80,18 @@ pub struct FilterArgs {
     /// (docs/filter.md, "Noise removal in front of OIDN").
     #[arg(long, conflicts_with = "no_rejection")]
     pub density: Option<u32>,
-    /// How the filtered luminance bands are mixed: `consistent` (the default, whose
-    /// error falls as the sample count grows), `paper` (the paper's reading, to
-    /// reproduce its results) or `binned` (the consistent estimator on fixed luminance
-    /// bins, whose cost does not grow with the sample count); docs/filter.md.
-    #[arg(long, value_enum, default_value_t = MixingArg::Consistent)]
+    /// How the filtered luminance bands are mixed: `binned` (the default: a consistent
+    /// estimator, whose error falls as the sample count grows, on fixed luminance bins,
+    /// whose cost does not grow with it), `consistent` (the same estimator on each
+    /// target's own bands, slower) or `paper` (the paper's reading, to reproduce its
+    /// results); docs/filter.md.
+    #[arg(long, value_enum, default_value_t = MixingArg::Binned)]
     pub mixing: MixingArg,
     /// Mix the filtered luminance bands by p's own sample counts, shrunk toward the
     /// window's by a prior worth τ samples (docs/filter.md); replaces --mixing.
     #[arg(long, value_name = "TAU", conflicts_with = "mixing")]
     pub mixture_prior: Option<f32>,
-    /// The consistent mixing compares a window pixel with the target through the
+    /// The binned and consistent mixings compare a window pixel with the target through the
     /// samples of the (2r + 1)² pixels around each (r in 0..=2; 0 compares the two
     /// pixels alone), which sees a shadow's edge that few samples per pixel cannot
     /// show; docs/filter.md, "The similarity test between patches".

@@ -27,9 +27,9 @@ pub struct EvalArgs {
     /// folder. `--out docs` regenerates the committed pages.
     #[arg(long, default_value_os_t = EvalOptions::default().out)]
     pub out: PathBuf,
-    /// The Poisson filter's mixing: consistent (the default's), binned or paper, to
+    /// The Poisson filter's mixing: binned (the default's), consistent or paper, to
     /// measure another than the default's; the pages then name it.
-    #[arg(long, default_value = "consistent")]
+    #[arg(long, default_value = "binned")]
     pub mixing: String,
 }
 

@@ -41,7 +41,7 @@ impl Default for EvalOptions {
             quick: false,
             scenes: SCENES.iter().map(|s| s.to_string()).collect(),
             out: PathBuf::from("out/eval"),
-            mixing: piaf_filter::Mixing::Consistent,
+            mixing: piaf_filter::FilterParams::paper().mixing,
         }
     }
 }

@@ -93,7 +93,7 @@ fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
 /// Every method of [`Method::available`], in order, on one render: its path-traced
 /// `image` and its `capture`, whose outlier bits the noise removal sets on the way. The
 /// Poisson filter mixes with `mixing` (`piaf eval --mixing`; the default's is
-/// [`Mixing::Consistent`]).
+/// [`Mixing::Binned`]).
 pub fn run_methods(
     capture: &mut Capture,
     image: &[[f32; 3]],

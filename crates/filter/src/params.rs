@@ -28,22 +28,22 @@ pub struct FilterParams {
     /// How the kernel clusters' filtered band means are mixed into the pixel
     /// (docs/filter.md, "Mixing the bands").
     pub mixing: Mixing,
-    /// The consistent mixing's similarity test compares the window pixel's and p's
-    /// patches of (2r + 1)² pixels, r = `patch_radius` in 0..=2 (0: the two pixels alone;
-    /// docs/filter.md, "The similarity test between patches"). The other mixings do not
-    /// use it.
+    /// The consistent and binned mixings' similarity test compares the window pixel's
+    /// and p's patches of (2r + 1)² pixels, r = `patch_radius` in 0..=2 (0: the two
+    /// pixels alone; docs/filter.md, "The similarity test between patches"). The other
+    /// mixings do not use it.
     pub patch_radius: u32,
 }
 
 impl FilterParams {
-    /// The paper's parameter values (σ = 11, µ = 0.5) with the default, consistent
+    /// The paper's parameter values (σ = 11, µ = 0.5) with the default, binned
     /// mixing; `Mixing::Paper` gives the paper's reading of step 4 as well.
     pub fn paper() -> Self {
         Self {
             window_px: 11,
             mu: 0.5,
             geometry: GeometryParams::default_for_window(11),
-            mixing: Mixing::Consistent,
+            mixing: Mixing::Binned,
             patch_radius: DEFAULT_PATCH_RADIUS,
         }
     }
@@ -57,8 +57,8 @@ impl FilterParams {
         }
     }
 
-    /// The patch radius the Poisson filter uses: `patch_radius` with the consistent
-    /// mixing, 0 with the others (which have no similarity test). The filter reads the
+    /// The patch radius the Poisson filter uses: `patch_radius` with the consistent and
+    /// binned mixings, 0 with the others (which have no similarity test). The filter reads the
     /// pixels up to σ/2 plus this many pixels away.
     pub fn patch_radius_used(&self) -> u32 {
         match self.mixing {
@@ -103,9 +103,9 @@ pub const MAX_PATCH_RADIUS: u32 = 2;
 /// The mixings that have a name (`--mixing`, `mixing=`); the mixture prior is given
 /// by its τ instead (`--mixture-prior`, `mixture_prior=`).
 pub const MIXING_NAMES: [(&str, Mixing); 3] = [
+    ("binned", Mixing::Binned),
     ("consistent", Mixing::Consistent),
     ("paper", Mixing::Paper),
-    ("binned", Mixing::Binned),
 ];
 
 /// The name of a mixing ([`MIXING_NAMES`]); `prior` for the mixture prior.
@@ -119,7 +119,7 @@ pub fn mixing_name(mixing: Mixing) -> &'static str {
 /// How the Poisson filter mixes p's bands (its kernel clusters) into one value.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Mixing {
-    /// The default, a consistent estimator: every window pixel c gets one weight
+    /// A consistent estimator on p's own bands: every window pixel c gets one weight
     /// ω_c = W_g·W_n·exp(−χ²_pc / 2ν_pc) for all its bands, from how far its counts per
     /// band and gap, and its mean in each band both have samples in, lie from p's (a χ²
     /// statistic with ν_pc degrees of freedom; by default also those of the patches
@@ -127,12 +127,12 @@ pub enum Mixing {
     /// over all bands, with each band's colour from p's own samples, shrunk toward the
     /// window's. One weight per pixel cannot tilt the mixture between bands, and as the
     /// sample count grows ω keeps only neighbours whose samples are distributed as p's
-    /// (docs/filter.md).
+    /// (docs/filter.md). Its work per target grows with the clusters of its window.
     Consistent,
-    /// The consistent mixing's estimator on fixed luminance bins instead of p's bands:
-    /// each pixel's histogram of its samples over the bins, and its patch's, is made
-    /// once, so that a target's work does not grow with the clusters of its window
-    /// (docs/filter.md, "The binned mixing").
+    /// The default: the consistent mixing's estimator on fixed luminance bins instead
+    /// of p's bands: each pixel's histogram of its samples over the bins, and its
+    /// patch's, is made once, so that a target's work does not grow with the clusters
+    /// of its window (docs/filter.md, "The binned mixing").
     Binned,
     /// The paper's reading (docs/filter.md): Σ_K Σ_c W·R̂ / Σ_K Σ_c W·N, each band
     /// in proportion to its Poisson-weighted count in the window. Biased by a factor

@@ -11,9 +11,10 @@
 //! ```
 //!
 //! Each capture is rendered here first (not timed). "piaf" is what `piaf filter` runs
-//! after opening: noise removal (the default d), the Poisson filter (σ = 11, consistent
-//! mixing) and the energy step; "binned" the same with the binned mixing
-//! (`--mixing binned`); "OIDN" is `piaf_filter::oidn` on the path-traced image with the
+//! after opening: noise removal (the default d), the Poisson filter (σ = 11, the default,
+//! binned mixing) and the energy step; "consistent" the same with the consistent mixing
+//! on each target's own bands (`--mixing consistent`, the default before the binned
+//! mixing); "OIDN" is `piaf_filter::oidn` on the path-traced image with the
 //! capture's albedo and normal (as `piaf filter --method oidn`: its CPU device and RT
 //! filter made at each call). Medians of three after one warm-up call of each.
 
@@ -56,7 +57,7 @@ fn capture_of(scene: &str, size: u32, spp: u32) -> Capture {
 
 struct Row {
     piaf: f64,
-    binned: f64,
+    consistent: f64,
     oidn: Option<f64>,
 }
 
@@ -67,11 +68,11 @@ fn measure(scene: &str, size: u32, spp: u32, sigma: u32) -> Row {
         ..FilterRequest::default()
     };
     let piaf = timed(|| filter_capture(&mut capture, &request).expect("filtering"));
-    let binned = FilterRequest {
-        mixing: piaf_filter::Mixing::Binned,
+    let consistent = FilterRequest {
+        mixing: piaf_filter::Mixing::Consistent,
         ..request
     };
-    let binned = timed(|| filter_capture(&mut capture, &binned).expect("filtering"));
+    let consistent = timed(|| filter_capture(&mut capture, &consistent).expect("filtering"));
     let oidn = piaf_filter::OIDN_AVAILABLE.then(|| {
         let image = capture.radiance().to_vec();
         timed(|| piaf_filter::oidn(&capture, &image).expect("OIDN"))
@@ -79,18 +80,22 @@ fn measure(scene: &str, size: u32, spp: u32, sigma: u32) -> Row {
     let clusters = capture.clusters().len() as f64 / capture.header().n_pixels() as f64;
     let ratio = |t: f64| oidn.map_or("–".to_string(), |o| format!("{:.2} ×", t / o));
     println!(
-        "| {scene} | {size}² | {spp} | {sigma} | {clusters:.1} | {piaf:.3} | {binned:.3} | {} | {} | {} |",
+        "| {scene} | {size}² | {spp} | {sigma} | {clusters:.1} | {piaf:.3} | {consistent:.3} | {} | {} | {} |",
         oidn.map_or("–".to_string(), |o| format!("{o:.3}")),
         ratio(piaf),
-        ratio(binned),
+        ratio(consistent),
     );
-    Row { piaf, binned, oidn }
+    Row {
+        piaf,
+        consistent,
+        oidn,
+    }
 }
 
 fn header(title: &str) {
     println!("\n{title}\n");
     println!(
-        "| scene | size | spp | σ | clusters per pixel | piaf s | binned s | OIDN s | piaf / OIDN | binned / OIDN |\n|---|---|---|---|---|---|---|---|---|---|"
+        "| scene | size | spp | σ | clusters per pixel | piaf s | consistent s | OIDN s | piaf / OIDN | consistent / OIDN |\n|---|---|---|---|---|---|---|---|---|---|"
     );
 }
 
@@ -111,9 +116,9 @@ fn main() {
     let at = |spp| measure("cornell", 256, spp, 11);
     let (c16, _, c256) = (at(16), at(64), at(256));
     println!(
-        "\ncost growth 16 → 256 spp on cornell 256²: piaf {:.2} × (target ≤ 1.5 ×), binned {:.2} ×, OIDN {}",
+        "\ncost growth 16 → 256 spp on cornell 256²: piaf {:.2} × (target ≤ 1.5 ×), consistent {:.2} ×, OIDN {}",
         c256.piaf / c16.piaf,
-        c256.binned / c16.binned,
+        c256.consistent / c16.consistent,
         match (c16.oidn, c256.oidn) {
             (Some(a), Some(b)) => format!("{:.2} ×", b / a),
             _ => "–".into(),

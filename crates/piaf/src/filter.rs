@@ -92,7 +92,7 @@ fn names<T>(list: &[(&str, T)]) -> String {
 }
 
 /// A filter's parameters. [`FilterRequest::default`] is the paper's setting with the
-/// consistent mixing.
+/// binned mixing.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FilterRequest {
     pub method: FilterMethod,

@@ -373,7 +373,7 @@ impl PyCapture {
 
     /// Noise removal, then the filter: the image as a new (height, width, 3) float32
     /// array, what `piaf filter` writes with the same options. Defaults are the
-    /// library's, `piaf.FILTER_DEFAULTS` (the paper's setting with the consistent
+    /// library's, `piaf.FILTER_DEFAULTS` (the paper's setting with the binned
     /// mixing; density None: the capture's samples per pixel clamped to 4..16). `method`:
     /// "poisson", "cross-bilateral", "oidn" (builds with the `oidn` feature) or "none";
     /// `mixing`: "consistent", "paper" or "binned"; `mixture_prior`: τ, replacing
