@@ -8,9 +8,10 @@
 //! rows y0 − 2h .. y1 + 2h with noise removal, y0 − h .. y1 + h without (its *halo*), and
 //! filters that copy as a capture of its own: each pixel's value is computed exactly as
 //! in the whole image, from the same inputs in the same order. With the binned mixing
-//! it also reads every cluster of the capture once, for where that mixing's bins lie
-//! (`piaf_filter::BinScales`, from the whole capture's light), which the copy's filter
-//! is given.
+//! (the default) the copy's filter is also given where that mixing's bins lie
+//! (`piaf_filter::BinScales`, from the whole capture's light): worked out once by a
+//! farm's driver and given to every band (`filter_band_with_bin_scales`), or else read
+//! by the band from every cluster of the capture.
 //!
 //! **What it cannot do alone.** Keeping the energy noise removal drops spreads it over
 //! the whole image (with widths that grow until the image's size, `piaf_filter`'s
@@ -78,9 +79,25 @@ fn filter_reach(sigma: u32, params: &FilterParams) -> u32 {
 }
 
 /// The rows `rows` of `request`'s image of `capture`, reading only those rows and their
-/// halo ([`band_halo`]). The capture is only read. Checks the invariants of the rows it
-/// reads (the checksums cover whole sections, which a band does not read).
+/// halo ([`band_halo`]), and, with the binned mixing, every cluster of the capture for
+/// where its bins lie ([`filter_band_with_bin_scales`] is given them instead). The
+/// capture is only read. Checks the invariants of the rows it reads (the checksums
+/// cover whole sections, which a band does not read).
 pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>) -> Result<Band> {
+    filter_band_with_bin_scales(capture, request, rows, None)
+}
+
+/// [`filter_band`], the binned mixing's bins placed by `bin_scales` where given
+/// (`piaf_filter::BinScales::of` the whole capture, worked out once for every band, so
+/// that a band reads only its rows and halo); `None` works them out from `capture`.
+/// Bands given other scales than the whole capture's are not of the whole filter's
+/// image: their source names the scales, so `stitch` refuses to mix them.
+pub fn filter_band_with_bin_scales(
+    capture: &Capture,
+    request: &FilterRequest,
+    rows: Range<u32>,
+    bin_scales: Option<&piaf_filter::BinScales>,
+) -> Result<Band> {
     let (params, rejection) = request.check(capture.header().samples_per_pixel)?;
     let halo = halo(request.sigma, &params, rejection.is_some());
     if request.method == FilterMethod::Oidn {
@@ -113,11 +130,15 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
         energy_keep: false,
         ..*request
     };
-    // The binned mixing places its bins by the light of the whole capture: a pass over
-    // all its clusters, which a band reads for that alone.
+    // The binned mixing places its bins by the light of the whole capture: given, or a
+    // pass over all its clusters, which a band reads for that alone.
     let bin_scales = (request.method == FilterMethod::Poisson
         && params.mixing == piaf_filter::Mixing::Binned)
-        .then(|| piaf_filter::BinScales::of(capture));
+        .then(|| {
+            bin_scales
+                .cloned()
+                .unwrap_or_else(|| piaf_filter::BinScales::of(capture))
+        });
     let whole = filter_after_noise_removal(
         &copy,
         &without_energy,
@@ -125,6 +146,7 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
         rejection,
         bin_scales.as_ref(),
     )?;
+    let bins = bin_scales.map_or(String::new(), |s| format!(" bins={:?}", s.log2_bottoms()));
     let w = width as usize;
     let band = (rows.start - filtered_rows.start) as usize * w
         ..(rows.end - filtered_rows.start) as usize * w;
@@ -144,7 +166,7 @@ pub fn filter_band(capture: &Capture, request: &FilterRequest, rows: Range<u32>)
         image: whole.image[band].to_vec(),
         rejected,
         source: format!(
-            "{}; {} sigma={} mu={} mixing={:?} patch radius={}; noise removal {rejection}; energy {}",
+            "{}; {} sigma={} mu={} mixing={:?}{bins} patch radius={}; noise removal {rejection}; energy {}",
             capture_id(capture),
             request.method.name(),
             request.sigma,
@@ -446,6 +468,49 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// A farm's driver works the binned mixing's bin scales out once and gives them to
+    /// every band: the stitched bands are the whole filter's image; a band given other
+    /// scales is refused beside the others, and scales of another layer count are an
+    /// error.
+    #[test]
+    fn bands_given_the_whole_captures_bin_scales_equal_the_whole_filter() {
+        let data = random_capture(11, 15, 3, 5, 24, 9);
+        let capture = Capture::from_data(&data).unwrap();
+        let request = FilterRequest::default();
+        assert_eq!(request.mixing, Mixing::Binned);
+        let whole = filter_capture(&mut Capture::from_data(&data).unwrap(), &request).unwrap();
+        let scales = piaf_filter::BinScales::of(&capture);
+        let given = |rows: Range<u32>, scales: &piaf_filter::BinScales| {
+            filter_band_with_bin_scales(&capture, &request, rows, Some(scales))
+        };
+        let bands = [
+            given(0..6, &scales).unwrap(),
+            given(6..15, &scales).unwrap(),
+        ];
+        assert_eq!(
+            bands[0].source,
+            filter_band(&capture, &request, 0..6).unwrap().source
+        );
+        let stitched = stitch(&capture, &bands).unwrap();
+        assert!(
+            stitched
+                .iter()
+                .zip(&whole.image)
+                .all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits))
+        );
+        let bottoms = scales.log2_bottoms();
+        let other = piaf_filter::BinScales::from_log2_bottoms(
+            &bottoms.iter().map(|b| b + 1.0).collect::<Vec<_>>(),
+        )
+        .unwrap();
+        let mixed = [given(0..6, &scales).unwrap(), given(6..15, &other).unwrap()];
+        assert!(stitch(&capture, &mixed).is_err());
+        let too_few = piaf_filter::BinScales::from_log2_bottoms(&bottoms[..2]).unwrap();
+        let e = given(0..6, &too_few).unwrap_err();
+        assert!(e.to_string().contains("bin scales for 2 layers"), "{e}");
+        assert!(piaf_filter::BinScales::from_log2_bottoms(&[f32::NAN]).is_none());
     }
 
     #[test]

@@ -30,7 +30,10 @@ pub use archive::{
     ArchiveCheck, Archived, PRECISION_NAMES, Precision, Unarchived, archive, check_archive,
     precision_from_name, unarchive,
 };
-pub use band::{Band, band_halo, filter_band, filter_band_file, parse_rows, stitch, stitch_files};
+pub use band::{
+    Band, band_halo, filter_band, filter_band_file, filter_band_with_bin_scales, parse_rows,
+    stitch, stitch_files,
+};
 pub use error::{Context, Error, ErrorKind, Result};
 pub use export::{Exported, export};
 pub use filter::{
@@ -58,7 +61,7 @@ pub use scenes::{BundledScene, bundled_scenes, load_scene};
 
 pub use piaf_archive::{ArchiveOptions, ArchiveSummary, StreamSummary};
 /// The types of the libraries below that appear in the parameters above.
-pub use piaf_filter::{Mixing, OIDN_AVAILABLE};
+pub use piaf_filter::{BinScales, Mixing, OIDN_AVAILABLE};
 pub use piaf_format::{Capture, CaptureStatistics, ClusterStatistics, SUMS_TAG};
 pub use piaf_rejection::{RejectionParams, default_density};
 pub use piaf_tracer::{ClusterParams, Estimator, GradientDifference, LightSampling, Sampler};

@@ -376,7 +376,7 @@ impl PyCapture {
     /// library's, `piaf.FILTER_DEFAULTS` (the paper's setting with the binned
     /// mixing; density None: the capture's samples per pixel clamped to 4..16). `method`:
     /// "poisson", "cross-bilateral", "oidn" (builds with the `oidn` feature) or "none";
-    /// `mixing`: "consistent", "paper" or "binned"; `mixture_prior`: τ, replacing
+    /// `mixing`: "binned", "consistent" or "paper"; `mixture_prior`: τ, replacing
     /// `mixing`; `patch_radius`: r of the patch test of the consistent and binned
     /// mixings (0..=2). The
     /// capture's own arrays are not changed. Releases the GIL while it runs.
@@ -424,6 +424,15 @@ impl PyCapture {
         image_to_py(py, filtered.width, filtered.height, filtered.image)
     }
 
+    /// Where the binned mixing (the default) places its luminance bins for this capture:
+    /// per layer, log2 of the luminance of its bottom lit bin's centre, from every
+    /// cluster of the capture (a pass over them all). A farm's driver works them out
+    /// once and gives them to every `filter_band`, so that each band reads only its
+    /// rows. Releases the GIL while it runs.
+    fn bin_scales(&self, py: Python<'_>) -> Vec<f32> {
+        py.detach(|| piaf::BinScales::of(&self.inner).log2_bottoms())
+    }
+
     /// The rows `first_row .. end_row` of what `filter` gives with the same options, as
     /// `piaf filter --rows` makes them: read from only those rows of the capture and the
     /// rows the windows reach, for a farm to filter a large image in bands. Returns
@@ -432,7 +441,10 @@ impl PyCapture {
     /// the same shape, one per layer of the capture; None when nothing is to be spread)
     /// and what it is a band of (capture and settings).
     /// `stitch` puts bands together into `filter`'s image, bit for bit. OIDN has no
-    /// bands. Releases the GIL while it runs.
+    /// bands. `bin_scales`: `bin_scales()` of this capture, worked out once for every
+    /// band (by a farm's driver), so that a band with the binned mixing reads only its
+    /// rows; None: the band works them out, reading every cluster. Releases the GIL
+    /// while it runs.
     #[pyo3(signature = (
         first_row,
         end_row,
@@ -445,6 +457,7 @@ impl PyCapture {
         patch_radius = FilterRequest::default().patch_radius,
         rejection = FilterRequest::default().rejection,
         energy_keep = FilterRequest::default().energy_keep,
+        bin_scales = None,
     ))]
     #[allow(clippy::too_many_arguments)] // One Python keyword argument each.
     fn filter_band<'py>(
@@ -461,7 +474,20 @@ impl PyCapture {
         patch_radius: u32,
         rejection: bool,
         energy_keep: bool,
+        bin_scales: Option<Vec<f32>>,
     ) -> PyResult<Bound<'py, PyTuple>> {
+        let bin_scales = match bin_scales {
+            Some(bottoms) => Some(
+                piaf::BinScales::from_log2_bottoms(&bottoms)
+                    .ok_or_else(|| {
+                        piaf::Error::parameter(format!(
+                            "bin_scales {bottoms:?} must be finite numbers (from Capture.bin_scales())"
+                        ))
+                    })
+                    .py()?,
+            ),
+            None => None,
+        };
         let request = filter_request(
             method,
             density,
@@ -474,7 +500,14 @@ impl PyCapture {
             energy_keep,
         )?;
         let band = py
-            .detach(|| piaf::filter_band(&self.inner, &request, first_row..end_row))
+            .detach(|| {
+                piaf::filter_band_with_bin_scales(
+                    &self.inner,
+                    &request,
+                    first_row..end_row,
+                    bin_scales.as_ref(),
+                )
+            })
             .py()?;
         let rows = band.rows().len() as u32;
         let image = image_to_py(py, band.width, rows, band.image)?;

@@ -134,6 +134,24 @@ def test_bands_stitched_in_any_order_equal_the_whole_filter(capture_path, option
     assert np.array_equal(bits(cap.stitch(bands)), bits(whole))
 
 
+def test_bands_given_the_bin_scales_once_equal_the_whole_filter(capture_path):
+    # What the farm's driver does: the binned mixing's bins worked out once, given to
+    # every band, which then reads only its rows.
+    cap = piaf.open(capture_path)
+    scales = cap.bin_scales()
+    assert len(scales) == cap.n_layers and all(np.isfinite(scales))
+    bands = [cap.filter_band(a, b, bin_scales=scales) for a, b in [(0, 9), (9, 20)]]
+    assert bands[0][3] == cap.filter_band(0, 9)[3]
+    assert np.array_equal(bits(cap.stitch(bands)), bits(cap.filter()))
+    shifted = [s + 1.0 for s in scales]
+    with pytest.raises(piaf.InputError):
+        cap.stitch([bands[0], cap.filter_band(9, 20, bin_scales=shifted)])
+    with pytest.raises(piaf.ParameterError, match="finite"):
+        cap.filter_band(0, 9, bin_scales=[float("nan")] * cap.n_layers)
+    with pytest.raises(piaf.ParameterError, match="bin scales for"):
+        cap.filter_band(0, 9, bin_scales=scales[:-1])
+
+
 def test_bands_that_do_not_tile_or_cannot_be_are_refused(capture_path):
     cap = piaf.open(capture_path)
     with pytest.raises(piaf.ParameterError, match="not a band"):

@@ -116,6 +116,26 @@ impl BinScales {
                 .collect(),
         )
     }
+
+    /// Per layer, log2 of the luminance of the centre of its bottom lit bin: what
+    /// [`BinScales::from_log2_bottoms`] takes back, so that a farm's driver can work
+    /// them out once and give them to every band's task.
+    pub fn log2_bottoms(&self) -> Vec<f32> {
+        self.0.iter().map(|s| s.lowest).collect()
+    }
+
+    /// The scales of [`BinScales::log2_bottoms`]; `None` if one is not finite.
+    pub fn from_log2_bottoms(bottoms: &[f32]) -> Option<Self> {
+        bottoms
+            .iter()
+            .all(|b| b.is_finite())
+            .then(|| Self(bottoms.iter().map(|&lowest| BinScale { lowest }).collect()))
+    }
+
+    /// The number of layers these scales are of.
+    pub fn n_layers(&self) -> usize {
+        self.0.len()
+    }
 }
 
 /// Where a layer's bins lie: bin position x = (log2 m − `lowest`) · BINS_PER_OCTAVE + 1

@@ -212,10 +212,16 @@ class Capture:
         mixture_prior: Optional[float] = None,
         rejection: bool = ...,
         energy_keep: bool = ...,
+        bin_scales: Optional[Sequence[float]] = None,
     ) -> Band:
         """Rows first_row..end_row of `filter`'s image, read from only those rows and
         their halo, as `piaf filter --rows` makes them: (first_row, image before the
-        energy step, rejected energy per layer or None, source). Releases the GIL."""
+        energy step, rejected energy per layer or None, source). `bin_scales`:
+        `bin_scales()`, worked out once for every band, else each band reads every
+        cluster for them (the binned mixing). Releases the GIL."""
+    def bin_scales(self) -> list[float]:
+        """Where the binned mixing places its bins: per layer, log2 of the luminance of
+        its bottom lit bin's centre, from every cluster (a pass over them all)."""
     def stitch(self, bands: Sequence[Band]) -> npt.NDArray[np.float32]:
         """The image bands of `filter_band` make together (every row once, any order):
         `filter`'s image, bit for bit."""

@@ -228,7 +228,9 @@ def filter(
     """Filters the capture at `capture` in `bands` bands of rows on Ray and stitches
     them; returns the (height, width, 3) float32 image `Capture.filter(**options)`
     gives, and writes it to the EXR `out` when given. Every worker opens the capture at
-    the same (absolute) path and reads only its band's rows and halo. `verify` checks
+    the same (absolute) path and reads only its band's rows and halo: where the bins
+    of the binned mixing (the default) lie is worked out here once, from every cluster
+    (`Capture.bin_scales`), and given to every band. `verify` checks
     every checksum of the capture here first (reading it whole); without it each band
     checks the invariants of the rows it reads. `progress(done, total)` is called as
     bands finish. Ray as in `render`.
@@ -240,6 +242,9 @@ def filter(
     if verify:
         opened.verify()
     rows = split_rows(opened.height, bands)
+    settings = {**piaf.FILTER_DEFAULTS, **options}
+    if settings["method"] == "poisson" and settings["mixing"] == "binned" and settings.get("mixture_prior") is None:
+        options = {**options, "bin_scales": opened.bin_scales()}
     started_here = not ray.is_initialized()
     if started_here:
         ray.init(address=address, num_cpus=num_cpus, log_to_driver=False)
