@@ -197,27 +197,7 @@ fn a_rare_bright_band_keeps_its_share_at_256_spp() {
 #[test]
 fn the_binned_mixing_averages_light_its_pixels_cluster_differently() {
     let irr = |_, _, rng: &mut SampleStream| 0.25 * 16f32.powf(rng.uniform());
-    let c = plane(32, 32, 256, |_, _| 0.5, irr);
-    let params = FilterParams {
-        mixing: Mixing::Binned,
-        ..FilterParams::paper()
-    };
-    let image = filter(&c, Method::Poisson, &params).unwrap();
-    let spread = |img: &[[f32; 3]]| {
-        let inner: Vec<f32> = (8..24)
-            .flat_map(|y| (8..24).map(move |x| y * 32 + x))
-            .map(|p| lum(img[p]))
-            .collect();
-        let mean = inner.iter().sum::<f32>() / inner.len() as f32;
-        let var = inner.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / inner.len() as f32;
-        var.sqrt() / mean
-    };
-    let (filtered, traced) = (spread(&image), spread(c.radiance()));
-    eprintln!("relative spread: binned {filtered:.4}, path tracing {traced:.4}");
-    assert!(
-        filtered < 0.35 * traced,
-        "binned {filtered:.4} against path tracing {traced:.4}"
-    );
+    binned_spreads_light_below(0.35, irr);
 }
 
 /// Half of every pixel's samples are lit (at 1000), half are nearly black, at a
@@ -238,6 +218,13 @@ fn the_binned_mixing_is_not_stopped_by_light_too_dim_to_matter() {
             1e-6 * 10f32.powf(5.0 * h as f32 / 1000.0)
         }
     };
+    binned_spreads_light_below(0.35, irr);
+}
+
+/// A 32 × 32 plane of texture 0.5 at 256 spp with irradiance `irr`, filtered with the
+/// binned mixing: the relative spread (standard deviation over mean) of the luminance
+/// of its 16 × 16 middle pixels must be below `share` of the path-traced image's.
+fn binned_spreads_light_below(share: f32, irr: impl Fn(u32, u32, &mut SampleStream) -> f32) {
     let c = plane(32, 32, 256, |_, _| 0.5, irr);
     let params = FilterParams {
         mixing: Mixing::Binned,
@@ -256,7 +243,7 @@ fn the_binned_mixing_is_not_stopped_by_light_too_dim_to_matter() {
     let (filtered, traced) = (spread(&image), spread(c.radiance()));
     eprintln!("relative spread: binned {filtered:.4}, path tracing {traced:.4}");
     assert!(
-        filtered < 0.35 * traced,
+        filtered < share * traced,
         "binned {filtered:.4} against path tracing {traced:.4}"
     );
 }
