@@ -195,6 +195,7 @@ class Capture:
         mu: float = ...,
         mixing: str = ...,
         mixture_prior: Optional[float] = None,
+        patch_radius: int = ...,
         rejection: bool = ...,
         energy_keep: bool = ...,
     ) -> npt.NDArray[np.float32]:
@@ -210,6 +211,7 @@ class Capture:
         mu: float = ...,
         mixing: str = ...,
         mixture_prior: Optional[float] = None,
+        patch_radius: int = ...,
         rejection: bool = ...,
         energy_keep: bool = ...,
         bin_scales: Optional[Sequence[float]] = None,
