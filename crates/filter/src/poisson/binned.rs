@@ -131,11 +131,6 @@ impl BinScales {
             .all(|b| b.is_finite())
             .then(|| Self(bottoms.iter().map(|&lowest| BinScale { lowest }).collect()))
     }
-
-    /// The number of layers these scales are of.
-    pub fn n_layers(&self) -> usize {
-        self.0.len()
-    }
 }
 
 /// Where a layer's bins lie: bin position x = (log2 m − `lowest`) · BINS_PER_OCTAVE + 1
