@@ -29,7 +29,7 @@ pub struct EvalArgs {
     pub out: PathBuf,
     /// The Poisson filter's mixing: binned (the default's), consistent or paper, to
     /// measure another than the default's; the pages then name it.
-    #[arg(long, default_value = "binned")]
+    #[arg(long, default_value_t = piaf::mixing_name(EvalOptions::default().mixing).to_string())]
     pub mixing: String,
 }
 

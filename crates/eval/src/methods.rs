@@ -70,13 +70,13 @@ impl Method {
     }
 }
 
-/// One method's image of a render, and the time its own stages took.
 /// The name (`piaf eval --mixing`) of a mixing other than the default, which the pages
 /// then state; `None` for the default.
 pub fn mixing_note(mixing: Mixing) -> Option<&'static str> {
     (mixing != FilterParams::paper().mixing).then(|| piaf_filter::mixing_name(mixing))
 }
 
+/// One method's image of a render, and the time its own stages took.
 pub struct MethodRun {
     pub method: Method,
     pub image: Vec<[f32; 3]>,

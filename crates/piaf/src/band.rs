@@ -409,9 +409,10 @@ mod tests {
                 energy_keep: false,
                 ..FilterRequest::default()
             },
-            // Bins placed by the light of the whole capture, which a band does not hold.
+            // The default, binned mixing places its bins by the light of the whole
+            // capture, which a band does not hold; the consistent mixing has none.
             FilterRequest {
-                mixing: Mixing::Binned,
+                mixing: Mixing::Consistent,
                 ..FilterRequest::default()
             },
             FilterRequest {
