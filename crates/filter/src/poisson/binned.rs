@@ -39,14 +39,13 @@
 
 use piaf_format::{ClusterStatistics, luminance};
 use rayon::prelude::*;
-use wide::f32x4;
 
 use super::gather::MEAN_TEST_SLACK;
 use super::lanes::LaneBits;
 use super::layer::{BLACK, Layer, f_s_of};
 use super::patches::RING_SAMPLES;
 use super::target::COLOUR_PRIOR;
-use crate::geometry::{Geometry, exp_neg};
+use crate::geometry::Geometry;
 use crate::simd::Instructions;
 
 /// Luminance bins per pixel layer: bin 0 for black samples, then [`BINS_PER_OCTAVE`] to
@@ -56,8 +55,8 @@ pub(super) const BINS: usize = 16;
 pub(super) const BINS_PER_OCTAVE: f32 = 1.0;
 
 /// The rows of a pixel's histogram, each [`BINS`] long: N, Σ Î (three), lum Σ R̂,
-/// lum Σ Î·T (T the pixel's texel), which a window sums; lum Σ Î and the patch's N,
-/// which the tests compare.
+/// lum Σ Î·T (T the pixel's texel), which a window sums; lum Σ Î and the N of the patch
+/// ring (the patch less the pixel), which the tests compare.
 const N: usize = 0;
 const IRRADIANCE: usize = 1;
 const LUM_R: usize = 4;
@@ -65,7 +64,7 @@ const LUM_LIT: usize = 5;
 /// The rows a window adds up.
 const SUMMED: usize = 6;
 const LUM_I: usize = 6;
-const PATCH_N: usize = 7;
+const RING_N: usize = 7;
 const ROWS: usize = 8;
 
 /// The difference of two means in a bin the mean test forgives, as a share of p's: a
@@ -384,7 +383,8 @@ fn filter_piece_with<L: LaneBits>(
         for group in 0..groups {
             let at = ((y - y0) * groups + group) * window * GROUP;
             let out = &mut s.geometry[at..at + window * GROUP];
-            group_geometry(context, (x0 + group * GROUP, y), x1, out);
+            let xg = x0 + group * GROUP;
+            group_geometry::<L>(context.geometry, (w, ht), half, (xg, y), x1, out);
         }
     }
     let mut out = vec![[0.0f32; 3]; (y1 - y0) * (x1 - x0)];
@@ -472,8 +472,9 @@ fn fill_grid(
     g.patch_occupied.clone_from(&g.occupied);
 }
 
-/// The patch row of the histograms of the pixels in `columns` and `rows`: N summed over
-/// the patch (`Geometry::patch_exclusions`), and the bins in use there.
+/// The ring row of the histograms of the pixels in `columns` and `rows`: N summed over
+/// the patch (`Geometry::patch_exclusions`) less the pixel's own, and the bins in use
+/// in the patch.
 #[inline(always)]
 fn patch_sums(
     context: &Context,
@@ -528,9 +529,12 @@ fn patch_sums(
             }
         }
         g.patch_occupied[cell..cell + n].copy_from_slice(occupied);
+        // The ring: the patch less the pixel itself, which the tests take apart.
         for k in 0..BINS {
-            let at = g.value(base, PATCH_N, k);
-            g.values[at..at + n].copy_from_slice(&sums[k * n..][..n]);
+            let (own, at) = (g.value(base, N, k), g.value(base, RING_N, k));
+            for j in 0..n {
+                g.values[at + j] = sums[k * n + j] - g.values[own + j];
+            }
         }
     }
 }
@@ -538,10 +542,90 @@ fn patch_sums(
 /// −ln W_g·W_n between targets (xg, y) … (xg + 7, y) and their window pixels, per
 /// window offset (row after row) one per lane, into `out` (`Geometry::exponent`); +∞
 /// past the image, at the target itself (whose own samples enter apart) and in lanes
-/// past `x1`.
-fn group_geometry(context: &Context, (xg, y): (usize, usize), x1: usize, out: &mut [f32]) {
-    let (w, ht) = context.size;
-    let half = context.half as isize;
+/// past `x1`. Where every lane's window columns lie in the image, on eight lanes at
+/// once: the same operations as `Geometry::exponent` in the same order, so the same
+/// values to the bit (there were four divisions a pair, a tenth of the filter's time).
+#[inline(always)]
+fn group_geometry<L: LaneBits>(
+    geometry: &Geometry,
+    (w, ht): (usize, usize),
+    half: usize,
+    (xg, y): (usize, usize),
+    x1: usize,
+    out: &mut [f32],
+) {
+    if xg < half || xg + GROUP + half > w || xg + GROUP > x1 {
+        return group_geometry_scalar(geometry, (w, ht), half, (xg, y), x1, out);
+    }
+    let g = &geometry.params;
+    let at = y * w + xg;
+    let d_p = L::load_at(&geometry.depth[at..]);
+    let n_p = normals::<L>(&geometry.normal[at..]);
+    let zero = L::splat(0.0);
+    let infinity = L::splat(f32::INFINITY);
+    let p_hit = d_p.gt(zero);
+    let spatial_scale = 2.0 * g.spatial_sigma_px * g.spatial_sigma_px;
+    let depth_scale = L::splat(2.0 * g.depth_sigma * g.depth_sigma);
+    let normal_scale = L::splat(2.0 * g.normal_sigma * g.normal_sigma);
+    let side = 2 * half + 1;
+    for (row, dy) in (-(half as isize)..=half as isize).enumerate() {
+        let out = &mut out[row * side * GROUP..][..side * GROUP];
+        let cy = y as isize + dy;
+        if cy < 0 || cy >= ht as isize {
+            out.fill(f32::INFINITY);
+            continue;
+        }
+        for (column, dx) in (-(half as isize)..=half as isize).enumerate() {
+            let out = &mut out[column * GROUP..][..GROUP];
+            if (dx, dy) == (0, 0) {
+                out.fill(f32::INFINITY);
+                continue;
+            }
+            let c = ((cy as usize * w + xg) as isize + dx) as usize;
+            let d_c = L::load_at(&geometry.depth[c..]);
+            let n_c = normals::<L>(&geometry.normal[c..]);
+            let spatial = L::splat((dx * dx + dy * dy) as f32 / spatial_scale);
+            let rel = d_p.sub(d_c).div(p_hit.select(d_p, L::splat(1.0)));
+            let depth = p_hit.select(rel.mul(rel).div(depth_scale), zero);
+            let (d0, d1, d2) = (n_p[0].sub(n_c[0]), n_p[1].sub(n_c[1]), n_p[2].sub(n_c[2]));
+            let dn2 = d0.mul(d0).add(d1.mul(d1)).add(d2.mul(d2));
+            let e = spatial.add(depth).add(dn2.div(normal_scale));
+            // Depth 0 means no sample hit anything: such pixels only match each other.
+            let c_hit = d_c.gt(zero);
+            let same = p_hit.xor(c_hit).xor(L::splat_bits(!0));
+            same.select(e, infinity).store_at(out);
+        }
+    }
+}
+
+/// The first eight normals of `n`, one channel to a vector.
+#[inline(always)]
+fn normals<L: LaneBits>(n: &[[f32; 3]]) -> [L; 3] {
+    // (No closures over lanes: a closure is not compiled for the instruction set of the
+    // function it is in.)
+    let mut planes = [[0.0f32; GROUP]; 3];
+    for (t, n) in n[..GROUP].iter().enumerate() {
+        for ch in 0..3 {
+            planes[ch][t] = n[ch];
+        }
+    }
+    [
+        L::load_at(&planes[0]),
+        L::load_at(&planes[1]),
+        L::load_at(&planes[2]),
+    ]
+}
+
+/// [`group_geometry`] one pair at a time, near the image's edges.
+fn group_geometry_scalar(
+    geometry: &Geometry,
+    (w, ht): (usize, usize),
+    half: usize,
+    (xg, y): (usize, usize),
+    x1: usize,
+    out: &mut [f32],
+) {
+    let half = half as isize;
     out.fill(f32::INFINITY);
     for t in 0..(x1 - xg).min(GROUP) {
         let (x, p) = (xg + t, y * w + xg + t);
@@ -552,12 +636,40 @@ fn group_geometry(context: &Context, (xg, y): (usize, usize), x1: usize, out: &m
                 let inside = cx >= 0 && cy >= 0 && cx < w as isize && cy < ht as isize;
                 if inside && (dx, dy) != (0, 0) {
                     let c = cy as usize * w + cx as usize;
-                    out[o * GROUP + t] = context.geometry.exponent(p, c, dx as i32, dy as i32);
+                    out[o * GROUP + t] = geometry.exponent(p, c, dx as i32, dy as i32);
                 }
                 o += 1;
             }
         }
     }
+}
+
+/// `geometry::exp_neg` on eight lanes: the same operations in the same order, so the
+/// same values to the bit (on four lanes at a time, half the instructions).
+#[inline(always)]
+fn exp_neg<L: LaneBits>(x: L) -> L {
+    let in_range = x.le(L::splat(87.0));
+    let y = x.xor(L::splat(-0.0)).max(L::splat(-87.0));
+    // y = n ln 2 + r, |r| ≤ ln 2 / 2.
+    let n = y.mul(L::splat(std::f32::consts::LOG2_E)).round_to_bits();
+    let nf = n.bits_to_float();
+    let r = y
+        .sub(nf.mul(L::splat(0.693_359_4)))
+        .sub(nf.mul(L::splat(-2.121_944_4e-4)));
+    let mut p = L::splat(1.987_569_1e-4);
+    for c in [
+        1.398_199_9e-3,
+        8.333_452e-3,
+        4.166_579_6e-2,
+        0.166_666_65,
+        0.5,
+    ] {
+        p = p.mul(r).add(L::splat(c));
+    }
+    let e_r = p.mul(r).mul(r).add(r).add(L::splat(1.0));
+    // 2^n from the exponent bits: n ≥ −126 here, so always a normal number.
+    let two_n = n.add_bits(L::splat_bits(127)).shl_bits::<23>();
+    e_r.mul(two_n).and(in_range)
 }
 
 /// Values `at..at + 8` of `values`, which `filter_group` has checked lie within the
@@ -695,11 +807,19 @@ fn filter_group<L: LaneBits>(
         tolerances[k] = lit.select(tolerance.add(forgiven), L::splat(f32::MAX));
     }
     let (mut own_lum, mut patch_n, mut patch_var) = ([zero; BINS], [zero; BINS], [zero; BINS]);
+    // What the mean test takes of p alone, per bin: where p has samples of light, τ_k L_p
+    // and its factor 3a/µ² (the same products as in the test, made once).
+    let (mut own_lit, mut tolerance_lum, mut own_mean_test) =
+        ([zero; BINS], [zero; BINS], [zero; BINS]);
+    let mean_test = L::splat(3.0 / (context.mu * context.mu));
     for &k in bins {
         own_lum[k] = L::load_at(&g.values[g.value(base_p, LUM_I, k)..]);
+        own_lit[k] = own_n[k].gt(zero).and(own_lum[k].gt(zero));
+        tolerance_lum[k] = tolerances[k].mul(own_lum[k]);
+        own_mean_test[k] = mean_test.mul(own_n[k]);
         // p's patch ring: its patch's count less its own (none with r = 0).
         let ring_n = if patches {
-            L::load_at(&g.values[g.value(base_p, PATCH_N, k)..]).sub(own_n[k])
+            L::load_at(&g.values[g.value(base_p, RING_N, k)..])
         } else {
             zero
         };
@@ -716,11 +836,11 @@ fn filter_group<L: LaneBits>(
         .and(all);
     let gaps = near.xor(all);
     let not_black = L::splat_bits(!1);
-    let mean_test = L::splat(3.0 / (context.mu * context.mu));
+    let magnitude = L::splat_bits(0x7fff_ffff);
     let slack = L::splat(MEAN_TEST_SLACK);
     let (two, infinity) = (L::splat(2.0), L::splat(f32::INFINITY));
     let pixel_dof_extra = L::splat(PIXEL_DOF_EXTRA);
-    let tiny = f32x4::splat(f32::MIN_POSITIVE);
+    let tiny = L::splat(f32::MIN_POSITIVE);
     // Only the offsets in `weighed` are read, each written first.
     omega.resize(side * side * GROUP, 0.0);
     weighed.clear();
@@ -744,23 +864,19 @@ fn filter_group<L: LaneBits>(
                 // The mean test where both have samples: (|m_a − m_b| − τ_k m_a)² /
                 // (v_a (1/a + 1/b)) with v_a = (µ m_a)² / 3 and τ_k the bin's tolerance.
                 let (la, lb) = (own_lum[k], load::<L>(&g.values, g.value(base_c, LUM_I, k)));
-                let shared = a.gt(zero).and(b.gt(zero)).and(la.gt(zero));
+                let shared = own_lit[k].and(b.gt(zero));
                 // (|m_a − m_b| − τ_k m_a) · a b = |L_a b − L_b a| − τ_k L_a b, at least 0.
                 let e = la.mul(b).sub(lb.mul(a));
-                let e = e
-                    .max(zero.sub(e))
-                    .sub(tolerances[k].mul(la).mul(b))
-                    .max(zero);
+                let e = e.and(magnitude).sub(tolerance_lum[k].mul(b)).max(zero);
                 // One division for both terms: 1 / (N_p + N_c) times b L_a² where both
                 // have samples.
                 let b_la2 = shared.select(b.mul(la).mul(la), one);
                 let inverse = one.div(counted.select(sum, one).mul(b_la2));
                 pixel = pixel.add(d.mul(d).mul(b_la2).mul(inverse).and(counted));
-                let t2 = mean_test.mul(a).mul(e).mul(e).mul(inverse);
+                let t2 = own_mean_test[k].mul(e).mul(e).mul(inverse);
                 pixel = pixel.add(t2.sub(slack).max(zero).and(shared));
                 if patches {
-                    let c_patch = load::<L>(&g.values, g.value(base_c, PATCH_N, k));
-                    let ring_b = c_patch.sub(b);
+                    let ring_b = load::<L>(&g.values, g.value(base_c, RING_N, k));
                     let var = patch_var[k].add(b).add(ring2.mul(ring_b));
                     let in_patch = var.gt(zero);
                     let d = patch_n[k].sub(b.add(ring.mul(ring_b)));
@@ -783,13 +899,8 @@ fn filter_group<L: LaneBits>(
             let patch_dof = two.mul(popcount(patch_terms).sub(one).max(one));
             let e = pixel.div(pixel_dof).max(patch.div(patch_dof));
             let e = weighable.select(e_g.add(e), infinity);
-            let mut halves = [f32x4::ZERO; 2];
-            e.store(&mut halves);
-            for h in &mut halves {
-                let weight = exp_neg(*h);
-                *h = weight & weight.simd_ge(tiny);
-            }
-            let weight = L::load(&halves);
+            let weight = exp_neg::<L>(e);
+            let weight = weight.and(tiny.le(weight));
             if weight.gt(zero).any() {
                 weight.store_at(&mut omega[o * GROUP..]);
                 weighed.push((o, base_c));
@@ -889,4 +1000,116 @@ fn finish(
         return None;
     }
     Some(num.map(|v| (v / den) as f32))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::GeometryParams;
+    use crate::poisson::lanes::F4x2;
+
+    /// A little generator of numbers in [0, 1), for the buffers below.
+    fn uniform(state: &mut u64) -> f32 {
+        *state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*state >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    /// The eight-lane `exp_neg` gives `geometry::exp_neg`'s values to the bit, on both
+    /// instruction sets, past 87 and for +∞ and NaN too.
+    #[test]
+    fn eight_lane_exp_neg_is_the_four_lane_one() {
+        let mut state = 3;
+        let mut xs: Vec<f32> = vec![0.0, -0.0, 1e-30, 86.99, 87.0, 87.01, 200.0];
+        xs.extend([f32::INFINITY, f32::NAN, f32::MIN_POSITIVE]);
+        xs.extend((0..4000).map(|_| 90.0 * uniform(&mut state)));
+        xs.resize(xs.len().next_multiple_of(GROUP), 1.0);
+        for x in xs.chunks(GROUP) {
+            let want: Vec<u32> = x
+                .chunks(4)
+                .flat_map(|q| {
+                    crate::geometry::exp_neg(wide::f32x4::new(q.try_into().unwrap())).to_array()
+                })
+                .map(f32::to_bits)
+                .collect();
+            let mut got = [0.0f32; GROUP];
+            exp_neg(F4x2::load_at(x)).store_at(&mut got);
+            assert_eq!(got.map(f32::to_bits).to_vec(), want, "baseline, {x:?}");
+            #[cfg(target_arch = "x86_64")]
+            if crate::simd::Instructions::detect().x86_64_v3() {
+                #[target_feature(enable = "avx2,fma,bmi1,bmi2")]
+                fn eight(x: &[f32], out: &mut [f32]) {
+                    use crate::poisson::lanes::F8;
+                    exp_neg(F8::load_at(x)).store_at(out);
+                }
+                // SAFETY: the CPU has every feature `eight` is compiled for.
+                #[allow(unsafe_code)]
+                unsafe {
+                    eight(x, &mut got)
+                };
+                assert_eq!(got.map(f32::to_bits).to_vec(), want, "AVX, {x:?}");
+            }
+        }
+    }
+
+    /// Every group's window geometry on eight lanes is what `Geometry::exponent` gives
+    /// one pair at a time, to the bit: on surfaces of random depths and normals with
+    /// pixels that hit nothing among them, for groups inside the image, at its edges and
+    /// cut short by the piece.
+    #[test]
+    fn eight_lane_geometry_is_the_pairwise_one() {
+        let (w, ht, half) = (40, 17, 5);
+        let mut state = 11;
+        let depth: Vec<f32> = (0..w * ht)
+            .map(|_| {
+                let d = uniform(&mut state);
+                if d < 0.1 { 0.0 } else { 1.0 + 3.0 * d }
+            })
+            .collect();
+        let normal: Vec<[f32; 3]> = (0..w * ht)
+            .map(|_| [0, 1, 2].map(|_| 2.0 * uniform(&mut state) - 1.0))
+            .collect();
+        let geometry = Geometry {
+            normal: &normal,
+            depth: &depth,
+            params: GeometryParams::default_for_window(2 * half as u32 + 1),
+        };
+        let window = (2 * half + 1) * (2 * half + 1) * GROUP;
+        let mut lanes_used = 0;
+        for y in 0..ht {
+            for (xg, x1) in [(0, w), (8, w), (16, w), (24, w), (32, w), (8, 20), (24, 32)] {
+                let mut want = vec![0.0; window];
+                group_geometry_scalar(&geometry, (w, ht), half, (xg, y), x1, &mut want);
+                let bits = |v: &[f32]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                let mut got = vec![0.0; window];
+                group_geometry::<F4x2>(&geometry, (w, ht), half, (xg, y), x1, &mut got);
+                assert_eq!(bits(&got), bits(&want), "group at ({xg}, {y}), x1 = {x1}");
+                #[cfg(target_arch = "x86_64")]
+                if crate::simd::Instructions::detect().x86_64_v3() {
+                    #[target_feature(enable = "avx2,fma,bmi1,bmi2")]
+                    fn eight(geometry: &Geometry, at: [usize; 6], out: &mut [f32]) {
+                        let [w, ht, half, xg, y, x1] = at;
+                        let at = ((w, ht), half, (xg, y), x1);
+                        group_geometry::<crate::poisson::lanes::F8>(
+                            geometry, at.0, at.1, at.2, at.3, out,
+                        );
+                    }
+                    // SAFETY: the CPU has every feature `eight` is compiled for.
+                    #[allow(unsafe_code)]
+                    unsafe {
+                        eight(&geometry, [w, ht, half, xg, y, x1], &mut got)
+                    };
+                    assert_eq!(
+                        bits(&got),
+                        bits(&want),
+                        "AVX, group at ({xg}, {y}), x1 = {x1}"
+                    );
+                }
+                lanes_used += usize::from(xg >= half && xg + GROUP + half <= w && xg + GROUP <= x1);
+            }
+        }
+        // The eight-lane path ran for five of the seven groups of every row.
+        assert_eq!(lanes_used, 5 * ht);
+    }
 }

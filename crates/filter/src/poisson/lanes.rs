@@ -6,10 +6,6 @@ use wide::{f32x4, i32x4, u32x4};
 
 /// The operations χ² needs, on four lanes or eight.
 pub(super) trait Lanes: Copy + Default {
-    /// The first vectors of `v` (one for four lanes, two for eight) as one.
-    fn load(v: &[f32x4]) -> Self;
-    /// Writes the lanes over the first vectors of `out`.
-    fn store(self, out: &mut [f32x4]);
     fn splat(v: f32) -> Self;
     fn add(self, o: Self) -> Self;
     fn sub(self, o: Self) -> Self;
@@ -48,19 +44,15 @@ pub(super) trait LaneBits: Lanes {
     fn shr_bits<const S: i32>(self) -> Self;
     /// The lanes' bits, read as signed integers, converted to floats.
     fn bits_to_float(self) -> Self;
+    /// Each lane rounded to the nearest integer (ties to even), as its bits.
+    fn round_to_bits(self) -> Self;
+    /// All ones where the lane is at most `o`'s.
+    fn le(self, o: Self) -> Self;
     /// Whether any lane has its sign bit set (a mask from [`Lanes::gt`]).
     fn any(self) -> bool;
 }
 
 impl Lanes for f32x4 {
-    #[inline(always)]
-    fn load(v: &[f32x4]) -> Self {
-        v[0]
-    }
-    #[inline(always)]
-    fn store(self, out: &mut [f32x4]) {
-        out[0] = self;
-    }
     #[inline(always)]
     fn splat(v: f32) -> Self {
         f32x4::splat(v)
@@ -105,14 +97,6 @@ impl Lanes for f32x4 {
 pub(super) struct F4x2([f32x4; 2]);
 
 impl Lanes for F4x2 {
-    #[inline(always)]
-    fn load(v: &[f32x4]) -> Self {
-        Self([v[0], v[1]])
-    }
-    #[inline(always)]
-    fn store(self, out: &mut [f32x4]) {
-        out[..2].copy_from_slice(&self.0);
-    }
     #[inline(always)]
     fn splat(v: f32) -> Self {
         Self([f32x4::splat(v); 2])
@@ -239,6 +223,14 @@ impl LaneBits for F4x2 {
         self.each(|a| bytemuck::cast::<f32x4, i32x4>(a).round_float())
     }
     #[inline(always)]
+    fn round_to_bits(self) -> Self {
+        self.each(|a| bytemuck::cast(a.fast_round_int()))
+    }
+    #[inline(always)]
+    fn le(self, o: Self) -> Self {
+        self.with(o, |a, b| a.simd_le(b))
+    }
+    #[inline(always)]
     fn any(self) -> bool {
         self.0[0].any() || self.0[1].any()
     }
@@ -250,12 +242,12 @@ pub(super) use avx::{F8, both, pair};
 #[cfg(target_arch = "x86_64")]
 mod avx {
     use std::arch::x86_64::{
-        __m128, __m256, _CMP_GT_OQ, _mm256_add_epi32, _mm256_add_ps, _mm256_and_ps,
+        __m128, __m256, _CMP_GT_OQ, _CMP_LE_OS, _mm256_add_epi32, _mm256_add_ps, _mm256_and_ps,
         _mm256_blendv_ps, _mm256_broadcast_ps, _mm256_castps_si256, _mm256_castsi256_ps,
-        _mm256_cmp_ps, _mm256_cvtepi32_ps, _mm256_div_ps, _mm256_loadu_ps, _mm256_max_ps,
-        _mm256_movemask_ps, _mm256_mul_ps, _mm256_or_ps, _mm256_set1_epi32, _mm256_set1_ps,
-        _mm256_slli_epi32, _mm256_srli_epi32, _mm256_storeu_ps, _mm256_sub_epi32, _mm256_sub_ps,
-        _mm256_xor_ps,
+        _mm256_cmp_ps, _mm256_cvtepi32_ps, _mm256_cvtps_epi32, _mm256_div_ps, _mm256_loadu_ps,
+        _mm256_max_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_or_ps, _mm256_set1_epi32,
+        _mm256_set1_ps, _mm256_slli_epi32, _mm256_srli_epi32, _mm256_storeu_ps, _mm256_sub_epi32,
+        _mm256_sub_ps, _mm256_xor_ps,
     };
 
     use wide::f32x4;
@@ -281,15 +273,6 @@ mod avx {
     // the x86-64-v3 copy of `binned`); these operations are inlined into them.
     #[allow(unsafe_code)]
     impl Lanes for F8 {
-        #[inline(always)]
-        fn load(v: &[f32x4]) -> Self {
-            pair(&[v[0], v[1]])
-        }
-        #[inline(always)]
-        fn store(self, out: &mut [f32x4]) {
-            let halves: [f32x4; 2] = bytemuck::cast(self.0);
-            out[..2].copy_from_slice(&halves);
-        }
         #[inline(always)]
         fn splat(v: f32) -> Self {
             Self(unsafe { _mm256_set1_ps(v) })
@@ -397,6 +380,14 @@ mod avx {
         #[inline(always)]
         fn bits_to_float(self) -> Self {
             Self(unsafe { _mm256_cvtepi32_ps(_mm256_castps_si256(self.0)) })
+        }
+        #[inline(always)]
+        fn round_to_bits(self) -> Self {
+            Self(unsafe { _mm256_castsi256_ps(_mm256_cvtps_epi32(self.0)) })
+        }
+        #[inline(always)]
+        fn le(self, o: Self) -> Self {
+            Self(unsafe { _mm256_cmp_ps::<_CMP_LE_OS>(self.0, o.0) })
         }
         #[inline(always)]
         fn any(self) -> bool {
