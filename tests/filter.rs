@@ -692,6 +692,74 @@ fn filter_rows_and_stitch_give_the_whole_filter_bit_for_bit() {
         bits(&stitched) == bits(&whole),
         "the stitched image differs"
     );
+    // Given the bin scales `piaf inspect` prints, a band is the same band, to the byte.
+    let o = crate::support::piaf(&["inspect", capture_path, "--json"]);
+    assert!(o.status.success(), "{}", crate::support::stderr(&o));
+    let inspection: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let scales: Vec<String> = inspection["bin_scales"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap().to_string())
+        .collect();
+    assert_eq!(scales.len(), 3, "one per layer");
+    let scales = scales.join(",");
+    run(&[
+        "filter",
+        capture_path,
+        "--rows",
+        "13..14",
+        "--bin-scales",
+        &scales,
+        "--out",
+        &p("b-given.exr"),
+    ]);
+    assert_eq!(
+        std::fs::read(p("b-given.exr")).unwrap(),
+        std::fs::read(p("b.exr")).unwrap(),
+        "a band given the capture's bin scales"
+    );
+    // And the scales are used: two octaves higher, the band's image is another.
+    let higher: Vec<String> = scales
+        .split(',')
+        .map(|b| (b.parse::<f32>().unwrap() + 2.0).to_string())
+        .collect();
+    run(&[
+        "filter",
+        capture_path,
+        "--rows",
+        "13..14",
+        "--bin-scales",
+        &higher.join(","),
+        "--out",
+        &p("b-higher.exr"),
+    ]);
+    let band = |name: &str| piaf_metrics::read_exr_band(std::path::Path::new(&p(name))).unwrap();
+    assert!(
+        bits(&band("b-higher.exr").rgb) != bits(&band("b.exr").rgb),
+        "bins two octaves higher change nothing"
+    );
+    // Scales of another layer count, or given to another mixing, are refused.
+    for (extra, says) in [
+        (vec!["--bin-scales", "-3,-4"], "bin scales for 2 layers"),
+        (
+            vec!["--bin-scales", &scales, "--mixing", "consistent"],
+            "--bin-scales places the binned mixing's bins",
+        ),
+    ] {
+        let mut args = vec!["filter", capture_path, "--rows", "0..13", "--out"];
+        let out = p("refused.exr");
+        args.push(&out);
+        args.extend(extra);
+        let o = crate::support::piaf(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: a usage error");
+        assert!(
+            crate::support::stderr(&o).contains(says),
+            "{}",
+            crate::support::stderr(&o)
+        );
+        assert!(!dir.path().join("refused.exr").exists());
+    }
     // The energy step ran: without it the image is another one.
     run(&[
         "filter",

@@ -116,6 +116,17 @@ pub struct FilterArgs {
     /// `piaf stitch` to put together with the other bands (docs/render-farm.md).
     #[arg(long, value_name = "Y0..Y1")]
     pub rows: Option<String>,
+    /// With --rows and the binned mixing: where its bins lie, one number per layer, as
+    /// `piaf inspect` prints them ("bin scales"), so that the band reads only its rows
+    /// instead of every cluster of the capture (docs/render-farm.md).
+    #[arg(
+        long,
+        value_name = "B0,B1,...",
+        requires = "rows",
+        value_delimiter = ',',
+        allow_hyphen_values = true
+    )]
+    pub bin_scales: Option<Vec<f32>>,
 }
 
 #[derive(Debug, Args)]
@@ -178,7 +189,26 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
     piaf::check_exposure(a.exposure)?;
     if let Some(rows) = &a.rows {
         let rows = piaf::parse_rows(rows)?;
-        let band = piaf::filter_band_file(&a.capture, &request, rows, &a.out, read)?;
+        let scales = match &a.bin_scales {
+            Some(_)
+                if request.method != FilterMethod::Poisson || request.mixing != Mixing::Binned =>
+            {
+                return Err(piaf::Error::parameter(
+                    "--bin-scales places the binned mixing's bins: give it with --method poisson and --mixing binned (the defaults)",
+                )
+                .into());
+            }
+            Some(bottoms) => {
+                Some(piaf::BinScales::from_log2_bottoms(bottoms).ok_or_else(|| {
+                    piaf::Error::parameter(format!(
+                        "--bin-scales {bottoms:?}: every bin scale must be a finite number"
+                    ))
+                })?)
+            }
+            None => None,
+        };
+        let band =
+            piaf::filter_band_file(&a.capture, &request, rows, scales.as_ref(), &a.out, read)?;
         eprintln!(
             "piaf: rows {}..{} of {} filtered in {:.3} s ({}); wrote {}",
             band.rows().start,

@@ -191,6 +191,12 @@ fn to_text(i: &Inspection) -> String {
         let bar = "█".repeat((40 * n).div_ceil(widest) as usize);
         let _ = writeln!(o, "    {k:>3}: {n:>10} {:>5.1} % {bar}", percent(n, total));
     }
+    let scales: Vec<String> = i.bin_scales.iter().map(f32::to_string).collect();
+    let _ = writeln!(
+        o,
+        "  bin scales          {} (log2 of each layer's bottom bin; for `piaf filter --rows ... --bin-scales`)",
+        scales.join(",")
+    );
     let _ = writeln!(
         o,
         "\nverify       {}",

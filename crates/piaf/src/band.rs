@@ -282,11 +282,14 @@ pub fn stitch(capture: &Capture, bands: &[Band]) -> Result<Vec<[f32; 3]>> {
 
 /// `piaf filter --rows`: the band `rows` of `request`'s image of the capture at `path`,
 /// written to the EXR `out` as a band of the whole image ([`piaf_metrics::ExrBand`]).
-/// The capture is mapped read-only and only the band's rows and halo are read.
+/// The capture is mapped read-only and only the band's rows and halo are read, and,
+/// with the binned mixing and no `bin_scales`, every cluster for where its bins lie
+/// ([`filter_band_with_bin_scales`]).
 pub fn filter_band_file(
     path: &Path,
     request: &FilterRequest,
     rows: Range<u32>,
+    bin_scales: Option<&piaf_filter::BinScales>,
     out: &Path,
     read: ReadMode,
 ) -> Result<Band> {
@@ -294,7 +297,7 @@ pub fn filter_band_file(
     let mut outputs = OutputSet::new(&[path]);
     outputs.plan("--out", out, FileKind::Exr)?;
     let capture = read.open(path, false).context("opening the capture")?;
-    let band = filter_band(&capture, request, rows)?;
+    let band = filter_band_with_bin_scales(&capture, request, rows, bin_scales)?;
     let exr = piaf_metrics::ExrBand {
         full: (band.width, band.height),
         first_row: band.first_row,

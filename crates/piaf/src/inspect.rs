@@ -72,6 +72,11 @@ pub struct Inspection {
     /// The archive's own description when the file is an archive (the rest describes
     /// the capture it decodes to); `None` for a capture.
     pub archive: Option<ArchiveInfo>,
+    /// Where the binned mixing's bins lie, per layer: log2 of the luminance of the centre
+    /// of its bottom lit bin (`piaf_filter::BinScales::log2_bottoms`), from the whole
+    /// capture's light. `piaf filter --rows ... --bin-scales` takes them, so that a band
+    /// reads only its rows.
+    pub bin_scales: Vec<f32>,
     pub format: FormatVersion,
     pub header: CaptureHeader,
     /// The capture's path, as text (lossy where it is not UTF-8).
@@ -119,6 +124,8 @@ pub fn describe(capture: &Capture, verified: bool) -> Result<Inspection> {
     let p = capture.prelude();
     Ok(Inspection {
         archive: None,
+        // After the cluster index is known to hold.
+        bin_scales: piaf_filter::BinScales::of(capture).log2_bottoms(),
         format: FormatVersion {
             file_len: p.file_len,
             flags: p.flags,
