@@ -544,7 +544,8 @@ fn patch_sums(
 /// past the image, at the target itself (whose own samples enter apart) and in lanes
 /// past `x1`. Where every lane's window columns lie in the image, on eight lanes at
 /// once: the same operations as `Geometry::exponent` in the same order, so the same
-/// values to the bit (there were four divisions a pair, a tenth of the filter's time).
+/// values to the bit (one pair at a time it took four divisions a pair, 7 % of the
+/// filter's time).
 #[inline(always)]
 fn group_geometry<L: LaneBits>(
     geometry: &Geometry,
