@@ -704,16 +704,19 @@ fn filter_rows_and_stitch_give_the_whole_filter_bit_for_bit() {
         .collect();
     assert_eq!(scales.len(), 3, "one per layer");
     let scales = scales.join(",");
-    run(&[
-        "filter",
-        capture_path,
-        "--rows",
-        "13..14",
-        "--bin-scales",
-        &scales,
-        "--out",
-        &p("b-given.exr"),
-    ]);
+    let band_given = |scales: &str, name: &str| {
+        run(&[
+            "filter",
+            capture_path,
+            "--rows",
+            "13..14",
+            "--bin-scales",
+            scales,
+            "--out",
+            &p(name),
+        ])
+    };
+    band_given(&scales, "b-given.exr");
     assert_eq!(
         std::fs::read(p("b-given.exr")).unwrap(),
         std::fs::read(p("b.exr")).unwrap(),
@@ -724,16 +727,7 @@ fn filter_rows_and_stitch_give_the_whole_filter_bit_for_bit() {
         .split(',')
         .map(|b| (b.parse::<f32>().unwrap() + 2.0).to_string())
         .collect();
-    run(&[
-        "filter",
-        capture_path,
-        "--rows",
-        "13..14",
-        "--bin-scales",
-        &higher.join(","),
-        "--out",
-        &p("b-higher.exr"),
-    ]);
+    band_given(&higher.join(","), "b-higher.exr");
     let band = |name: &str| piaf_metrics::read_exr_band(std::path::Path::new(&p(name))).unwrap();
     assert!(
         bits(&band("b-higher.exr").rgb) != bits(&band("b.exr").rgb),

@@ -228,6 +228,19 @@ impl LaneWindow {
     }
 }
 
+/// ln 2 in two parts (Cephes' C1 and C2) and the polynomial of e^r − 1 − r over r²,
+/// highest power first, of [`exp_neg`] (and of the binned mixing's eight-lane copy).
+pub(crate) const LN_2_HIGH: f32 = 0.693_359_4;
+pub(crate) const LN_2_LOW: f32 = -2.121_944_4e-4;
+pub(crate) const EXP_POLYNOMIAL: [f32; 6] = [
+    1.987_569_1e-4,
+    1.398_199_9e-3,
+    8.333_452e-3,
+    4.166_579_6e-2,
+    0.166_666_65,
+    0.5,
+];
+
 /// e^(−x) for x ≥ 0, to about one ulp; 0 for x past 87 (e^(−87) ≈ 2·10⁻³⁸) and for a
 /// NaN. Cephes' expf, without the checks that an argument of any sign needs: this runs
 /// for every window pixel of every group of four targets.
@@ -238,16 +251,10 @@ pub(crate) fn exp_neg(x: f32x4) -> f32x4 {
     // y = n ln 2 + r, |r| ≤ ln 2 / 2.
     let n = (y * f32x4::splat(std::f32::consts::LOG2_E)).fast_round_int();
     let nf = n.round_float();
-    let r = y - nf * f32x4::splat(0.693_359_4) - nf * f32x4::splat(-2.121_944_4e-4);
-    let mut p = f32x4::splat(1.987_569_1e-4);
-    for c in [
-        1.398_199_9e-3,
-        8.333_452e-3,
-        4.166_579_6e-2,
-        0.166_666_65,
-        0.5,
-    ] {
-        p = p * r + f32x4::splat(c);
+    let r = y - nf * f32x4::splat(LN_2_HIGH) - nf * f32x4::splat(LN_2_LOW);
+    let mut p = f32x4::splat(EXP_POLYNOMIAL[0]);
+    for c in &EXP_POLYNOMIAL[1..] {
+        p = p * r + f32x4::splat(*c);
     }
     let e_r = p * r * r + r + f32x4::ONE;
     // 2^n from the exponent bits: n ≥ −126 here, so always a normal number.

@@ -45,7 +45,7 @@ use super::lanes::LaneBits;
 use super::layer::{BLACK, Layer, f_s_of};
 use super::patches::RING_SAMPLES;
 use super::target::COLOUR_PRIOR;
-use crate::geometry::Geometry;
+use crate::geometry::{EXP_POLYNOMIAL, Geometry, LN_2_HIGH, LN_2_LOW};
 use crate::simd::Instructions;
 
 /// Luminance bins per pixel layer: bin 0 for black samples, then [`BINS_PER_OCTAVE`] to
@@ -270,6 +270,25 @@ pub(super) struct Context<'a> {
     pub instructions: Instructions,
 }
 
+/// What a group's window geometry is made from: the first hits, the image's size and
+/// the window's half width.
+#[derive(Clone, Copy)]
+struct Window<'a> {
+    geometry: &'a Geometry<'a>,
+    size: (usize, usize),
+    half: usize,
+}
+
+impl Context<'_> {
+    fn window(&self) -> Window<'_> {
+        Window {
+            geometry: self.geometry,
+            size: self.size,
+            half: self.half,
+        }
+    }
+}
+
 /// Targets filtered together, one to a lane: eight neighbours in a row of the piece.
 const GROUP: usize = 8;
 /// The bins' bits.
@@ -384,7 +403,7 @@ fn filter_piece_with<L: LaneBits>(
             let at = ((y - y0) * groups + group) * window * GROUP;
             let out = &mut s.geometry[at..at + window * GROUP];
             let xg = x0 + group * GROUP;
-            group_geometry::<L>(context.geometry, (w, ht), half, (xg, y), x1, out);
+            group_geometry::<L>(context.window(), (xg, y), x1, out);
         }
     }
     let mut out = vec![[0.0f32; 3]; (y1 - y0) * (x1 - x0)];
@@ -548,15 +567,18 @@ fn patch_sums(
 /// filter's time).
 #[inline(always)]
 fn group_geometry<L: LaneBits>(
-    geometry: &Geometry,
-    (w, ht): (usize, usize),
-    half: usize,
+    window: Window,
     (xg, y): (usize, usize),
     x1: usize,
     out: &mut [f32],
 ) {
+    let Window {
+        geometry,
+        size: (w, ht),
+        half,
+    } = window;
     if xg < half || xg + GROUP + half > w || xg + GROUP > x1 {
-        return group_geometry_scalar(geometry, (w, ht), half, (xg, y), x1, out);
+        return group_geometry_scalar(window, (xg, y), x1, out);
     }
     let g = &geometry.params;
     let at = y * w + xg;
@@ -618,14 +640,12 @@ fn normals<L: LaneBits>(n: &[[f32; 3]]) -> [L; 3] {
 }
 
 /// [`group_geometry`] one pair at a time, near the image's edges.
-fn group_geometry_scalar(
-    geometry: &Geometry,
-    (w, ht): (usize, usize),
-    half: usize,
-    (xg, y): (usize, usize),
-    x1: usize,
-    out: &mut [f32],
-) {
+fn group_geometry_scalar(window: Window, (xg, y): (usize, usize), x1: usize, out: &mut [f32]) {
+    let Window {
+        geometry,
+        size: (w, ht),
+        half,
+    } = window;
     let half = half as isize;
     out.fill(f32::INFINITY);
     for t in 0..(x1 - xg).min(GROUP) {
@@ -655,16 +675,10 @@ fn exp_neg<L: LaneBits>(x: L) -> L {
     let n = y.mul(L::splat(std::f32::consts::LOG2_E)).round_to_bits();
     let nf = n.bits_to_float();
     let r = y
-        .sub(nf.mul(L::splat(0.693_359_4)))
-        .sub(nf.mul(L::splat(-2.121_944_4e-4)));
-    let mut p = L::splat(1.987_569_1e-4);
-    for c in [
-        1.398_199_9e-3,
-        8.333_452e-3,
-        4.166_579_6e-2,
-        0.166_666_65,
-        0.5,
-    ] {
+        .sub(nf.mul(L::splat(LN_2_HIGH)))
+        .sub(nf.mul(L::splat(LN_2_LOW)));
+    let mut p = L::splat(EXP_POLYNOMIAL[0]);
+    for &c in &EXP_POLYNOMIAL[1..] {
         p = p.mul(r).add(L::splat(c));
     }
     let e_r = p.mul(r).mul(r).add(r).add(L::splat(1.0));
@@ -1093,26 +1107,27 @@ mod tests {
         let mut lanes_used = 0;
         for y in 0..ht {
             for (xg, x1) in [(0, w), (8, w), (16, w), (24, w), (32, w), (8, 20), (24, 32)] {
+                let at = Window {
+                    geometry: &geometry,
+                    size: (w, ht),
+                    half,
+                };
                 let mut want = vec![0.0; window];
-                group_geometry_scalar(&geometry, (w, ht), half, (xg, y), x1, &mut want);
+                group_geometry_scalar(at, (xg, y), x1, &mut want);
                 let bits = |v: &[f32]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
                 let mut got = vec![0.0; window];
-                group_geometry::<F4x2>(&geometry, (w, ht), half, (xg, y), x1, &mut got);
+                group_geometry::<F4x2>(at, (xg, y), x1, &mut got);
                 assert_eq!(bits(&got), bits(&want), "group at ({xg}, {y}), x1 = {x1}");
                 #[cfg(target_arch = "x86_64")]
                 if crate::simd::Instructions::detect().x86_64_v3() {
                     #[target_feature(enable = "avx2,fma,bmi1,bmi2")]
-                    fn eight(geometry: &Geometry, at: [usize; 6], out: &mut [f32]) {
-                        let [w, ht, half, xg, y, x1] = at;
-                        let at = ((w, ht), half, (xg, y), x1);
-                        group_geometry::<crate::poisson::lanes::F8>(
-                            geometry, at.0, at.1, at.2, at.3, out,
-                        );
+                    fn eight(at: Window, group: (usize, usize), x1: usize, out: &mut [f32]) {
+                        group_geometry::<crate::poisson::lanes::F8>(at, group, x1, out);
                     }
                     // SAFETY: the CPU has every feature `eight` is compiled for.
                     #[allow(unsafe_code)]
                     unsafe {
-                        eight(&geometry, [w, ht, half, xg, y, x1], &mut got)
+                        eight(at, (xg, y), x1, &mut got)
                     };
                     assert_eq!(
                         bits(&got),
