@@ -860,10 +860,14 @@ fn filter_group<L: LaneBits>(
     omega.resize(side * side * GROUP, 0.0);
     weighed.clear();
     // Where each bin's count, lum Σ Î and ring count lie from a cell's row 0, bin 0.
-    let mut at_bin = [(0, 0, 0, 0); BINS];
+    // And whether some target has samples there: where none has, its mean test adds
+    // nothing and b L_a² is 1, so the test is skipped and the factor left out, which
+    // leaves every sum the same to the bit.
+    let mut at_bin = [(0, false, 0, 0, 0); BINS];
     for (at, &k) in at_bin.iter_mut().zip(bins) {
         *at = (
             k,
+            own_n[k].gt(zero).any(),
             g.value(0, N, k),
             g.value(0, LUM_I, k),
             g.value(0, RING_N, k),
@@ -882,26 +886,32 @@ fn filter_group<L: LaneBits>(
             }
             // χ² of the pixels' test and of the patches' test, summed bin by bin.
             let (mut pixel, mut patch) = (zero, zero);
-            for &(k, at_n, at_lum, at_ring) in at_bin {
+            for &(k, p_has, at_n, at_lum, at_ring) in at_bin {
                 let (a, b) = (own_n[k], load::<L>(&g.values, base_c + at_n));
                 let sum = a.add(b);
                 let counted = sum.gt(zero);
                 let d = a.sub(b);
-                // The mean test where both have samples: (|m_a − m_b| − τ_k m_a)² /
-                // (v_a (1/a + 1/b)) with v_a = (µ m_a)² / 3 and τ_k the bin's tolerance.
-                let (la, lb) = (own_lum[k], load::<L>(&g.values, base_c + at_lum));
-                let shared = own_lit[k].and(b.gt(zero));
-                // (|m_a − m_b| − τ_k m_a) · a b = |L_a b − L_b a| − τ_k L_a b, at least 0.
-                let e = la.mul(b).sub(lb.mul(a));
-                let e = e.and(magnitude).sub(tolerance_lum[k].mul(b)).max(zero);
-                // One division for both terms: 1 / (N_p + N_c) times b L_a² where both
-                // have samples. Where neither has (sum 0, so d and e are 0) it is +∞ and
-                // both terms NaN, which the masks make 0.
-                let b_la2 = shared.select(b.mul(la).mul(la), one);
-                let inverse = one.div(sum.mul(b_la2));
-                pixel = pixel.add(d.mul(d).mul(b_la2).mul(inverse).and(counted));
-                let t2 = own_mean_test[k].mul(e).mul(e).mul(inverse);
-                pixel = pixel.add(t2.sub(slack).max(zero).and(shared));
+                if !p_has {
+                    // The pixels' term alone: b L_a² is 1 and the mean test adds +0.
+                    let inverse = one.div(sum);
+                    pixel = pixel.add(d.mul(d).mul(inverse).and(counted));
+                } else {
+                    // The mean test where both have samples: (|m_a − m_b| − τ_k m_a)² /
+                    // (v_a (1/a + 1/b)) with v_a = (µ m_a)² / 3 and τ_k the bin's tolerance.
+                    let (la, lb) = (own_lum[k], load::<L>(&g.values, base_c + at_lum));
+                    let shared = own_lit[k].and(b.gt(zero));
+                    // (|m_a − m_b| − τ_k m_a) · a b = |L_a b − L_b a| − τ_k L_a b, at least 0.
+                    let e = la.mul(b).sub(lb.mul(a));
+                    let e = e.and(magnitude).sub(tolerance_lum[k].mul(b)).max(zero);
+                    // One division for both terms: 1 / (N_p + N_c) times b L_a² where both
+                    // have samples. Where neither has (sum 0, so d and e are 0) it is +∞ and
+                    // both terms NaN, which the masks make 0.
+                    let b_la2 = shared.select(b.mul(la).mul(la), one);
+                    let inverse = one.div(sum.mul(b_la2));
+                    pixel = pixel.add(d.mul(d).mul(b_la2).mul(inverse).and(counted));
+                    let t2 = own_mean_test[k].mul(e).mul(e).mul(inverse);
+                    pixel = pixel.add(t2.sub(slack).max(zero).and(shared));
+                }
                 if patches {
                     let ring_b = load::<L>(&g.values, base_c + at_ring);
                     let var = patch_var[k].add(b).add(ring2.mul(ring_b));
