@@ -190,21 +190,13 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
     if let Some(rows) = &a.rows {
         let rows = piaf::parse_rows(rows)?;
         let scales = match &a.bin_scales {
-            Some(_)
-                if request.method != FilterMethod::Poisson || request.mixing != Mixing::Binned =>
-            {
+            Some(_) if !request.uses_bin_scales() => {
                 return Err(piaf::Error::parameter(
                     "--bin-scales places the binned mixing's bins: give it with --method poisson and --mixing binned (the defaults)",
                 )
                 .into());
             }
-            Some(bottoms) => {
-                Some(piaf::BinScales::from_log2_bottoms(bottoms).ok_or_else(|| {
-                    piaf::Error::parameter(format!(
-                        "--bin-scales {bottoms:?}: every bin scale must be a finite number"
-                    ))
-                })?)
-            }
+            Some(bottoms) => Some(piaf::bin_scales_from(bottoms, "--bin-scales")?),
             None => None,
         };
         let band =

@@ -132,13 +132,11 @@ pub fn filter_band_with_bin_scales(
     };
     // The binned mixing places its bins by the light of the whole capture: given, or a
     // pass over all its clusters, which a band reads for that alone.
-    let bin_scales = (request.method == FilterMethod::Poisson
-        && params.mixing == piaf_filter::Mixing::Binned)
-        .then(|| {
-            bin_scales
-                .cloned()
-                .unwrap_or_else(|| piaf_filter::BinScales::of(capture))
-        });
+    let bin_scales = request.uses_bin_scales().then(|| {
+        bin_scales
+            .cloned()
+            .unwrap_or_else(|| piaf_filter::BinScales::of(capture))
+    });
     let whole = filter_after_noise_removal(
         &copy,
         &without_energy,
@@ -194,6 +192,17 @@ fn check_rows(rows: &Range<u32>, height: u32) -> Result<()> {
         )));
     }
     Ok(())
+}
+
+/// The bin scales `bottoms` (as `piaf_filter::BinScales::log2_bottoms` gives them, one
+/// per layer) given by `what` (a flag or argument); a parameter error if one is not a
+/// finite number.
+pub fn bin_scales_from(bottoms: &[f32], what: &str) -> Result<piaf_filter::BinScales> {
+    piaf_filter::BinScales::from_log2_bottoms(bottoms).ok_or_else(|| {
+        Error::parameter(format!(
+            "{what} {bottoms:?}: every bin scale must be a finite number"
+        ))
+    })
 }
 
 /// Parses `Y0..Y1` (the spelling of `--rows`).

@@ -193,6 +193,12 @@ pub struct Filtered {
 }
 
 impl FilterRequest {
+    /// Whether this filter places luminance bins by the light of the whole capture
+    /// (`piaf_filter::BinScales`): the Poisson filter with the binned mixing.
+    pub fn uses_bin_scales(&self) -> bool {
+        self.method == FilterMethod::Poisson && self.mixing == Mixing::Binned
+    }
+
     /// Checks every parameter before a capture is open. Only the density's default
     /// depends on the capture, and every default is valid.
     pub fn validate(&self) -> Result<()> {

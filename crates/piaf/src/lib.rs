@@ -31,8 +31,8 @@ pub use archive::{
     precision_from_name, unarchive,
 };
 pub use band::{
-    Band, band_halo, filter_band, filter_band_file, filter_band_with_bin_scales, parse_rows,
-    stitch, stitch_files,
+    Band, band_halo, bin_scales_from, filter_band, filter_band_file, filter_band_with_bin_scales,
+    parse_rows, stitch, stitch_files,
 };
 pub use error::{Context, Error, ErrorKind, Result};
 pub use export::{Exported, export};

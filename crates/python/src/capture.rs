@@ -476,18 +476,12 @@ impl PyCapture {
         energy_keep: bool,
         bin_scales: Option<Vec<f32>>,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let bin_scales = match bin_scales {
-            Some(bottoms) => Some(
-                piaf::BinScales::from_log2_bottoms(&bottoms)
-                    .ok_or_else(|| {
-                        piaf::Error::parameter(format!(
-                            "bin_scales {bottoms:?} must be finite numbers (from Capture.bin_scales())"
-                        ))
-                    })
-                    .py()?,
-            ),
-            None => None,
-        };
+        let bin_scales = bin_scales
+            .map(|bottoms| {
+                piaf::bin_scales_from(&bottoms, "bin_scales (from Capture.bin_scales())")
+            })
+            .transpose()
+            .py()?;
         let request = filter_request(
             method,
             density,
