@@ -333,6 +333,7 @@ fn reject_writes_a_new_capture_with_outlier_bits_and_leaves_the_input_alone() {
             mu: 0.5,
             window_px: 3,
             radiance_test: true,
+            graded: false,
         },
     )
     .unwrap();
@@ -354,6 +355,8 @@ fn reject_writes_a_new_capture_with_outlier_bits_and_leaves_the_input_alone() {
     // Without --density, d is the capture's 8 samples per pixel (clamped to 4..=16).
     let density = c.header().metadata.get("rejection.density").cloned();
     assert_eq!(density.as_deref(), Some("8"));
+    let graded = c.header().metadata.get("rejection.graded").cloned();
+    assert_eq!(graded.as_deref(), Some("true"), "the default d is graded");
     let default = piaf_rejection::RejectionParams {
         window_px: 11,
         ..piaf_rejection::RejectionParams::for_samples(8)

@@ -74,8 +74,9 @@ pub struct FilterArgs {
     pub method: MethodArg,
     #[command(flatten)]
     pub window: WindowArgs,
-    /// Density threshold d of the noise removal [default: the capture's samples per
-    /// pixel, clamped to 4..=16; docs/filter.md]. With --method oidn, noise
+    /// Density threshold d of the noise removal, in every layer [default: the capture's
+    /// samples per pixel, clamped to 4..=16, and in the layers of longer paths to 4..=D
+    /// with D from 16 to 64 by cluster; docs/filter.md]. With --method oidn, noise
     /// removal runs only when this is given: OIDN alone measured better overall
     /// (docs/filter.md, "Noise removal in front of OIDN").
     #[arg(long, conflicts_with = "no_rejection")]
@@ -216,7 +217,7 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
     if let Some(r) = &filtered.rejection {
         eprintln!(
             "piaf: noise removal (d = {}, µ = {}, σ = {}): {} of {} samples flagged ({:.3} %), {:.3} s",
-            r.params.density,
+            r.density_text(),
             r.params.mu,
             r.params.window_px,
             r.report.n_outlier_samples,
@@ -255,8 +256,9 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
 pub struct RejectArgs {
     /// The capture to run noise removal on.
     pub capture: PathBuf,
-    /// Density threshold d [default: the capture's samples per pixel, clamped to
-    /// 4..=16].
+    /// Density threshold d, in every layer [default: the capture's samples per pixel,
+    /// clamped to 4..=16, and in the layers of longer paths to 4..=D with D from 16 to
+    /// 64 by cluster; docs/filter.md].
     #[arg(long)]
     pub density: Option<u32>,
     #[command(flatten)]
@@ -281,7 +283,8 @@ pub fn run_reject(a: &RejectArgs, read: piaf::ReadMode) -> Result<()> {
     let run = piaf::reject_file(&a.capture, a.density, window, out, read)?;
     let report = run.report;
     eprintln!(
-        "piaf: {} of {} samples ({:.3} %), {} of {} clusters flagged; wrote {}",
+        "piaf: noise removal (d = {}): {} of {} samples ({:.3} %), {} of {} clusters flagged; wrote {}",
+        run.density_text(),
         report.n_outlier_samples,
         report.n_samples,
         100.0 * report.sample_share(),

@@ -127,9 +127,15 @@ pub fn run_methods(
     if piaf_filter::OIDN_AVAILABLE {
         let (denoised, oidn_s) = time(|| piaf_filter::oidn(capture, image));
         runs.push(run(Method::Oidn, denoised?, 0.0, oidn_s));
-        // The capture's outlier bits are still those of the noise removal above; the
-        // energy step spreads what it rejected over OIDN's input, as `piaf filter
-        // --method oidn --density d` does.
+        // What `piaf filter --method oidn --density d` does with the default d: noise
+        // removal with that d in every layer (a d given is not graded), then the energy
+        // step spreads what it rejected over OIDN's input.
+        let rejection = RejectionParams {
+            graded: false,
+            ..rejection
+        };
+        let (rejected, rej_s) = time(|| reject(capture, &rejection));
+        rejected?;
         let energy = EnergyParams::default();
         let (denoised, oidn_s) =
             time(|| piaf_filter::oidn_without_outliers(capture, Some(&energy)));

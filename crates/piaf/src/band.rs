@@ -156,7 +156,7 @@ pub fn filter_band_with_bin_scales(
     });
     let rejection = whole
         .rejection
-        .map_or("none".to_string(), |r| format!("d={}", r.params.density));
+        .map_or("none".to_string(), |r| format!("d={}", r.density_text()));
     Ok(Band {
         width,
         height,
@@ -393,11 +393,13 @@ mod tests {
 
     #[test]
     fn stitched_bands_equal_the_whole_filter_bit_for_bit() {
-        // Fireflies in many pixels (the brightest cluster of the first layer, where it
-        // holds fewer than d = 4 samples, made 100 times brighter), so that noise removal flags some and the energy step
-        // spreads them.
+        // Fireflies in many pixels (the brightest cluster of the first and the last
+        // layer, where it holds fewer than d = 4 samples, made 100 times brighter), so
+        // that noise removal flags some and the energy step spreads them. At 24 spp the
+        // last layer's thresholds are graded, 16 to 24 by cluster.
         let mut data = random_capture(13, 17, 3, 5, 24, 7);
-        for p in (0..13 * 17).step_by(5) {
+        let n = 13 * 17;
+        for p in (0..n).step_by(5).chain((2 * n..3 * n).step_by(3)) {
             let last = data.cluster_index[p + 1] as usize - 1;
             let c = &mut data.clusters[last];
             if c.n_samples() >= 4 {

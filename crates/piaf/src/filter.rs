@@ -100,8 +100,10 @@ pub struct FilterRequest {
     pub sigma: u32,
     /// Luminance similarity µ, a fraction.
     pub mu: f32,
-    /// Density threshold d of the noise removal; `None` is the default, the capture's
-    /// samples per pixel clamped to 4..=16 (`piaf_rejection::default_density`), except
+    /// Density threshold d of the noise removal, in every layer; `None` is the default,
+    /// the capture's samples per pixel clamped to 4..=16
+    /// (`piaf_rejection::default_density`) and in the layers of longer paths to 4..=D
+    /// with D between 16 and 64 per cluster (`piaf_rejection::graded_density`), except
     /// with OIDN, which runs alone unless a density is given.
     pub density: Option<u32>,
     /// How the Poisson filter mixes the luminance bands.
@@ -137,27 +139,40 @@ impl Default for FilterRequest {
 /// values.
 pub fn rejection_params(density: u32, mu: f32, sigma: u32) -> Result<RejectionParams> {
     filter_params(mu, sigma)?;
-    // Which tests run beside Algorithm 1 is the rejection crate's default to say.
+    // Which tests run beside Algorithm 1 is the rejection crate's default to say; a d
+    // given is every layer's.
     let p = RejectionParams {
         density,
         mu,
         window_px: sigma,
+        graded: false,
         ..RejectionParams::for_samples(density)
     };
     p.check()?;
     Ok(p)
 }
 
-/// [`rejection_params`] for a capture of `samples_per_pixel`: `density`, or where it is
-/// `None` the default d for that capture (`piaf_rejection::default_density`).
+/// [`rejection_params`] for a capture of `samples_per_pixel`: `density` in every layer,
+/// or where it is `None` the default d for that capture
+/// (`piaf_rejection::default_density`), graded per cluster in the layers of longer paths
+/// (`piaf_rejection::graded_density`).
 pub fn rejection_params_for(
     density: Option<u32>,
     mu: f32,
     sigma: u32,
     samples_per_pixel: u32,
 ) -> Result<RejectionParams> {
-    let density = density.unwrap_or_else(|| piaf_rejection::default_density(samples_per_pixel));
-    rejection_params(density, mu, sigma)
+    match density {
+        Some(d) => rejection_params(d, mu, sigma),
+        None => Ok(RejectionParams {
+            graded: true,
+            ..rejection_params(
+                piaf_rejection::default_density(samples_per_pixel),
+                mu,
+                sigma,
+            )?
+        }),
+    }
 }
 
 /// The filter's parameters for a window σ and µ, checked.
@@ -174,8 +189,18 @@ pub fn filter_params(mu: f32, sigma: u32) -> Result<FilterParams> {
 #[derive(Debug, Clone, Copy)]
 pub struct RejectionRun {
     pub params: RejectionParams,
+    /// Of the capture it ran on, on which a graded threshold depends.
+    pub samples_per_pixel: u32,
     pub report: RejectionReport,
     pub seconds: f64,
+}
+
+impl RejectionRun {
+    /// The density thresholds used, for a person: "16", or "16, 16 to 64 by cluster in
+    /// the layers of longer paths".
+    pub fn density_text(&self) -> String {
+        self.params.describe_density(self.samples_per_pixel)
+    }
 }
 
 /// A filtered image and what made it.
@@ -374,6 +399,7 @@ pub fn reject_capture(capture: &mut Capture, params: &RejectionParams) -> Result
     let report = piaf_rejection::reject(capture, params)?;
     Ok(RejectionRun {
         params: *params,
+        samples_per_pixel: capture.header().samples_per_pixel,
         report,
         seconds: start.elapsed().as_secs_f64(),
     })
@@ -405,9 +431,7 @@ pub fn reject_file(
     };
     let mut capture = open_verified(path, read)?;
     let params = &rejection_params_for(density, mu, sigma, capture.header().samples_per_pixel)?;
-    let RejectionRun {
-        report, seconds, ..
-    } = reject_capture(&mut capture, params)?;
+    let run = reject_capture(&mut capture, params)?;
     let mut header = capture.header().clone();
     header
         .metadata
@@ -422,18 +446,19 @@ pub fn reject_file(
         "rejection.radiance_test".into(),
         params.radiance_test.to_string(),
     );
+    // Whether the layers of longer paths took their thresholds per cluster
+    // (`piaf_rejection::graded_density`) instead of the density above.
+    header
+        .metadata
+        .insert("rejection.graded".into(), params.graded.to_string());
     header.timings.push(piaf_format::StageTiming {
         stage: "rejection".into(),
-        seconds,
+        seconds: run.seconds,
     });
     // Writing goes to a new file renamed over `out`; the mapping of the old file stays valid.
     outputs.stage_file(capture.stage(out, &header).context("writing the capture")?);
     outputs.commit()?;
-    Ok(RejectionRun {
-        params: *params,
-        report,
-        seconds,
-    })
+    Ok(run)
 }
 
 /// `piaf sweep`: the settings to try.
@@ -638,6 +663,22 @@ mod tests {
         assert_eq!(e.kind(), ErrorKind::Parameter);
         assert!(e.to_string().contains("\"poisson\""), "{e}");
         assert!(mixing_from_name("mean", None).is_err());
+    }
+
+    #[test]
+    fn only_the_default_density_is_graded() {
+        let default = rejection_params_for(None, 0.5, 11, 64).unwrap();
+        assert!(default.graded);
+        assert_eq!(default.density, 16);
+        let given = rejection_params_for(Some(16), 0.5, 11, 64).unwrap();
+        assert!(!given.graded, "a d given is every layer's");
+        assert_eq!(
+            given,
+            RejectionParams {
+                graded: false,
+                ..default
+            }
+        );
     }
 
     #[test]

@@ -16,7 +16,7 @@
 
 mod radiance;
 
-use piaf_format::{Capture, CaptureError, ClusterStatistics, overlap};
+use piaf_format::{Capture, CaptureError, ClusterStatistics, LayerDescription, overlap};
 use rayon::prelude::*;
 
 pub use radiance::{RADIANCE_SUPPORT_RATIO, RADIANCE_SUPPORT_SAMPLES};
@@ -34,6 +34,10 @@ pub struct RejectionParams {
     pub window_px: u32,
     /// Also the radiance test (`radiance`; piaf's, not the paper's).
     pub radiance_test: bool,
+    /// In the layers of longer paths, each cluster's own d (piaf's, not the paper's):
+    /// the capture's samples per pixel clamped to 4..=D, with D between 16 and 64 by the
+    /// cluster's contents ([`graded_density`]). `density` is then unused in those layers.
+    pub graded: bool,
 }
 
 /// The density threshold piaf uses unless told: the capture's samples per pixel, clamped
@@ -51,6 +55,60 @@ pub fn default_density(samples_per_pixel: u32) -> u32 {
     samples_per_pixel.clamp(4, 16)
 }
 
+/// The smallest and largest upper clamp D of [`graded_density`].
+pub const GRADED_CAP: (u32, u32) = (16, 64);
+
+/// Whether a layer's clusters get the graded threshold: layers of paths of three
+/// vertices or more (the paper's third layer, v ≥ 3), where caustics are.
+pub fn is_graded_layer(layer: &LayerDescription) -> bool {
+    layer.first_vertex >= 3
+}
+
+/// The density threshold of cluster `c` of a layer of longer paths in a capture of
+/// `samples_per_pixel`: n clamped to 4..=D, where D = 16 · 4^u, u in [0, 1) a hash of the
+/// cluster's sums, luminance range and count (not of its flag, nor of where it lies, so
+/// a band of rows flags what the whole image does). So a cluster whose window holds S
+/// similar samples, 16 ≤ S ≤ 64, is kept with probability log₄(S / 16) and otherwise
+/// flagged, its light then spread by the energy step (docs/filter.md, "A graded
+/// threshold for the longer paths").
+///
+/// Why: with one d for every cluster, the caustic light of `water`'s ceiling passed from
+/// flagged (spread smoothly) to kept (filtered into blotches of the window's size) as the
+/// count grew, and the error rose from 32 to 64 spp. The mean of the images at d = 16,
+/// 32 and 64 fell at every doubling; a threshold drawn per cluster from that range is
+/// that mean's step from spread to kept, made in one filter. At 16 spp or fewer it is
+/// the default d, n clamped to 4..=16.
+pub fn graded_density(samples_per_pixel: u32, c: &ClusterStatistics) -> u32 {
+    let (lo, hi) = GRADED_CAP;
+    if samples_per_pixel <= lo {
+        // Every D is at least n: the default d, and no hash to compute.
+        return default_density(samples_per_pixel);
+    }
+    let u = unit_hash(c);
+    // D = lo · (hi / lo)^u; a cluster of S ≥ d similar samples is kept.
+    let cap = (lo as f64 * ((hi / lo) as f64).powf(u)).ceil() as u32;
+    samples_per_pixel.clamp(4, cap.clamp(lo, hi))
+}
+
+/// A number in [0, 1) from a cluster's fields, the same for the same cluster at every
+/// run (splitmix64's finaliser over the fields' bits).
+fn unit_hash(c: &ClusterStatistics) -> f64 {
+    let [r0, r1, r2] = c.radiance;
+    let [i0, i1, i2] = c.irradiance;
+    let bits = [r0, r1, r2, i0, i1, i2, c.min, c.max]
+        .map(|v| v.to_bits() as u64)
+        .into_iter()
+        .chain([c.n_samples() as u64]);
+    let mut x = 0x243F_6A88_85A3_08D3u64;
+    for b in bits {
+        x = (x ^ b).wrapping_add(0x9E37_79B9_7F4A_7C15);
+        x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        x ^= x >> 31;
+    }
+    (x >> 11) as f64 / (1u64 << 53) as f64
+}
+
 impl RejectionParams {
     /// Algorithm 1 with the paper's d, µ and σ, and nothing else.
     pub fn paper() -> Self {
@@ -59,16 +117,48 @@ impl RejectionParams {
             mu: 0.5,
             window_px: 11,
             radiance_test: false,
+            graded: false,
         }
     }
 
     /// piaf's default for a capture of `samples_per_pixel`: the paper's µ and σ, piaf's
-    /// default d ([`default_density`]) and the radiance test.
+    /// default d ([`default_density`]), graded in the layers of longer paths
+    /// ([`graded_density`]), and the radiance test.
     pub fn for_samples(samples_per_pixel: u32) -> Self {
         Self {
             density: default_density(samples_per_pixel),
             radiance_test: true,
+            graded: true,
             ..Self::paper()
+        }
+    }
+
+    /// The thresholds, for a person: "16", or "16, 16 to 64 by cluster in the layers of
+    /// longer paths" where the graded threshold can exceed `density`.
+    pub fn describe_density(&self, samples_per_pixel: u32) -> String {
+        let most = samples_per_pixel.clamp(4, GRADED_CAP.1);
+        if self.graded && most > self.density {
+            format!(
+                "{}, {} to {most} by cluster in the layers of longer paths",
+                self.density,
+                samples_per_pixel.clamp(4, GRADED_CAP.0)
+            )
+        } else {
+            self.density.to_string()
+        }
+    }
+
+    /// The threshold of cluster `c` of `layer` in a capture of `samples_per_pixel`.
+    pub fn density_of(
+        &self,
+        layer: &LayerDescription,
+        samples_per_pixel: u32,
+        c: &ClusterStatistics,
+    ) -> u32 {
+        if self.graded && is_graded_layer(layer) {
+            graded_density(samples_per_pixel, c)
+        } else {
+            self.density
         }
     }
 
@@ -166,9 +256,10 @@ pub fn find_outliers(
                 // Lines 5–24: from the brightest cluster down.
                 for k in (0..own.len()).rev() {
                     let c = &own[k];
+                    let d = params.density_of(&h.layers[layer], h.samples_per_pixel, c);
                     density += c.n_samples() as u64; // line 8
                     // Lines 9–10: accepted by the pixel's own density, or below Lmax.
-                    if density >= params.density as u64 || c.min <= l_max {
+                    if density >= d as u64 || c.min <= l_max {
                         l_max = l_max.max(c.max); // lines 19–20
                         break; // lines 21–23 accept this cluster and every dimmer one
                     }
@@ -182,7 +273,7 @@ pub fn find_outliers(
                         (w, ht),
                         half,
                         c,
-                        params,
+                        (d, params.mu),
                         &mut density,
                     ) {
                         break; // lines 21–23
@@ -221,16 +312,16 @@ fn neighbours_reach_density(
     (w, h): (usize, usize),
     half: usize,
     c: &ClusterStatistics,
-    params: &RejectionParams,
+    (d, mu): (u32, f32),
     density: &mut u64,
 ) -> bool {
     let clusters = capture.clusters();
     let index = &capture.cluster_index()[layer * w * h..];
     let start_of = |pixel: usize| index[pixel] as usize;
-    let d = params.density as u64;
+    let d = d as u64;
     let mut reaches = |run: &[ClusterStatistics]| {
         for cp in run {
-            if overlap((cp.min, cp.max), (c.min, c.max), params.mu) > 0.0 {
+            if overlap((cp.min, cp.max), (c.min, c.max), mu) > 0.0 {
                 *density += cp.n_samples() as u64;
                 if *density >= d {
                     return true;
@@ -480,8 +571,9 @@ mod tests {
                 let mut density = 0u64;
                 'clusters: for k in range.clone().rev() {
                     let c = &clusters[k];
+                    let d = params.density_of(&h.layers[layer], h.samples_per_pixel, c) as u64;
                     density += c.n_samples() as u64;
-                    if density >= params.density as u64 || c.min <= l_max {
+                    if density >= d || c.min <= l_max {
                         l_max = l_max.max(c.max);
                         break;
                     }
@@ -493,7 +585,7 @@ mod tests {
                             for cp in &clusters[capture.cluster_range(layer, qy * w + qx)] {
                                 if overlap((cp.min, cp.max), (c.min, c.max), params.mu) > 0.0 {
                                     density += cp.n_samples() as u64;
-                                    if density >= params.density as u64 {
+                                    if density >= d {
                                         break 'clusters;
                                     }
                                 }
@@ -511,7 +603,8 @@ mod tests {
     fn window_rows_read_as_runs_flag_what_the_pixel_by_pixel_walk_flags() {
         let mut flagged = 0;
         for (seed, (w, h)) in [(1, (13, 9)), (2, (1, 7)), (3, (8, 1)), (4, (20, 20))] {
-            let mut data = piaf_format::random_capture(w, h, 3, 6, 16, seed);
+            // 64 spp, so that the graded thresholds of the third layer differ from d.
+            let mut data = piaf_format::random_capture(w, h, 3, 6, 64, seed);
             // Bright clusters, some alone, some beside others, so that walks fail and
             // succeed at every place in the window.
             for (i, c) in data.clusters.iter_mut().enumerate() {
@@ -524,12 +617,13 @@ mod tests {
             let c = Capture::from_data(&data).unwrap();
             for density in [0, 1, 4, 16, 64, 1000] {
                 for window_px in [1, 3, 5, 11, 31] {
-                    for mu in [0.1, 0.5, 2.0] {
+                    for (mu, graded) in [(0.1, false), (0.5, false), (0.5, true), (2.0, true)] {
                         let params = RejectionParams {
                             density,
                             mu,
                             window_px,
                             radiance_test: false,
+                            graded,
                         };
                         let fast = find_outliers(&c, &params).unwrap();
                         assert_eq!(fast, outliers_pixel_by_pixel(&c, &params), "{params:?}");
@@ -581,5 +675,96 @@ mod tests {
             Err(RejectionError::ReadOnly(_))
         ));
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    fn bright(l: f32) -> ClusterStatistics {
+        ClusterStatistics::from_parts([l, 0.5 * l, 0.25 * l], [l; 3], l, l, 1, false).unwrap()
+    }
+
+    #[test]
+    fn graded_thresholds_are_log_uniform_from_16_to_64() {
+        let clusters: Vec<_> = (0..20_000).map(|i| bright(100.0 + i as f32)).collect();
+        let d: Vec<u32> = clusters.iter().map(|c| graded_density(256, c)).collect();
+        assert!(d.iter().all(|&d| (16..=64).contains(&d)));
+        let share = |x: u32| d.iter().filter(|&&d| d <= x).count() as f64 / d.len() as f64;
+        // P(D ≤ x) = log₄(x / 16).
+        for x in [22, 32, 45] {
+            let expected = (x as f64 / 16.0).log(4.0);
+            assert!((share(x) - expected).abs() < 0.015, "x = {x}: {}", share(x));
+        }
+        // n clamps it: below 16 spp every cluster has d = n clamped to 4..
+        for (spp, c) in [(1, 4), (8, 8), (16, 16)] {
+            assert!(clusters.iter().all(|k| graded_density(spp, k) == c));
+        }
+        let at_32: Vec<u32> = clusters.iter().map(|c| graded_density(32, c)).collect();
+        assert!(at_32.iter().all(|&d| (16..=32).contains(&d)));
+        // Its own flag does not move a cluster's threshold.
+        let mut flagged = clusters[7];
+        flagged.set_outlier(true);
+        assert_eq!(graded_density(256, &flagged), d[7]);
+    }
+
+    /// A 9×9 capture of 64 spp in the paper's three layers: in 32 of its pixels every
+    /// layer holds one sample near 1000 (each a little different), so a window of 17,
+    /// which covers the image from any pixel, gives each of them S = 32 similar samples.
+    fn supported_by_32() -> Capture {
+        let mut h = CaptureHeader::with_paper_defaults(9, 9);
+        h.samples_per_pixel = 64;
+        let mut b = CaptureBuilder::new(h);
+        for p in 0..81 {
+            b.sample_count[p] = 64;
+            for layer in 0..3 {
+                if p % 5 < 2 && p < 80 {
+                    b.set_clusters(layer, p, &[grey(63, 1.0), bright(1000.0 + p as f32)]);
+                } else {
+                    b.set_clusters(layer, p, &[grey(64, 1.0)]);
+                }
+            }
+        }
+        Capture::from_data(&b.build().unwrap()).unwrap()
+    }
+
+    #[test]
+    fn the_layer_of_longer_paths_keeps_a_share_of_its_supported_clusters() {
+        let c = supported_by_32();
+        let bright_ones = (0..80).filter(|p| p % 5 < 2).count();
+        assert_eq!(bright_ones, 32);
+        let flagged_in = |params: &RejectionParams, layer: usize| {
+            let flags = find_outliers(&c, params).unwrap();
+            flags[c.cluster_range(layer, 0).start..c.cluster_range(layer, 80).end]
+                .iter()
+                .filter(|&&f| f)
+                .count()
+        };
+        let graded = RejectionParams {
+            radiance_test: false,
+            window_px: 17,
+            ..RejectionParams::for_samples(64)
+        };
+        assert_eq!(graded.density, 16);
+        // Direct light and one bounce: d = 16, reached.
+        assert_eq!(flagged_in(&graded, 0), 0);
+        assert_eq!(flagged_in(&graded, 1), 0);
+        // Longer paths: kept where the cluster's D ≤ 32 (P = 1/2), flagged where not.
+        let expected = c
+            .clusters()
+            .iter()
+            .skip(c.cluster_range(2, 0).start)
+            .filter(|k| k.n_samples() == 1 && graded_density(64, k) > 32)
+            .count();
+        assert_eq!(flagged_in(&graded, 2), expected);
+        assert!((8..=24).contains(&expected), "{expected} of 32 flagged");
+        // A d given is every layer's.
+        let given = RejectionParams {
+            graded: false,
+            ..graded
+        };
+        assert_eq!(flagged_in(&given, 2), 0);
+        assert_eq!(given.describe_density(64), "16", "a given d is one number");
+        assert_eq!(
+            graded.describe_density(64),
+            "16, 16 to 64 by cluster in the layers of longer paths"
+        );
+        assert_eq!(graded.describe_density(16), "16");
     }
 }

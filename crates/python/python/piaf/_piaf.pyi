@@ -51,11 +51,13 @@ MIXINGS: Final[list[str]]
 
 FILTER_DEFAULTS: Final[dict[str, Any]]
 """Capture.filter's defaults, from piaf::FilterRequest::default() (density None: the
-capture's samples per pixel clamped to 4..16, or no noise removal in front of OIDN)."""
+capture's samples per pixel clamped to 4..16, and to 4..D with D from 16 to 64 by
+cluster in the layers of longer paths; or no noise removal in front of OIDN)."""
 
 REJECTION_DEFAULTS: Final[dict[str, Any]]
 """Capture.reject's defaults, from piaf::RejectionParams::paper() (density None: the
-capture's samples per pixel clamped to 4..16, piaf::default_density)."""
+capture's samples per pixel clamped to 4..16, piaf::default_density, and to 4..D with
+D from 16 to 64 by cluster in the layers of longer paths)."""
 
 class Error(Exception):
     """Every error of piaf; its message is what the command line prints."""
