@@ -75,8 +75,9 @@ pub struct FilterArgs {
     #[command(flatten)]
     pub window: WindowArgs,
     /// Density threshold d of the noise removal, in every layer [default: the capture's
-    /// samples per pixel, clamped to 4..=16, and in the layers of longer paths to 4..=D
-    /// with D from 16 to 64 by cluster; docs/filter.md]. With --method oidn, noise
+    /// samples per pixel, clamped to 4..=16, and in the layers of longer paths also to
+    /// 4..=32 and 4..=64, a cluster kept by the share of the three it passes;
+    /// docs/filter.md]. With --method oidn, noise
     /// removal runs only when this is given: OIDN alone measured better overall
     /// (docs/filter.md, "Noise removal in front of OIDN").
     #[arg(long, conflicts_with = "no_rejection")]
@@ -257,8 +258,8 @@ pub struct RejectArgs {
     /// The capture to run noise removal on.
     pub capture: PathBuf,
     /// Density threshold d, in every layer [default: the capture's samples per pixel,
-    /// clamped to 4..=16, and in the layers of longer paths to 4..=D with D from 16 to
-    /// 64 by cluster; docs/filter.md].
+    /// clamped to 4..=16, and in the layers of longer paths also to 4..=32 and 4..=64: a
+    /// cluster that fails any of the three is flagged; docs/filter.md].
     #[arg(long)]
     pub density: Option<u32>,
     #[command(flatten)]

@@ -115,7 +115,12 @@ pub fn run_methods(
     runs.push(run(Method::CrossBilateral, cb?, 0.0, cb_s));
     let (raw, raw_s) = time(|| filter(capture, Filter::Poisson, &params));
     runs.push(run(Method::PoissonAlone, raw?, 0.0, raw_s));
-    let rejection = RejectionParams::for_samples(capture.header().samples_per_pixel);
+    // As `piaf filter` runs it: graded thresholds with the binned mixing only
+    // (`FilterRequest::check`).
+    let rejection = RejectionParams {
+        graded: mixing == Mixing::Binned,
+        ..RejectionParams::for_samples(capture.header().samples_per_pixel)
+    };
     let (rejected, rej_s) = time(|| reject(capture, &rejection));
     rejected?;
     // What `piaf filter` gives users: the energy step follows noise removal.

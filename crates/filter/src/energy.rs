@@ -265,8 +265,9 @@ pub(crate) fn reflecting_pixels(capture: &Capture) -> Vec<bool> {
 }
 
 /// e(p) per channel and layer after the Poisson filter (the module doc, "What is
-/// spread"): Σ over the layer's outlier clusters of R / the pixel's sample count n, less
-/// (n_out / n) · the mean radiance of its other samples, and at least 0; rounded to f32
+/// spread"): Σ over the layer's outlier clusters of R / the pixel's sample count n (of a
+/// cluster kept in part, `Capture::keep_shares`, the share not kept), less (n_out / n)
+/// · the mean radiance of its kept samples, and at least 0; rounded to f32
 /// (the precision a band's e is kept in between tiled filtering and stitching). Each
 /// pixel's e is its own clusters' alone.
 pub fn rejected_radiance_by_layer(capture: &Capture) -> Vec<Vec<[f32; 3]>> {
@@ -310,43 +311,60 @@ enum Removal {
 
 /// One layer's e(p) in f64: Σ over its outlier clusters of R / the pixel's sample
 /// count n, less, where they were `Removal::Replaced`, (n_out / n) · the mean radiance
-/// of the pixel layer's other samples (those the filter uses), at least 0. Clusters with
+/// of the pixel layer's kept samples (those the filter uses), at least 0; where they
+/// were replaced, of a cluster kept in part only the share not kept. Clusters with
 /// a non-finite radiance are left out (as the filter leaves them out), negative
 /// channels count as 0.
 fn layer_rejected_radiance(capture: &Capture, layer: usize, removal: Removal) -> Vec<[f64; 3]> {
     let counts = capture.sample_count();
     let clusters = capture.layer_clusters(layer);
-    let finite = |c: &&piaf_format::ClusterStatistics| c.radiance.iter().all(|v| v.is_finite());
+    let shares = capture.keep_shares();
+    let finite = |c: &piaf_format::ClusterStatistics| c.radiance.iter().all(|v| v.is_finite());
     let mut e = vec![[0.0f64; 3]; capture.header().n_pixels()];
     e.par_iter_mut().enumerate().for_each(|(p, e)| {
         if counts[p] == 0 {
             return;
         }
         let n = counts[p] as f64;
-        let mut n_out = 0u64;
-        for c in clusters
-            .of(p)
+        // What share of each cluster the image keeps: the Poisson filter keeps a share
+        // of those noise removal kept in part (`Capture::keep_shares`); OIDN's input
+        // takes every flagged cluster out whole.
+        let shares = match removal {
+            Removal::Replaced => shares.map(|s| &s[clusters.range(p)]),
+            Removal::TakenOut => None,
+        };
+        let kept_share =
+            |k: usize, c: &piaf_format::ClusterStatistics| match (c.is_outlier(), shares) {
+                (false, _) => 1.0,
+                (true, Some(s)) => s[k] as f64,
+                (true, None) => 0.0,
+            };
+        let own = clusters.of(p);
+        let mut n_out = 0.0f64;
+        for (k, c) in own
             .iter()
-            .filter(|c| c.is_outlier())
-            .filter(finite)
+            .enumerate()
+            .filter(|(_, c)| c.is_outlier() && finite(c))
         {
-            n_out += c.n_samples() as u64;
+            let gone = 1.0 - kept_share(k, c);
+            n_out += gone * c.n_samples() as f64;
             for (e, r) in e.iter_mut().zip(c.radiance) {
-                *e += r.max(0.0) as f64 / n;
+                *e += gone * r.max(0.0) as f64 / n;
             }
         }
-        if removal == Removal::Replaced && n_out > 0 {
-            let (mut kept, mut n_kept) = ([0.0f64; 3], 0u64);
-            let others = clusters
-                .of(p)
+        if removal == Removal::Replaced && n_out > 0.0 {
+            let (mut kept, mut n_kept) = ([0.0f64; 3], 0.0f64);
+            for (k, c) in own
                 .iter()
-                .filter(|c| !c.is_outlier() && c.n_samples() > 0);
-            for c in others.filter(finite) {
-                n_kept += c.n_samples() as u64;
-                (0..3).for_each(|ch| kept[ch] += c.radiance[ch].max(0.0) as f64);
+                .enumerate()
+                .filter(|(_, c)| c.n_samples() > 0 && finite(c))
+            {
+                let share = kept_share(k, c);
+                n_kept += share * c.n_samples() as f64;
+                (0..3).for_each(|ch| kept[ch] += share * c.radiance[ch].max(0.0) as f64);
             }
-            if n_kept > 0 {
-                let share = n_out as f64 / n / n_kept as f64;
+            if n_kept > 0.0 {
+                let share = n_out / n / n_kept;
                 (0..3).for_each(|ch| e[ch] = (e[ch] - share * kept[ch]).max(0.0));
             }
         }
@@ -986,6 +1004,51 @@ mod tests {
         for ch in 0..3 {
             let sum = |i: &[[f32; 3]]| i.iter().map(|p| p[ch] as f64).sum::<f64>();
             let (after, unfiltered) = (sum(&image), sum(capture.radiance()));
+            assert!(
+                (after / unfiltered - 1.0).abs() < 1e-5,
+                "channel {ch}: {after} against {unfiltered}"
+            );
+        }
+    }
+
+    /// A firefly kept in part (`Capture::keep_shares`): with a window of one pixel the
+    /// filter puts its kept share in its own pixel and the energy step spreads the rest,
+    /// so the image still holds the path-traced energy; the filtered image alone holds
+    /// the kept share of each firefly's light more than with the fireflies dropped whole.
+    #[test]
+    fn a_firefly_kept_in_part_gives_its_share_to_the_filter_and_the_rest_to_the_step() {
+        let row: Vec<(usize, usize)> = (0..W).map(|x| (x, 40)).collect();
+        let mut capture = firefly_capture(&row);
+        let params = FilterParams {
+            window_px: 1,
+            ..FilterParams::paper()
+        };
+        let dropped = poisson_filter(&capture, &params).unwrap();
+        let shares = capture
+            .clusters()
+            .iter()
+            .map(|c| if c.is_outlier() { 1.0 / 3.0 } else { 1.0 })
+            .collect();
+        capture.set_keep_shares(Some(shares));
+        let mut image = poisson_filter(&capture, &params).unwrap();
+        let total = |i: &[[f32; 3]], ch: usize| i.iter().map(|p| p[ch] as f64).sum::<f64>();
+        for ch in 0..3 {
+            // Each firefly's pixel: the filter's mean over its kept samples, SPP − 1 of
+            // them and a third of the firefly, against the SPP − 1 alone.
+            let gained = total(&image, ch) - total(&dropped, ch);
+            let at = 40 * W + 7;
+            let (lit, n) = (dropped[at][ch] as f64, (SPP - 1) as f64);
+            let expected = (n * lit + FIREFLY as f64 / 3.0) / (n + 1.0 / 3.0) - lit;
+            assert!(
+                ((image[at][ch] - dropped[at][ch]) as f64 / expected - 1.0).abs() < 1e-3,
+                "channel {ch}: {} against {expected}",
+                image[at][ch] - dropped[at][ch]
+            );
+            assert!(gained > 0.9 * W as f64 * expected, "{gained}");
+        }
+        keep_energy(&capture, &mut image, &EnergyParams::default()).unwrap();
+        for ch in 0..3 {
+            let (after, unfiltered) = (total(&image, ch), total(capture.radiance(), ch));
             assert!(
                 (after / unfiltered - 1.0).abs() < 1e-5,
                 "channel {ch}: {after} against {unfiltered}"

@@ -84,6 +84,8 @@ pub struct Capture {
     sections: Vec<SectionEntry>,
     /// Byte range of each known section, indexed like [`SectionKind::ALL`].
     known: [Range<usize>; SectionKind::ALL.len()],
+    /// Noise removal's keep shares ([`Capture::keep_shares`]): in memory only.
+    keep_shares: Option<Vec<f32>>,
 }
 
 impl std::fmt::Debug for Capture {
@@ -159,6 +161,7 @@ impl Capture {
                 header,
                 sections,
                 known,
+                keep_shares: None,
             }),
             Err(problem) => Err(CaptureError::new(&path, problem)),
         }
@@ -227,6 +230,25 @@ impl Capture {
             bytemuck::try_cast_slice_mut(&mut bytes[range])
                 .expect("validated at open: sections are 64-byte aligned whole elements"),
         )
+    }
+
+    /// The share of its light each cluster keeps, indexed like [`Capture::clusters`],
+    /// where noise removal kept some outliers in part (`piaf_rejection`'s graded
+    /// thresholds): 1 for a cluster without the outlier bit, 0 for one flagged outright,
+    /// between for one kept in part (whose bit is set). `None`: every flagged cluster is
+    /// dropped whole. Held in memory beside the clusters, never written: a file keeps
+    /// the bit alone, and a capture opened from it has none.
+    pub fn keep_shares(&self) -> Option<&[f32]> {
+        self.keep_shares.as_deref()
+    }
+
+    /// Sets (or with `None` clears) [`Capture::keep_shares`]. `shares` must have one
+    /// value in 0..=1 per cluster, 1 exactly where the cluster's outlier bit is clear.
+    pub fn set_keep_shares(&mut self, shares: Option<Vec<f32>>) {
+        if let Some(s) = &shares {
+            assert_eq!(s.len(), self.clusters().len(), "one keep share per cluster");
+        }
+        self.keep_shares = shares;
     }
 
     /// Index range into [`Capture::clusters`] of pixel `pixel_idx` in `layer`. Always in
@@ -747,9 +769,15 @@ impl<'a> LayerClusters<'a> {
     /// [`Capture::cluster_range`], so a damaged index never reads out of bounds.
     #[inline]
     pub fn of(&self, pixel_idx: usize) -> &'a [ClusterStatistics] {
+        &self.clusters[self.range(pixel_idx)]
+    }
+
+    /// Where [`LayerClusters::of`] lies in [`Capture::clusters`].
+    #[inline]
+    pub fn range(&self, pixel_idx: usize) -> Range<usize> {
         let n = self.clusters.len();
         let start = (self.index[pixel_idx] as usize).min(n);
         let end = (self.index[pixel_idx + 1] as usize).clamp(start, n);
-        &self.clusters[start..end]
+        start..end
     }
 }

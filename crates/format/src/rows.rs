@@ -60,12 +60,53 @@ impl Capture {
         })?;
         Ok(data)
     }
+
+    /// The keep shares ([`Capture::keep_shares`]) of the clusters [`Capture::rows`]
+    /// copies, in its order, for the band opened from its copy. `rows` must be a band
+    /// of the image (as `rows` checks).
+    pub fn keep_shares_of_rows(&self, rows: Range<u32>) -> Option<Vec<f32>> {
+        let shares = self.keep_shares()?;
+        let h = self.header();
+        let w = h.width as usize;
+        let (first, end) = (rows.start as usize * w, rows.end as usize * w);
+        Some(
+            (0..h.n_layers())
+                .flat_map(|layer| {
+                    let (a, b) = (
+                        self.cluster_range(layer, first).start,
+                        self.cluster_range(layer, end - 1).end,
+                    );
+                    shares[a..b].iter().copied()
+                })
+                .collect(),
+        )
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::example::random_capture;
+
+    #[test]
+    fn a_bands_keep_shares_follow_its_clusters() {
+        let data = random_capture(5, 7, 3, 4, 9, 11);
+        let mut capture = Capture::from_data(&data).unwrap();
+        assert_eq!(capture.keep_shares_of_rows(2..5), None);
+        let shares: Vec<f32> = (0..capture.clusters().len()).map(|i| i as f32).collect();
+        capture.set_keep_shares(Some(shares.clone()));
+        let band = capture.rows(2..5).unwrap();
+        let band_shares = capture.keep_shares_of_rows(2..5).unwrap();
+        assert_eq!(band_shares.len(), band.clusters.len());
+        // Each of the band's clusters has the share of the whole's cluster it copies.
+        let mut expected = Vec::new();
+        for layer in 0..3 {
+            for p in 10..25 {
+                expected.extend(capture.cluster_range(layer, p).map(|i| shares[i]));
+            }
+        }
+        assert_eq!(band_shares, expected);
+    }
 
     #[test]
     fn a_band_holds_the_rows_it_names() {

@@ -114,11 +114,18 @@ pub fn filter_band_with_bin_scales(
     // of the band at most, not three.
     let band_of = |capture: &Capture, rows: Range<u32>| -> Result<Capture> {
         let what = "reading the band's rows of the capture";
-        let bytes = capture.rows(rows).context(what)?.to_bytes().context(what)?;
-        Capture::from_bytes(&bytes).context(what)
+        let bytes = capture
+            .rows(rows.clone())
+            .context(what)?
+            .to_bytes()
+            .context(what)?;
+        let mut band = Capture::from_bytes(&bytes).context(what)?;
+        band.set_keep_shares(capture.keep_shares_of_rows(rows));
+        Ok(band)
     };
     // Noise removal on the rows the filter's windows reach, from their own halo; then
-    // the filter on those rows alone (their outlier bits copied with them).
+    // the filter on those rows alone (their outlier bits and keep shares copied with
+    // them).
     let read = around(halo);
     let mut copy = band_of(capture, read.clone())?;
     let rejection = remove_noise(&mut copy, rejection)?;
@@ -396,7 +403,7 @@ mod tests {
         // Fireflies in many pixels (the brightest cluster of the first and the last
         // layer, where it holds fewer than d = 4 samples, made 100 times brighter), so
         // that noise removal flags some and the energy step spreads them. At 24 spp the
-        // last layer's thresholds are graded, 16 to 24 by cluster.
+        // last layer's thresholds are graded (16 and 24), and some clusters kept in part.
         let mut data = random_capture(13, 17, 3, 5, 24, 7);
         let n = 13 * 17;
         for p in (0..n).step_by(5).chain((2 * n..3 * n).step_by(3)) {
@@ -458,9 +465,17 @@ mod tests {
         ];
         let capture = Capture::from_data(&data).unwrap();
         for request in &requests {
-            let whole = filter_capture(&mut Capture::from_data(&data).unwrap(), request).unwrap();
+            let mut copy = Capture::from_data(&data).unwrap();
+            let whole = filter_capture(&mut copy, request).unwrap();
             if request.rejection && request.method == FilterMethod::Poisson {
                 assert!(whole.rejection.unwrap().report.n_outlier_clusters > 0);
+            }
+            if *request == FilterRequest::default() {
+                let shares = copy.keep_shares().expect("graded at 24 spp");
+                assert!(
+                    shares.iter().any(|&s| s > 0.0 && s < 1.0),
+                    "some clusters kept in part"
+                );
             }
             for split in splits(17) {
                 let bands: Vec<Band> = split

@@ -102,9 +102,10 @@ pub struct FilterRequest {
     pub mu: f32,
     /// Density threshold d of the noise removal, in every layer; `None` is the default,
     /// the capture's samples per pixel clamped to 4..=16
-    /// (`piaf_rejection::default_density`) and in the layers of longer paths to 4..=D
-    /// with D between 16 and 64 per cluster (`piaf_rejection::graded_density`), except
-    /// with OIDN, which runs alone unless a density is given.
+    /// (`piaf_rejection::default_density`), and with the binned mixing, in the layers of
+    /// longer paths, clamped to 4..=16, 4..=32 and 4..=64, a cluster kept by the share of
+    /// them it passes (`piaf_rejection::graded_densities`); except with OIDN, which runs
+    /// alone unless a density is given.
     pub density: Option<u32>,
     /// How the Poisson filter mixes the luminance bands.
     pub mixing: Mixing,
@@ -154,8 +155,8 @@ pub fn rejection_params(density: u32, mu: f32, sigma: u32) -> Result<RejectionPa
 
 /// [`rejection_params`] for a capture of `samples_per_pixel`: `density` in every layer,
 /// or where it is `None` the default d for that capture
-/// (`piaf_rejection::default_density`), graded per cluster in the layers of longer paths
-/// (`piaf_rejection::graded_density`).
+/// (`piaf_rejection::default_density`), graded in the layers of longer paths
+/// (`piaf_rejection::graded_densities`).
 pub fn rejection_params_for(
     density: Option<u32>,
     mu: f32,
@@ -196,8 +197,8 @@ pub struct RejectionRun {
 }
 
 impl RejectionRun {
-    /// The density thresholds used, for a person: "16", or "16, 16 to 64 by cluster in
-    /// the layers of longer paths".
+    /// The density thresholds used, for a person: "16", or "16; 16, 32 and 64 in thirds
+    /// in the layers of longer paths".
     pub fn density_text(&self) -> String {
         self.params.describe_density(self.samples_per_pixel)
     }
@@ -247,6 +248,13 @@ impl FilterRequest {
         };
         params.check()?;
         let checked = rejection_params_for(self.density, self.mu, self.sigma, samples_per_pixel)?;
+        // Clusters kept in part are the binned mixing's to weigh (it sums each cluster's
+        // share into its bins); the other mixings take or drop a cluster whole, so for
+        // them the default d is every layer's, as before the graded thresholds.
+        let checked = RejectionParams {
+            graded: checked.graded && self.uses_bin_scales(),
+            ..checked
+        };
         let rejection = match (self.rejection, self.method, self.density) {
             (false, _, _) | (true, FilterMethod::Oidn, None) => None,
             (true, FilterMethod::Poisson | FilterMethod::Oidn, _) => Some(checked),
@@ -446,8 +454,9 @@ pub fn reject_file(
         "rejection.radiance_test".into(),
         params.radiance_test.to_string(),
     );
-    // Whether the layers of longer paths took their thresholds per cluster
-    // (`piaf_rejection::graded_density`) instead of the density above.
+    // Whether the layers of longer paths had the three graded thresholds
+    // (`piaf_rejection::graded_densities`) instead of the density above; the file keeps
+    // the outlier bit alone, set on a cluster kept in part too.
     header
         .metadata
         .insert("rejection.graded".into(), params.graded.to_string());
@@ -666,7 +675,7 @@ mod tests {
     }
 
     #[test]
-    fn only_the_default_density_is_graded() {
+    fn only_the_default_density_with_the_binned_mixing_is_graded() {
         let default = rejection_params_for(None, 0.5, 11, 64).unwrap();
         assert!(default.graded);
         assert_eq!(default.density, 16);
@@ -679,6 +688,15 @@ mod tests {
                 ..default
             }
         );
+        let rejection_of = |request: FilterRequest| request.check(64).unwrap().1.unwrap();
+        assert!(rejection_of(FilterRequest::default()).graded);
+        for mixing in [Mixing::Consistent, Mixing::Paper, Mixing::Prior(2.0)] {
+            let request = FilterRequest {
+                mixing,
+                ..FilterRequest::default()
+            };
+            assert!(!rejection_of(request).graded, "{mixing:?}");
+        }
     }
 
     #[test]

@@ -374,8 +374,9 @@ impl PyCapture {
     /// Noise removal, then the filter: the image as a new (height, width, 3) float32
     /// array, what `piaf filter` writes with the same options. Defaults are the
     /// library's, `piaf.FILTER_DEFAULTS` (the paper's setting with the binned
-    /// mixing; density None: the capture's samples per pixel clamped to 4..16, and to
-    /// 4..=D with D from 16 to 64 by cluster in the layers of longer paths). `method`:
+    /// mixing; density None: the capture's samples per pixel clamped to 4..16, and with
+    /// the binned mixing in the layers of longer paths also to 4..32 and 4..64, a cluster
+    /// kept by the share of the three it passes). `method`:
     /// "poisson", "cross-bilateral", "oidn" (builds with the `oidn` feature) or "none";
     /// `mixing`: "binned", "consistent" or "paper"; `mixture_prior`: τ, replacing
     /// `mixing`; `patch_radius`: r of the patch test of the consistent and binned
@@ -557,8 +558,9 @@ impl PyCapture {
     /// Noise removal alone, as `piaf reject` runs it: the outlier flag it sets on every
     /// cluster, a (n_clusters,) bool array aligned with `clusters`. Defaults are the
     /// library's, `piaf.REJECTION_DEFAULTS` (density None: the capture's samples per
-    /// pixel clamped to 4..16, and to 4..=D with D from 16 to 64 by cluster in the layers
-    /// of longer paths). The capture's own arrays are not changed. Releases the
+    /// pixel clamped to 4..16, and in the layers of longer paths also to 4..32 and 4..64:
+    /// a cluster that fails any of the three is flagged, though the filter keeps a third
+    /// of it for each it passes). The capture's own arrays are not changed. Releases the
     /// GIL while it runs.
     #[pyo3(signature = (
         density = None,

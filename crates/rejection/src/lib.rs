@@ -34,9 +34,9 @@ pub struct RejectionParams {
     pub window_px: u32,
     /// Also the radiance test (`radiance`; piaf's, not the paper's).
     pub radiance_test: bool,
-    /// In the layers of longer paths, each cluster's own d (piaf's, not the paper's):
-    /// the capture's samples per pixel clamped to 4..=D, with D between 16 and 64 by the
-    /// cluster's contents ([`graded_density`]). `density` is then unused in those layers.
+    /// In the layers of longer paths, the three thresholds of [`graded_densities`]
+    /// instead of `density`, a cluster kept by the share of them that accept it
+    /// (piaf's, not the paper's).
     pub graded: bool,
 }
 
@@ -55,58 +55,42 @@ pub fn default_density(samples_per_pixel: u32) -> u32 {
     samples_per_pixel.clamp(4, 16)
 }
 
-/// The smallest and largest upper clamp D of [`graded_density`].
-pub const GRADED_CAP: (u32, u32) = (16, 64);
+/// The upper clamps D of the graded thresholds ([`graded_densities`]).
+pub const GRADED_CAPS: [u32; 3] = [16, 32, 64];
 
-/// Whether a layer's clusters get the graded threshold: layers of paths of three
+/// Whether a layer's clusters get the graded thresholds: layers of paths of three
 /// vertices or more (the paper's third layer, v ≥ 3), where caustics are.
 pub fn is_graded_layer(layer: &LayerDescription) -> bool {
     layer.first_vertex >= 3
 }
 
-/// The density threshold of cluster `c` of a layer of longer paths in a capture of
-/// `samples_per_pixel`: n clamped to 4..=D, where D = 16 · 4^u, u in [0, 1) a hash of the
-/// cluster's sums, luminance range and count (not of its flag, nor of where it lies, so
-/// a band of rows flags what the whole image does). So a cluster whose window holds S
-/// similar samples, 16 ≤ S ≤ 64, is kept with probability log₄(S / 16) and otherwise
-/// flagged, its light then spread by the energy step (docs/filter.md, "A graded
-/// threshold for the longer paths").
+/// The three density thresholds of a layer of longer paths in a capture of
+/// `samples_per_pixel` (n): n clamped to 4..=16, 4..=32 and 4..=64. Algorithm 1 runs
+/// once with each, and a cluster keeps a third of its light for each run that accepts
+/// it ([`Outliers::keep_shares`]): all of it where it has 64 similar samples in its
+/// window (or n, if fewer), two thirds from 32, a third from 16, none below; the rest
+/// goes to the energy step. At 16 spp or fewer the three are one, the default d.
 ///
-/// Why: with one d for every cluster, the caustic light of `water`'s ceiling passed from
-/// flagged (spread smoothly) to kept (filtered into blotches of the window's size) as the
-/// count grew, and the error rose from 32 to 64 spp. The mean of the images at d = 16,
-/// 32 and 64 fell at every doubling; a threshold drawn per cluster from that range is
-/// that mean's step from spread to kept, made in one filter. At 16 spp or fewer it is
-/// the default d, n clamped to 4..=16.
-pub fn graded_density(samples_per_pixel: u32, c: &ClusterStatistics) -> u32 {
-    let (lo, hi) = GRADED_CAP;
-    if samples_per_pixel <= lo {
-        // Every D is at least n: the default d, and no hash to compute.
-        return default_density(samples_per_pixel);
-    }
-    let u = unit_hash(c);
-    // D = lo · (hi / lo)^u; a cluster of S ≥ d similar samples is kept.
-    let cap = (lo as f64 * ((hi / lo) as f64).powf(u)).ceil() as u32;
-    samples_per_pixel.clamp(4, cap.clamp(lo, hi))
+/// Why: with one d, the caustic light of `water`'s ceiling passed from flagged (spread
+/// smoothly by the energy step) to kept (filtered into blotches of the window's size)
+/// as the count grew, a cliff at 16 similar samples, and the error rose from 32 to
+/// 64 spp. Kept in thirds, its light passes from one to the other by steps
+/// (docs/filter.md, "Kept in part: graded thresholds for the longer paths").
+pub fn graded_densities(samples_per_pixel: u32) -> [u32; 3] {
+    GRADED_CAPS.map(|cap| samples_per_pixel.clamp(4, cap))
 }
 
-/// A number in [0, 1) from a cluster's fields, the same for the same cluster at every
-/// run (splitmix64's finaliser over the fields' bits).
-fn unit_hash(c: &ClusterStatistics) -> f64 {
-    let [r0, r1, r2] = c.radiance;
-    let [i0, i1, i2] = c.irradiance;
-    let bits = [r0, r1, r2, i0, i1, i2, c.min, c.max]
-        .map(|v| v.to_bits() as u64)
-        .into_iter()
-        .chain([c.n_samples() as u64]);
-    let mut x = 0x243F_6A88_85A3_08D3u64;
-    for b in bits {
-        x = (x ^ b).wrapping_add(0x9E37_79B9_7F4A_7C15);
-        x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        x ^= x >> 31;
-    }
-    (x >> 11) as f64 / (1u64 << 53) as f64
+/// What noise removal found ([`find_outliers_and_shares`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outliers {
+    /// The outlier bit of every cluster (indexed like `capture.clusters()`): set where
+    /// any of a cluster's light is taken out.
+    pub flags: Vec<bool>,
+    /// The share of its light each cluster keeps, where some are kept in part (the
+    /// graded thresholds of layers of longer paths, at more than 16 spp): 1 where the
+    /// bit is clear, 0, 1/3 or 2/3 where it is set. `None`: every flagged cluster is
+    /// taken out whole.
+    pub keep_shares: Option<Vec<f32>>,
 }
 
 impl RejectionParams {
@@ -123,7 +107,7 @@ impl RejectionParams {
 
     /// piaf's default for a capture of `samples_per_pixel`: the paper's µ and σ, piaf's
     /// default d ([`default_density`]), graded in the layers of longer paths
-    /// ([`graded_density`]), and the radiance test.
+    /// ([`graded_densities`]), and the radiance test.
     pub fn for_samples(samples_per_pixel: u32) -> Self {
         Self {
             density: default_density(samples_per_pixel),
@@ -133,33 +117,23 @@ impl RejectionParams {
         }
     }
 
-    /// The thresholds, for a person: "16", or "16, 16 to 64 by cluster in the layers of
-    /// longer paths" where the graded threshold can exceed `density`.
+    /// The thresholds, for a person: "16", or "16; 16, 32 and 64 in thirds in the layers
+    /// of longer paths" where the graded thresholds differ.
     pub fn describe_density(&self, samples_per_pixel: u32) -> String {
-        let most = samples_per_pixel.clamp(4, GRADED_CAP.1);
-        if self.graded && most > self.density {
-            format!(
-                "{}, {} to {most} by cluster in the layers of longer paths",
-                self.density,
-                samples_per_pixel.clamp(4, GRADED_CAP.0)
-            )
-        } else {
-            self.density.to_string()
+        match self.thresholds(samples_per_pixel) {
+            Some([a, b, c]) => format!(
+                "{}; {a}, {b} and {c} in thirds in the layers of longer paths",
+                self.density
+            ),
+            None => self.density.to_string(),
         }
     }
 
-    /// The threshold of cluster `c` of `layer` in a capture of `samples_per_pixel`.
-    pub fn density_of(
-        &self,
-        layer: &LayerDescription,
-        samples_per_pixel: u32,
-        c: &ClusterStatistics,
-    ) -> u32 {
-        if self.graded && is_graded_layer(layer) {
-            graded_density(samples_per_pixel, c)
-        } else {
-            self.density
-        }
+    /// The graded thresholds of a capture of `samples_per_pixel`, where they are on and
+    /// differ.
+    fn thresholds(&self, samples_per_pixel: u32) -> Option<[u32; 3]> {
+        let d = graded_densities(samples_per_pixel);
+        (self.graded && d[0] != d[2]).then_some(d)
     }
 
     pub fn check(&self) -> Result<(), ParamsError> {
@@ -223,16 +197,27 @@ impl RejectionReport {
     }
 }
 
-/// The outlier flag of every cluster of `capture` (indexed like `capture.clusters()`).
-///
-/// Algorithm 1 as printed: Lmax (the highest accepted luminance, carried from layer to
-/// layer) rises only for a cluster accepted by its own pixel's density or by min ≤ Lmax
-/// (line 20); one accepted through the window's density leaves it (line 18 skips to
-/// line 21).
+/// The outlier flag of every cluster of `capture` (indexed like `capture.clusters()`):
+/// [`find_outliers_and_shares`]'s flags.
 pub fn find_outliers(
     capture: &Capture,
     params: &RejectionParams,
 ) -> Result<Vec<bool>, RejectionError> {
+    Ok(find_outliers_and_shares(capture, params)?.flags)
+}
+
+/// Which clusters of `capture` are outliers, and where the graded thresholds keep some in
+/// part, the share each keeps.
+///
+/// Algorithm 1 as printed: Lmax (the highest accepted luminance, carried from layer to
+/// layer) rises only for a cluster accepted by its own pixel's density or by min ≤ Lmax
+/// (line 20); one accepted through the window's density leaves it (line 18 skips to
+/// line 21). With graded thresholds the layers from the first graded one on are walked
+/// once per threshold, each with its own Lmax.
+pub fn find_outliers_and_shares(
+    capture: &Capture,
+    params: &RejectionParams,
+) -> Result<Outliers, RejectionError> {
     params.check()?;
     capture.check_cluster_index()?;
     let h = capture.header();
@@ -240,59 +225,124 @@ pub fn find_outliers(
     let n_layers = h.n_layers();
     let half = (params.window_px / 2) as usize;
     let clusters = capture.clusters();
-    let mut flags = vec![false; clusters.len()];
+    let thresholds = params.thresholds(h.samples_per_pixel);
+    let graded = thresholds.is_some() && h.layers.iter().any(is_graded_layer);
+    // Algorithm 1 runs once, or with graded thresholds three times side by side.
+    let runs = if graded { GRADED_CAPS.len() } else { 1 };
     // Each pixel's flags are independent of every other pixel's: compute them in
-    // parallel as lists of cluster indices, then set them.
-    let outliers: Vec<Vec<usize>> = (0..w * ht)
+    // parallel as lists of (cluster index, how many runs flag it), then set them.
+    let outliers: Vec<Vec<(usize, u8)>> = (0..w * ht)
         .into_par_iter()
         .map(|pixel| {
-            let (x, y) = (pixel % w, pixel / w);
             let mut out = Vec::new();
-            let mut l_max = 0.0f32; // Alg. 1 line 2: carries from layer to layer
+            // Alg. 1 line 2: Lmax carries from layer to layer, in each run.
+            let mut l_max = [0.0f32; GRADED_CAPS.len()];
             for layer in 0..n_layers {
-                let range = capture.cluster_range(layer, pixel);
-                let own = &clusters[range.clone()];
-                let mut density: u64 = 0; // line 4
-                // Lines 5–24: from the brightest cluster down.
-                for k in (0..own.len()).rev() {
-                    let c = &own[k];
-                    let d = params.density_of(&h.layers[layer], h.samples_per_pixel, c);
-                    density += c.n_samples() as u64; // line 8
-                    // Lines 9–10: accepted by the pixel's own density, or below Lmax.
-                    if density >= d as u64 || c.min <= l_max {
-                        l_max = l_max.max(c.max); // lines 19–20
-                        break; // lines 21–23 accept this cluster and every dimmer one
-                    }
-                    // Lines 11–18: accepted through the neighbours. Line 18 jumps to
-                    // line 21, past line 20: Lmax is not raised, so a dimmer cluster
-                    // of a later layer still needs support of its own.
-                    if neighbours_reach_density(
-                        capture,
-                        layer,
-                        (x, y),
-                        (w, ht),
-                        half,
-                        c,
-                        (d, params.mu),
-                        &mut density,
-                    ) {
-                        break; // lines 21–23
-                    }
-                    out.push(range.start + k);
-                }
+                let d = match thresholds {
+                    Some(d) if is_graded_layer(&h.layers[layer]) => d,
+                    _ => [params.density; GRADED_CAPS.len()],
+                };
+                walk_layer(
+                    capture,
+                    (layer, pixel),
+                    (w, ht),
+                    half,
+                    (&d[..runs], params.mu),
+                    &mut l_max[..runs],
+                    &mut out,
+                );
             }
             out
         })
         .collect();
-    for i in outliers.into_iter().flatten() {
+    let mut flags = vec![false; clusters.len()];
+    let mut shares = graded.then(|| vec![1.0f32; clusters.len()]);
+    for (i, n) in outliers.into_iter().flatten() {
         flags[i] = true;
+        if let Some(s) = &mut shares {
+            s[i] = (runs - n as usize) as f32 / runs as f32;
+        }
     }
     if params.radiance_test {
         for i in radiance::radiance_outliers(capture, params, &flags) {
             flags[i] = true;
+            if let Some(s) = &mut shares {
+                s[i] = 0.0;
+            }
         }
     }
-    Ok(flags)
+    Ok(Outliers {
+        flags,
+        keep_shares: shares,
+    })
+}
+
+/// Alg. 1 lines 4–24 for one pixel layer, in one or more runs side by side, run j with
+/// threshold `d[j]` and its own Lmax `l_max[j]` (raised as line 20 says). Pushes each
+/// cluster that some run flags onto `out`, with the number of runs that flag it.
+///
+/// The runs share one walk of the window: until a run accepts, it has seen what every
+/// run still open has seen (a walk that fails counts the whole window; one that reaches
+/// the largest open threshold accepts every open run whose threshold it reaches), so
+/// one walk to that threshold gives each run what its own walk would.
+fn walk_layer(
+    capture: &Capture,
+    (layer, pixel): (usize, usize),
+    (w, ht): (usize, usize),
+    half: usize,
+    (d, mu): (&[u32], f32),
+    l_max: &mut [f32],
+    out: &mut Vec<(usize, u8)>,
+) {
+    let (x, y) = (pixel % w, pixel / w);
+    let range = capture.cluster_range(layer, pixel);
+    let own = &capture.clusters()[range.clone()];
+    let mut open = [true; GRADED_CAPS.len()];
+    let open = &mut open[..d.len()];
+    let mut density: u64 = 0; // line 4
+    // Lines 5–24: from the brightest cluster down.
+    for k in (0..own.len()).rev() {
+        let c = &own[k];
+        density += c.n_samples() as u64; // line 8
+        // Lines 9–10: accepted by the pixel's own density, or below Lmax; lines 19–20
+        // raise Lmax, and lines 21–23 accept this cluster and every dimmer one.
+        for j in 0..d.len() {
+            if open[j] && (density >= d[j] as u64 || c.min <= l_max[j]) {
+                l_max[j] = l_max[j].max(c.max);
+                open[j] = false;
+            }
+        }
+        let Some(most) = (0..d.len()).filter(|&j| open[j]).map(|j| d[j]).max() else {
+            return;
+        };
+        // Lines 11–18: accepted through the neighbours. Line 18 jumps to line 21, past
+        // line 20: Lmax is not raised, so a dimmer cluster of a later layer still needs
+        // support of its own.
+        neighbours_reach_density(
+            capture,
+            layer,
+            (x, y),
+            (w, ht),
+            half,
+            c,
+            (most, mu),
+            &mut density,
+        );
+        let mut flagged = 0u8;
+        for j in 0..d.len() {
+            if open[j] {
+                if density >= d[j] as u64 {
+                    open[j] = false; // lines 21–23
+                } else {
+                    flagged += 1;
+                }
+            }
+        }
+        if flagged == 0 {
+            return;
+        }
+        out.push((range.start + k, flagged));
+    }
 }
 
 /// Alg. 1 lines 12–18: adds the counts of every overlapping cluster (Eqn. 7) of every
@@ -349,12 +399,13 @@ fn neighbours_reach_density(
 }
 
 /// Runs noise removal on a writable capture: sets every cluster's outlier flag (clearing
-/// earlier ones) and reports what was flagged.
+/// earlier ones) and its keep shares (`Capture::keep_shares`, cleared where none are
+/// kept in part), and reports what was flagged.
 pub fn reject(
     capture: &mut Capture,
     params: &RejectionParams,
 ) -> Result<RejectionReport, RejectionError> {
-    let flags = find_outliers(capture, params)?;
+    let Outliers { flags, keep_shares } = find_outliers_and_shares(capture, params)?;
     let path = capture.path().display().to_string();
     let clusters = capture
         .clusters_mut()
@@ -375,11 +426,13 @@ pub fn reject(
             report.n_outlier_samples += n;
         }
     }
+    capture.set_keep_shares(keep_shares);
     Ok(report)
 }
 
-/// Clears every outlier flag (rejection off).
+/// Clears every outlier flag and keep share (rejection off).
 pub fn clear(capture: &mut Capture) -> Result<(), RejectionError> {
+    capture.set_keep_shares(None);
     let path = capture.path().display().to_string();
     for c in capture
         .clusters_mut()
@@ -557,7 +610,42 @@ mod tests {
 
     /// Algorithm 1 walked pixel by pixel, each neighbour's clusters looked up on their
     /// own: what `find_outliers` computed before its walk read window rows as runs.
-    fn outliers_pixel_by_pixel(capture: &Capture, params: &RejectionParams) -> Vec<bool> {
+    /// Algorithm 1 pixel by pixel over the whole window, once per threshold: the graded
+    /// layers with each of the three (every layer with all three runs), the others with
+    /// `density`. The flags are those any run sets, the keep shares the runs' mean.
+    fn outliers_pixel_by_pixel(capture: &Capture, params: &RejectionParams) -> Outliers {
+        let h = capture.header();
+        let runs: Vec<Vec<bool>> = match params.thresholds(h.samples_per_pixel) {
+            Some(d) => d
+                .iter()
+                .map(|&d| {
+                    once_pixel_by_pixel(capture, params, |layer| {
+                        if is_graded_layer(&h.layers[layer]) {
+                            d
+                        } else {
+                            params.density
+                        }
+                    })
+                })
+                .collect(),
+            None => vec![once_pixel_by_pixel(capture, params, |_| params.density)],
+        };
+        let n = capture.clusters().len();
+        let flags = (0..n).map(|i| runs.iter().any(|r| r[i])).collect();
+        let graded = runs.len() > 1 && h.layers.iter().any(is_graded_layer);
+        let keep_shares = graded.then(|| {
+            (0..n)
+                .map(|i| runs.iter().filter(|r| !r[i]).count() as f32 / runs.len() as f32)
+                .collect()
+        });
+        Outliers { flags, keep_shares }
+    }
+
+    fn once_pixel_by_pixel(
+        capture: &Capture,
+        params: &RejectionParams,
+        d_of: impl Fn(usize) -> u32,
+    ) -> Vec<bool> {
         let h = capture.header();
         let (w, ht) = (h.width as usize, h.height as usize);
         let half = (params.window_px / 2) as usize;
@@ -567,11 +655,11 @@ mod tests {
             let (x, y) = (pixel % w, pixel / w);
             let mut l_max = 0.0f32;
             for layer in 0..h.n_layers() {
+                let d = d_of(layer) as u64;
                 let range = capture.cluster_range(layer, pixel);
                 let mut density = 0u64;
                 'clusters: for k in range.clone().rev() {
                     let c = &clusters[k];
-                    let d = params.density_of(&h.layers[layer], h.samples_per_pixel, c) as u64;
                     density += c.n_samples() as u64;
                     if density >= d || c.min <= l_max {
                         l_max = l_max.max(c.max);
@@ -601,7 +689,7 @@ mod tests {
 
     #[test]
     fn window_rows_read_as_runs_flag_what_the_pixel_by_pixel_walk_flags() {
-        let mut flagged = 0;
+        let (mut flagged, mut in_part) = (0, 0);
         for (seed, (w, h)) in [(1, (13, 9)), (2, (1, 7)), (3, (8, 1)), (4, (20, 20))] {
             // 64 spp, so that the graded thresholds of the third layer differ from d.
             let mut data = piaf_format::random_capture(w, h, 3, 6, 64, seed);
@@ -625,14 +713,18 @@ mod tests {
                             radiance_test: false,
                             graded,
                         };
-                        let fast = find_outliers(&c, &params).unwrap();
+                        let fast = find_outliers_and_shares(&c, &params).unwrap();
                         assert_eq!(fast, outliers_pixel_by_pixel(&c, &params), "{params:?}");
-                        flagged += fast.iter().filter(|&&f| f).count();
+                        flagged += fast.flags.iter().filter(|&&f| f).count();
+                        if let Some(s) = &fast.keep_shares {
+                            in_part += s.iter().filter(|&&s| s > 0.0 && s < 1.0).count();
+                        }
                     }
                 }
             }
         }
         assert!(flagged > 100, "the cases flag something: {flagged}");
+        assert!(in_part > 10, "and keep some in part: {in_part}");
     }
 
     #[test]
@@ -682,39 +774,32 @@ mod tests {
     }
 
     #[test]
-    fn graded_thresholds_are_log_uniform_from_16_to_64() {
-        let clusters: Vec<_> = (0..20_000).map(|i| bright(100.0 + i as f32)).collect();
-        let d: Vec<u32> = clusters.iter().map(|c| graded_density(256, c)).collect();
-        assert!(d.iter().all(|&d| (16..=64).contains(&d)));
-        let share = |x: u32| d.iter().filter(|&&d| d <= x).count() as f64 / d.len() as f64;
-        // P(D ≤ x) = log₄(x / 16).
-        for x in [22, 32, 45] {
-            let expected = (x as f64 / 16.0).log(4.0);
-            assert!((share(x) - expected).abs() < 0.015, "x = {x}: {}", share(x));
-        }
-        // n clamps it: below 16 spp every cluster has d = n clamped to 4..
-        for (spp, c) in [(1, 4), (8, 8), (16, 16)] {
-            assert!(clusters.iter().all(|k| graded_density(spp, k) == c));
-        }
-        let at_32: Vec<u32> = clusters.iter().map(|c| graded_density(32, c)).collect();
-        assert!(at_32.iter().all(|&d| (16..=32).contains(&d)));
-        // Its own flag does not move a cluster's threshold.
-        let mut flagged = clusters[7];
-        flagged.set_outlier(true);
-        assert_eq!(graded_density(256, &flagged), d[7]);
+    fn the_graded_thresholds_are_n_clamped_to_16_32_and_64() {
+        assert_eq!(graded_densities(256), [16, 32, 64]);
+        assert_eq!(graded_densities(40), [16, 32, 40]);
+        assert_eq!(graded_densities(16), [16, 16, 16]);
+        assert_eq!(graded_densities(2), [4, 4, 4]);
+        let p = RejectionParams::for_samples(64);
+        assert_eq!(
+            p.describe_density(64),
+            "16; 16, 32 and 64 in thirds in the layers of longer paths"
+        );
+        assert_eq!(p.describe_density(16), "16", "one threshold at 16 spp");
+        let given = RejectionParams { graded: false, ..p };
+        assert_eq!(given.describe_density(64), "16");
     }
 
-    /// A 9×9 capture of 64 spp in the paper's three layers: in 32 of its pixels every
+    /// A 9×9 capture of 64 spp in the paper's three layers: in `s` of its pixels every
     /// layer holds one sample near 1000 (each a little different), so a window of 17,
-    /// which covers the image from any pixel, gives each of them S = 32 similar samples.
-    fn supported_by_32() -> Capture {
+    /// which covers the image from any pixel, gives each of them S = `s` similar samples.
+    fn supported_by(s: usize) -> Capture {
         let mut h = CaptureHeader::with_paper_defaults(9, 9);
         h.samples_per_pixel = 64;
         let mut b = CaptureBuilder::new(h);
         for p in 0..81 {
             b.sample_count[p] = 64;
             for layer in 0..3 {
-                if p % 5 < 2 && p < 80 {
+                if p < s {
                     b.set_clusters(layer, p, &[grey(63, 1.0), bright(1000.0 + p as f32)]);
                 } else {
                     b.set_clusters(layer, p, &[grey(64, 1.0)]);
@@ -725,46 +810,51 @@ mod tests {
     }
 
     #[test]
-    fn the_layer_of_longer_paths_keeps_a_share_of_its_supported_clusters() {
-        let c = supported_by_32();
-        let bright_ones = (0..80).filter(|p| p % 5 < 2).count();
-        assert_eq!(bright_ones, 32);
-        let flagged_in = |params: &RejectionParams, layer: usize| {
-            let flags = find_outliers(&c, params).unwrap();
-            flags[c.cluster_range(layer, 0).start..c.cluster_range(layer, 80).end]
-                .iter()
-                .filter(|&&f| f)
-                .count()
-        };
-        let graded = RejectionParams {
+    fn the_layer_of_longer_paths_keeps_supported_clusters_in_thirds() {
+        let params = RejectionParams {
             radiance_test: false,
             window_px: 17,
             ..RejectionParams::for_samples(64)
         };
-        assert_eq!(graded.density, 16);
-        // Direct light and one bounce: d = 16, reached.
-        assert_eq!(flagged_in(&graded, 0), 0);
-        assert_eq!(flagged_in(&graded, 1), 0);
-        // Longer paths: kept where the cluster's D ≤ 32 (P = 1/2), flagged where not.
-        let expected = c
-            .clusters()
-            .iter()
-            .skip(c.cluster_range(2, 0).start)
-            .filter(|k| k.n_samples() == 1 && graded_density(64, k) > 32)
-            .count();
-        assert_eq!(flagged_in(&graded, 2), expected);
-        assert!((8..=24).contains(&expected), "{expected} of 32 flagged");
-        // A d given is every layer's.
-        let given = RejectionParams {
-            graded: false,
-            ..graded
-        };
-        assert_eq!(flagged_in(&given, 2), 0);
-        assert_eq!(given.describe_density(64), "16", "a given d is one number");
-        assert_eq!(
-            graded.describe_density(64),
-            "16, 16 to 64 by cluster in the layers of longer paths"
-        );
-        assert_eq!(graded.describe_density(16), "16");
+        for (s, share) in [(10, 0.0), (20, 1.0 / 3.0), (40, 2.0 / 3.0), (70, 1.0)] {
+            let mut c = supported_by(s);
+            let bright_of = |c: &Capture, layer: usize| -> Vec<usize> {
+                (0..s).map(|p| c.cluster_range(layer, p).end - 1).collect()
+            };
+            let report = reject(&mut c, &params).unwrap();
+            let shares = c.keep_shares().expect("graded at 64 spp").to_vec();
+            for layer in 0..2 {
+                // Direct light and one bounce: d = 16, reached from S = 16.
+                for i in bright_of(&c, layer) {
+                    assert_eq!(c.clusters()[i].is_outlier(), s < 16, "S = {s}");
+                    assert_eq!(shares[i], if s < 16 { 0.0 } else { 1.0 });
+                }
+            }
+            // Longer paths: a third for each of 16, 32 and 64 that S reaches.
+            for i in bright_of(&c, 2) {
+                assert_eq!(shares[i], share, "S = {s}");
+                assert_eq!(c.clusters()[i].is_outlier(), share < 1.0);
+            }
+            // The report counts a cluster kept in part as flagged.
+            let flagged_samples = match s {
+                ..16 => 3 * s,
+                _ if share < 1.0 => s,
+                _ => 0,
+            };
+            assert_eq!(report.n_outlier_samples, flagged_samples as u64, "S = {s}");
+            // A d given is every layer's, and nothing is kept in part.
+            let mut c = supported_by(s);
+            let given = RejectionParams {
+                graded: false,
+                ..params
+            };
+            reject(&mut c, &given).unwrap();
+            assert!(c.keep_shares().is_none());
+            for i in bright_of(&c, 2) {
+                assert_eq!(c.clusters()[i].is_outlier(), s < 16);
+            }
+            clear(&mut c).unwrap();
+            assert!(c.keep_shares().is_none());
+        }
     }
 }

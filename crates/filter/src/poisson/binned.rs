@@ -463,7 +463,7 @@ fn fill_grid(
             let t = layer.texture[p];
             let mut occupied = 0u32;
             // A black texel or a pixel of outliers only has no samples: nothing to weigh.
-            for c in layer.usable(p) {
+            for (c, kept) in layer.usable_with_shares(p) {
                 let i = c.irradiance;
                 let values = [
                     c.n_samples() as f32,
@@ -473,7 +473,8 @@ fn fill_grid(
                     luminance(c.radiance),
                     luminance([i[0] * t[0], i[1] * t[1], i[2] * t[2]]),
                     luminance(i),
-                ];
+                ]
+                .map(|v| kept * v);
                 let shares = scale.shares(c);
                 for (k, &share) in shares.iter().enumerate() {
                     if share > 0.0 {
@@ -987,12 +988,12 @@ fn finish(
     let t_p = layer.texture[p];
     let pooled = layer.pooled_texture[p];
     let (mut own_r, mut own_i, mut n_p) = ([0.0f32; 3], [0.0f32; 3], 0.0f32);
-    for c in layer.usable(p) {
+    for (c, kept) in layer.usable_with_shares(p) {
         for ch in 0..3 {
-            own_r[ch] += c.radiance[ch];
-            own_i[ch] += c.irradiance[ch];
+            own_r[ch] += kept * c.radiance[ch];
+            own_i[ch] += kept * c.irradiance[ch];
         }
-        n_p += c.n_samples() as f32;
+        n_p += kept * c.n_samples() as f32;
     }
     let lit = |i: [f32; 3]| luminance([i[0] * t_p[0], i[1] * t_p[1], i[2] * t_p[2]]);
     let f_s_all = f_s_of(luminance(own_r), lit(own_i));

@@ -23,6 +23,8 @@ pub(super) const TEXTURE_SIMILARITY: f32 = 0.4;
 /// One layer's inputs to the filter.
 pub(super) struct Layer<'a> {
     pub clusters: LayerClusters<'a>,
+    /// The capture's keep shares (`Capture::keep_shares`), indexed like its clusters.
+    pub keep_shares: Option<&'a [f32]>,
     /// T per pixel, as the capture has it: what p's own samples give f̂_s by.
     pub texture: &'a [[f32; 3]],
     /// T per pixel as the window's light is multiplied by it (Eqn. 13):
@@ -36,10 +38,31 @@ impl<'a> Layer<'a> {
     pub fn of(capture: &'a Capture, layer: usize, neighbours: &[[f32; 8]], window_px: u32) -> Self {
         Self {
             clusters: capture.layer_clusters(layer),
+            keep_shares: capture.keep_shares(),
             texture: capture.texture_of_layer(layer),
             pooled_texture: pooled_texture(capture, layer, neighbours, window_px),
         }
     }
+}
+
+/// The share of its light cluster `c` keeps: all without the outlier bit, else its keep
+/// share where noise removal gave one (`Capture::keep_shares`), else none.
+fn kept_share(c: &ClusterStatistics, share: Option<f32>) -> f32 {
+    match (c.is_outlier(), share) {
+        (false, _) => 1.0,
+        (true, Some(s)) => s,
+        (true, None) => 0.0,
+    }
+}
+
+/// A cluster with samples and finite values (not so only in a damaged capture).
+fn is_sound(c: &ClusterStatistics) -> bool {
+    c.n_samples() > 0
+        && [c.min, c.max]
+            .iter()
+            .chain(&c.irradiance)
+            .chain(&c.radiance)
+            .all(|v| v.is_finite())
 }
 
 impl Layer<'_> {
@@ -48,27 +71,45 @@ impl Layer<'_> {
     /// without samples or with a value that is not finite (only in a damaged capture).
     pub fn usable(&self, p: usize) -> impl Iterator<Item = &ClusterStatistics> {
         let lit = luminance(self.texture[p]) > BLACK;
-        self.clusters.of(p).iter().filter(move |c| {
-            lit && !c.is_outlier()
-                && c.n_samples() > 0
-                && [c.min, c.max]
-                    .iter()
-                    .chain(&c.irradiance)
-                    .chain(&c.radiance)
-                    .all(|v| v.is_finite())
-        })
+        self.clusters
+            .of(p)
+            .iter()
+            .filter(move |c| lit && !c.is_outlier() && is_sound(c))
+    }
+
+    /// [`Layer::usable`] with the share of its light each keeps: 1, and where noise
+    /// removal kept outliers in part (`Capture::keep_shares`), those too with their
+    /// share. What the binned mixing weighs: it sums each cluster's counts and light
+    /// into its bins, so a cluster kept in part enters as that share of itself.
+    pub fn usable_with_shares(&self, p: usize) -> impl Iterator<Item = (&ClusterStatistics, f32)> {
+        let lit = luminance(self.texture[p]) > BLACK;
+        let range = self.clusters.range(p);
+        let shares = self.keep_shares.map(|s| &s[range]);
+        self.clusters
+            .of(p)
+            .iter()
+            .enumerate()
+            .filter_map(move |(k, c)| {
+                let share = kept_share(c, shares.map(|s| s[k]));
+                (lit && share > 0.0 && is_sound(c)).then_some((c, share))
+            })
     }
 
     /// The path-traced value of pixel `p` (of `spp` samples) without its outlier
-    /// clusters, where the filter finds nothing to weigh: their light is noise removal's
-    /// to drop, and the energy step's to spread back (counted here too, it was in the
-    /// image twice: `a_pixel_of_outliers_gives_its_light_once`).
+    /// clusters (with the share kept of those kept in part), where the filter finds
+    /// nothing to weigh: their light is noise removal's to drop, and the energy step's
+    /// to spread back (counted here too, it was in the image twice:
+    /// `a_pixel_of_outliers_gives_its_light_once`).
     pub fn path_traced(&self, p: usize, spp: u32) -> [f32; 3] {
         let spp = spp.max(1) as f32;
+        let shares = self.keep_shares.map(|s| &s[self.clusters.range(p)]);
         let mut raw = [0.0f32; 3];
-        for c in self.clusters.of(p).iter().filter(|c| !c.is_outlier()) {
-            for (acc, r) in raw.iter_mut().zip(c.radiance) {
-                *acc += r / spp;
+        for (k, c) in self.clusters.of(p).iter().enumerate() {
+            let kept = kept_share(c, shares.map(|s| s[k]));
+            if kept > 0.0 {
+                for (acc, r) in raw.iter_mut().zip(c.radiance) {
+                    *acc += kept * r / spp;
+                }
             }
         }
         raw

@@ -51,13 +51,14 @@ MIXINGS: Final[list[str]]
 
 FILTER_DEFAULTS: Final[dict[str, Any]]
 """Capture.filter's defaults, from piaf::FilterRequest::default() (density None: the
-capture's samples per pixel clamped to 4..16, and to 4..D with D from 16 to 64 by
-cluster in the layers of longer paths; or no noise removal in front of OIDN)."""
+capture's samples per pixel clamped to 4..16, and with the binned mixing in the layers
+of longer paths also to 4..32 and 4..64, a cluster kept by the share of the three it
+passes; or no noise removal in front of OIDN)."""
 
 REJECTION_DEFAULTS: Final[dict[str, Any]]
 """Capture.reject's defaults, from piaf::RejectionParams::paper() (density None: the
-capture's samples per pixel clamped to 4..16, piaf::default_density, and to 4..D with
-D from 16 to 64 by cluster in the layers of longer paths)."""
+capture's samples per pixel clamped to 4..16, piaf::default_density, and in the layers
+of longer paths also to 4..32 and 4..64: a cluster that fails any is flagged)."""
 
 class Error(Exception):
     """Every error of piaf; its message is what the command line prints."""
