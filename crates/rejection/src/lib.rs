@@ -6,7 +6,9 @@
 //! piaf adds one test to the paper's (`radiance`, on unless the parameters are the
 //! paper's): a cluster of a layer past the first whose radiance per sample nothing in
 //! its window comes near, a firefly of a path's throughput that the irradiance does not
-//! show.
+//! show. And in the layers of longer paths its default runs Algorithm 1 with three
+//! thresholds, keeping a cluster in thirds by how many accept it
+//! ([`graded_densities`], [`Outliers::keep_shares`]).
 //!
 //! A pure function of the capture's clusters (their flags are ignored and overwritten)
 //! and of the parameters, so it can be rerun with other parameters at any time. It never
