@@ -31,7 +31,8 @@ pub fn oidn(
 }
 
 /// What `piaf filter --method oidn` gives without noise removal: [`oidn`] on the
-/// path-traced image, then [`no_light_where_nothing_reflects`].
+/// path-traced image, then `no_light_where_nothing_reflects` (no light added where no
+/// sample met a surface that reflects light).
 pub fn oidn_on_path_traced(capture: &piaf_format::Capture) -> Result<Vec<[f32; 3]>, FilterError> {
     let mut image = oidn(capture, capture.radiance())?;
     no_light_where_nothing_reflects(capture, &mut image);
@@ -39,7 +40,7 @@ pub fn oidn_on_path_traced(capture: &piaf_format::Capture) -> Result<Vec<[f32; 3
 }
 
 /// Open Image Denoise after noise removal: on [`oidn_input_after_noise_removal`], then
-/// [`no_light_where_nothing_reflects`].
+/// `no_light_where_nothing_reflects`.
 pub fn oidn_without_outliers(
     capture: &piaf_format::Capture,
     energy: Option<&EnergyParams>,
