@@ -333,12 +333,9 @@ fn layer_rejected_radiance(capture: &Capture, layer: usize, removal: Removal) ->
             Removal::Replaced => shares.map(|s| &s[clusters.range(p)]),
             Removal::TakenOut => None,
         };
-        let kept_share =
-            |k: usize, c: &piaf_format::ClusterStatistics| match (c.is_outlier(), shares) {
-                (false, _) => 1.0,
-                (true, Some(s)) => s[k] as f64,
-                (true, None) => 0.0,
-            };
+        let kept_share = |k: usize, c: &piaf_format::ClusterStatistics| {
+            piaf_format::kept_share(c, shares.map(|s| s[k])) as f64
+        };
         let own = clusters.of(p);
         let mut n_out = 0.0f64;
         for (k, c) in own

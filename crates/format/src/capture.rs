@@ -764,6 +764,17 @@ pub struct LayerClusters<'a> {
     index: &'a [u32],
 }
 
+/// The share of its light cluster `c` keeps: all of it without the outlier bit, else
+/// `keep_share` (its entry in [`Capture::keep_shares`]) where noise removal gave one,
+/// else none.
+pub fn kept_share(c: &ClusterStatistics, keep_share: Option<f32>) -> f32 {
+    match (c.is_outlier(), keep_share) {
+        (false, _) => 1.0,
+        (true, Some(s)) => s,
+        (true, None) => 0.0,
+    }
+}
+
 impl<'a> LayerClusters<'a> {
     /// The clusters of pixel `pixel_idx`, darkest first; clamped like
     /// [`Capture::cluster_range`], so a damaged index never reads out of bounds.

@@ -20,7 +20,7 @@ mod stats;
 mod verify;
 mod write;
 
-pub use capture::{Capture, LayerClusters, OpenMode};
+pub use capture::{Capture, LayerClusters, OpenMode, kept_share};
 pub use cluster::{ClusterStatistics, CountOverflow, luminance, overlap};
 pub use data::{CaptureBuilder, CaptureData, CaptureParts, ExtraSection, ExtraSectionRef};
 pub use error::{CaptureError, Problem};

@@ -214,8 +214,8 @@ pub fn find_outliers(
 /// Algorithm 1 as printed: Lmax (the highest accepted luminance, carried from layer to
 /// layer) rises only for a cluster accepted by its own pixel's density or by min ≤ Lmax
 /// (line 20); one accepted through the window's density leaves it (line 18 skips to
-/// line 21). With graded thresholds the layers from the first graded one on are walked
-/// once per threshold, each with its own Lmax.
+/// line 21). With graded thresholds the three runs go side by side, each with its own
+/// Lmax, sharing one walk of the window per cluster ([`walk_layer`]).
 pub fn find_outliers_and_shares(
     capture: &Capture,
     params: &RejectionParams,
@@ -353,7 +353,7 @@ fn walk_layer(
 /// A layer's clusters are stored pixel after pixel, so each window row's clusters are
 /// one run of the cluster array (the centre row's two, either side of the pixel's own):
 /// the walk reads them in the same order as pixel by pixel, with no index lookup per
-/// pixel (the cluster index was checked by `find_outliers`). Where the walk stops does
+/// pixel (the cluster index was checked by `find_outliers_and_shares`). Where the walk stops does
 /// not change what is flagged: once d is reached the cluster and every dimmer one are
 /// accepted, and a walk that fails has counted the whole window.
 #[allow(clippy::too_many_arguments)]

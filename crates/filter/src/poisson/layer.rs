@@ -4,7 +4,7 @@
 //! from `mod.rs`, which uses those three, so that no file of the filter uses another that
 //! uses it back.
 
-use piaf_format::{Capture, ClusterStatistics, LayerClusters, luminance};
+use piaf_format::{Capture, ClusterStatistics, LayerClusters, kept_share, luminance};
 use rayon::prelude::*;
 
 use crate::geometry::Geometry;
@@ -42,16 +42,6 @@ impl<'a> Layer<'a> {
             texture: capture.texture_of_layer(layer),
             pooled_texture: pooled_texture(capture, layer, neighbours, window_px),
         }
-    }
-}
-
-/// The share of its light cluster `c` keeps: all without the outlier bit, else its keep
-/// share where noise removal gave one (`Capture::keep_shares`), else none.
-fn kept_share(c: &ClusterStatistics, share: Option<f32>) -> f32 {
-    match (c.is_outlier(), share) {
-        (false, _) => 1.0,
-        (true, Some(s)) => s,
-        (true, None) => 0.0,
     }
 }
 
