@@ -30,6 +30,21 @@ pub fn overlap(cp: (f32, f32), c: (f32, f32), mu: f32) -> f32 {
     inter / (b - a)
 }
 
+/// Whether `overlap(cp, c, mu) > 0`, with both of its cases worked out and one chosen
+/// at the end instead of a branch: for the window walks of noise removal, where
+/// whether the next cluster overlaps is a coin toss that a branch predictor loses
+/// (docs/performance.md). The same operations as [`overlap`], so the same answer for
+/// every input.
+#[inline]
+pub fn overlaps(cp: (f32, f32), c: (f32, f32), mu: f32) -> bool {
+    let lo = c.0 * (1.0 - mu);
+    let hi = c.1 * (1.0 + mu);
+    let (a, b) = cp;
+    let point = (a >= lo) & (a <= hi);
+    let interval = (b.min(hi) - a.max(lo)).max(0.0) / (b - a) > 0.0;
+    if b <= a { point } else { interval }
+}
+
 /// Adding samples would push a cluster's count past the 31 bits it has.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[error("cluster sample count {have} + {adding} exceeds the 31-bit maximum {max}", max = ClusterStatistics::MAX_SAMPLES)]
@@ -290,6 +305,47 @@ mod tests {
         // Black clusters overlap black clusters only.
         assert_eq!(overlap((0.0, 0.0), (0.0, 0.0), 0.5), 1.0);
         assert_eq!(overlap((0.0, 0.0), (1.0, 2.0), 0.5), 0.0);
+    }
+
+    /// The branch-free test answers as `overlap(..) > 0` does, on every combination of
+    /// ordinary, equal, tiny, huge, infinite, negative and NaN ends and three µ.
+    #[test]
+    fn overlaps_is_overlap_above_zero_for_every_input() {
+        let values = [
+            0.0,
+            -0.0,
+            f32::from_bits(1),
+            1e-30,
+            0.5,
+            1.0,
+            1.0 + f32::EPSILON,
+            2.0,
+            3.0,
+            1e30,
+            f32::MAX,
+            f32::INFINITY,
+            -1.0,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ];
+        let mut checked = 0;
+        for mu in [0.0, 0.5, 1.0] {
+            for &a in &values {
+                for &b in &values {
+                    for &c0 in &values {
+                        for &c1 in &values {
+                            assert_eq!(
+                                overlaps((a, b), (c0, c1), mu),
+                                overlap((a, b), (c0, c1), mu) > 0.0,
+                                "cp = [{a}, {b}], c = [{c0}, {c1}], µ = {mu}"
+                            );
+                            checked += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert_eq!(checked, 3 * values.len().pow(4));
     }
 
     #[test]

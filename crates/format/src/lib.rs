@@ -21,7 +21,7 @@ mod verify;
 mod write;
 
 pub use capture::{Capture, LayerClusters, OpenMode, kept_share};
-pub use cluster::{ClusterStatistics, CountOverflow, luminance, overlap};
+pub use cluster::{ClusterStatistics, CountOverflow, luminance, overlap, overlaps};
 pub use data::{CaptureBuilder, CaptureData, CaptureParts, ExtraSection, ExtraSectionRef};
 pub use error::{CaptureError, Problem};
 pub use example::{random_capture, tiny_capture};

@@ -18,7 +18,7 @@
 
 mod radiance;
 
-use piaf_format::{Capture, CaptureError, ClusterStatistics, LayerDescription, overlap};
+use piaf_format::{Capture, CaptureError, ClusterStatistics, LayerDescription, overlaps};
 use rayon::prelude::*;
 
 pub use radiance::{RADIANCE_SUPPORT_RATIO, RADIANCE_SUPPORT_SAMPLES};
@@ -348,7 +348,8 @@ fn walk_layer(
 }
 
 /// Alg. 1 lines 12–18: adds the counts of every overlapping cluster (Eqn. 7) of every
-/// other pixel in the window, stopping once `density` reaches d.
+/// other pixel in the window, stopping once `density` reaches d (tested after every
+/// eight clusters).
 ///
 /// A layer's clusters are stored pixel after pixel, so each window row's clusters are
 /// one run of the cluster array (the centre row's two, either side of the pixel's own):
@@ -371,13 +372,21 @@ fn neighbours_reach_density(
     let index = &capture.cluster_index()[layer * w * h..];
     let start_of = |pixel: usize| index[pixel] as usize;
     let d = d as u64;
+    // The overlapping counts are summed without a branch per cluster (whether the next
+    // one overlaps is a coin toss for the branch predictor), eight clusters at a time,
+    // and d is tested after each eight: a walk that reaches d accepts whatever more it
+    // counted.
     let mut reaches = |run: &[ClusterStatistics]| {
-        for cp in run {
-            if overlap((cp.min, cp.max), (c.min, c.max), mu) > 0.0 {
-                *density += cp.n_samples() as u64;
-                if *density >= d {
-                    return true;
-                }
+        for eight in run.chunks(8) {
+            *density += eight
+                .iter()
+                .map(|cp| {
+                    cp.n_samples() as u64
+                        * u64::from(overlaps((cp.min, cp.max), (c.min, c.max), mu))
+                })
+                .sum::<u64>();
+            if *density >= d {
+                return true;
             }
         }
         false
@@ -450,7 +459,7 @@ pub fn clear(capture: &mut Capture) -> Result<(), RejectionError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use piaf_format::{CaptureBuilder, CaptureHeader};
+    use piaf_format::{CaptureBuilder, CaptureHeader, overlap};
 
     #[test]
     fn the_default_density_is_the_sample_count_clamped_to_4_to_16() {

@@ -52,10 +52,10 @@ pub(crate) fn radiance_outliers(
     // Each pixel's flags are independent of every other pixel's, as in `find_outliers`.
     let supported = |layer: usize, (x, y): (usize, usize), i: usize| {
         let floor = per_sample[i] * RADIANCE_SUPPORT_RATIO;
+        // Without a branch per cluster, as in Algorithm 1's walk.
         let support = |range: std::ops::Range<usize>| -> u64 {
             range
-                .filter(|&j| per_sample[j] >= floor)
-                .map(|j| clusters[j].n_samples() as u64)
+                .map(|j| clusters[j].n_samples() as u64 * u64::from(per_sample[j] >= floor))
                 .sum()
         };
         let mut found = support(capture.cluster_range(layer, y * w + x));
