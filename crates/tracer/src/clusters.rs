@@ -80,8 +80,13 @@ pub fn add_sample(
         return;
     }
     // Clusters are sorted and disjoint, so the nearest one is the first whose max reaches
-    // l (it contains l or lies above it) or the one just below it.
-    let at = items[..n].partition_point(|c| c.max < l);
+    // l (it contains l or lies above it) or the one just below it. A scan from the
+    // darkest: a layer holds a dozen clusters at most, and a binary search cost more
+    // (docs/performance.md).
+    let mut at = 0;
+    while at < n && items[at].max < l {
+        at += 1;
+    }
     let above = (at < n).then(|| (at, distance(&items[at], l)));
     let below = (at > 0).then(|| (at - 1, distance(&items[at - 1], l)));
     let nearest = match (below, above) {
@@ -100,7 +105,11 @@ pub fn add_sample(
         n < items.len(),
         "invariant: cluster storage has room for one batch"
     );
-    items.copy_within(at..n, at + 1);
+    // Element by element: for a dozen clusters a `copy_within` (a call to memmove)
+    // cost more than the move.
+    for k in (at..n).rev() {
+        items[k + 1] = items[k];
+    }
     items[at] = ClusterStatistics::from_sample(radiance, irradiance);
     *len = n + 1;
 }
@@ -136,9 +145,18 @@ pub fn merge_to(
     if *len <= max {
         return;
     }
-    // Scores of adjacent pairs; a merge changes only the scores next to it.
-    let mut scores = [0.0f64; 512];
+    // Scores of adjacent pairs; a merge changes only the scores next to it. On the stack
+    // for the layers a render has (at most 8 + 4 clusters by default): zeroing room for
+    // the largest was a tenth of the clustering's time.
     let n = *len;
+    let mut on_stack = [0.0f64; 32];
+    let mut on_heap = Vec::new();
+    let scores: &mut [f64] = if n <= on_stack.len() {
+        &mut on_stack[..n]
+    } else {
+        on_heap.resize(n, 0.0);
+        &mut on_heap
+    };
     for k in 0..n - 1 {
         scores[k] = merge_score(&items[k], &items[k + 1], phi, gradient);
     }
@@ -149,8 +167,14 @@ pub fn merge_to(
         items[k]
             .merge(&next)
             .expect("invariant: renders take at most 2^31 - 1 samples per pixel");
-        items.copy_within(k + 2..n, k + 1);
-        scores.copy_within(k + 1..n - 1, k);
+        // Element by element: for a dozen clusters a `copy_within` (a call to memmove)
+        // cost more than the move.
+        for j in k + 1..n - 1 {
+            items[j] = items[j + 1];
+        }
+        for j in k..n - 2 {
+            scores[j] = scores[j + 1];
+        }
         n -= 1;
         if k > 0 {
             scores[k - 1] = merge_score(&items[k - 1], &items[k], phi, gradient);
