@@ -9,7 +9,7 @@ use anyhow::Result;
 use clap::{Args, ValueEnum};
 use piaf::{FilterMethod, FilterRequest, Mixing, SweepRequest};
 
-use crate::print::print_stdout;
+use crate::print::{filtering_bar, print_stdout};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum MethodArg {
@@ -214,7 +214,26 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
         );
         return Ok(());
     }
-    let filtered = piaf::filter_file(&a.capture, &request, &a.out, preview.as_ref(), read)?;
+    let bar = filtering_bar();
+    // One call per piece, from the filter's threads in any order: each adds one. The
+    // estimate of the time left starts with the first piece, not with noise removal.
+    let progress = |_done: usize, total: usize| {
+        if bar.length() != Some(total as u64) {
+            bar.set_length(total as u64);
+            bar.reset_eta();
+        }
+        bar.inc(1);
+    };
+    let filtered = piaf::filter_file(
+        &a.capture,
+        &request,
+        &a.out,
+        preview.as_ref(),
+        read,
+        Some(&progress),
+    );
+    bar.finish_and_clear();
+    let filtered = filtered?;
     if let Some(r) = &filtered.rejection {
         eprintln!(
             "piaf: noise removal (d = {}, µ = {}, σ = {}): {} of {} samples flagged ({:.3} %), {:.3} s",

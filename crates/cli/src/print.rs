@@ -34,6 +34,19 @@ pub fn tracing_bar(samples: u64) -> ProgressBar {
     bar
 }
 
+/// The progress bar of the Poisson filter over the pieces of the image (16 rows by half
+/// its width each); its length is set by the first piece done. Hidden where standard
+/// error is not a terminal, as the render's is.
+pub fn filtering_bar() -> ProgressBar {
+    let bar = ProgressBar::new(0);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} filtering [{bar:30}] {percent} %, ETA {eta}")
+            .expect("a valid progress template")
+            .progress_chars("=> "),
+    );
+    bar
+}
+
 /// A rate as people read it: 950, 256 k, 2.5 M.
 fn human_rate(per_second: f64) -> String {
     match per_second {

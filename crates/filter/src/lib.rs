@@ -37,10 +37,11 @@ pub use oidn::{
 pub use outliers::image_without_outliers;
 pub use params::{
     DEFAULT_PATCH_RADIUS, FilterError, FilterParams, MAX_PATCH_RADIUS, MIXING_NAMES, Method,
-    Mixing, mixing_name,
+    Mixing, Progress, mixing_name,
 };
 pub use poisson::{
-    BinScales, PoissonFilter, poisson_filter, poisson_filter_layer, poisson_filter_with_bin_scales,
+    BinScales, PoissonFilter, poisson_filter, poisson_filter_layer, poisson_filter_observed,
+    poisson_filter_with_bin_scales,
 };
 
 /// Runs `method` on `capture`.
@@ -54,6 +55,26 @@ pub fn filter(
         Method::Poisson => poisson_filter(capture, params),
         Method::CrossBilateral => cross_bilateral(capture, params),
         Method::None => Ok(capture.radiance().to_vec()),
+    }
+}
+
+/// [`filter`] (with `scales`, [`filter_with_bin_scales`]), calling `progress(done,
+/// total)` as the Poisson filter gets through the pieces of the image (the other
+/// methods take a fraction of its time and do not call it). The image is the same.
+pub fn filter_observed(
+    capture: &piaf_format::Capture,
+    method: Method,
+    params: &FilterParams,
+    scales: Option<&BinScales>,
+    progress: Progress,
+) -> Result<Vec<[f32; 3]>, FilterError> {
+    params.check()?;
+    match method {
+        Method::Poisson => {
+            let scales = scales.filter(|_| params.mixing == Mixing::Binned);
+            poisson_filter_observed(capture, params, scales, progress)
+        }
+        _ => filter(capture, method, params),
     }
 }
 

@@ -154,3 +154,7 @@ pub enum FilterError {
     #[error("{0}")]
     Oidn(String),
 }
+
+/// Told how far a long filter has got: `progress(done, total)` after each of its `total`
+/// parts (`crate::filter_observed`). Called from the threads that do the work.
+pub type Progress<'a> = &'a (dyn Fn(usize, usize) + Sync);

@@ -150,6 +150,7 @@ pub fn filter_band_with_bin_scales(
         &params,
         rejection,
         bin_scales.as_ref(),
+        None,
     )?;
     let bins = bin_scales.map_or(String::new(), |s| format!(" bins={:?}", s.log2_bottoms()));
     let w = width as usize;

@@ -18,6 +18,10 @@ use crate::open::{ReadMode, open_verified};
 use crate::outputs::{FileKind, OutputSet};
 use crate::render::check_exposure;
 
+/// What `filter_file` tells how far the filter has got: `progress(done, total)` after
+/// each of the `total` pieces of the image (from the threads that filter them).
+pub type FilterProgress<'a> = piaf_filter::Progress<'a>;
+
 /// Which method makes the image.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FilterMethod {
@@ -267,9 +271,19 @@ impl FilterRequest {
 
 /// Filters an opened capture (its outlier bits are set, or cleared, on the way).
 pub fn filter_capture(capture: &mut Capture, request: &FilterRequest) -> Result<Filtered> {
+    filter_capture_observed(capture, request, None)
+}
+
+/// [`filter_capture`], telling `progress` how far the filter has got
+/// (`piaf_filter::filter_observed`).
+fn filter_capture_observed(
+    capture: &mut Capture,
+    request: &FilterRequest,
+    progress: Option<FilterProgress>,
+) -> Result<Filtered> {
     let (params, rejection) = request.check(capture.header().samples_per_pixel)?;
     let rejection = remove_noise(capture, rejection)?;
-    filter_after_noise_removal(capture, request, &params, rejection, None)
+    filter_after_noise_removal(capture, request, &params, rejection, None, progress)
 }
 
 /// Noise removal with `rejection` (the checked parameters of a request): sets the outlier
@@ -296,6 +310,7 @@ pub(crate) fn filter_after_noise_removal(
     params: &FilterParams,
     rejection: Option<RejectionRun>,
     bin_scales: Option<&piaf_filter::BinScales>,
+    progress: Option<FilterProgress>,
 ) -> Result<Filtered> {
     let t = Instant::now();
     let h = capture.header().clone();
@@ -338,11 +353,14 @@ pub(crate) fn filter_after_noise_removal(
             } else {
                 format!("{name} (σ = {}, µ = {}{mixing})", request.sigma, request.mu)
             };
-            let mut image = match bin_scales {
-                Some(scales) => {
+            let mut image = match (bin_scales, progress) {
+                (scales, Some(progress)) => {
+                    piaf_filter::filter_observed(capture, filter, params, scales, progress)?
+                }
+                (Some(scales), None) => {
                     piaf_filter::filter_with_bin_scales(capture, filter, params, scales)?
                 }
-                None => piaf_filter::filter(capture, filter, params)?,
+                (None, None) => piaf_filter::filter(capture, filter, params)?,
             };
             let energy = match energy_step {
                 Some(p) => Some(piaf_filter::keep_energy(capture, &mut image, p)?),
@@ -369,13 +387,15 @@ pub struct Preview {
     pub exposure: f32,
 }
 
-/// `piaf filter`: filters the capture at `path` into the EXR `out` (and a preview).
+/// `piaf filter`: filters the capture at `path` into the EXR `out` (and a preview),
+/// telling `progress` how far the filter has got.
 pub fn filter_file(
     path: &Path,
     request: &FilterRequest,
     out: &Path,
     preview: Option<&Preview>,
     read: ReadMode,
+    progress: Option<FilterProgress>,
 ) -> Result<Filtered> {
     // Every parameter and output is checked before any work.
     request.validate()?;
@@ -388,7 +408,7 @@ pub fn filter_file(
         outputs.plan("--png", &p.path, FileKind::Png)?;
     }
     let mut capture = open_verified(path, read)?;
-    let filtered = filter_capture(&mut capture, request)?;
+    let filtered = filter_capture_observed(&mut capture, request, progress)?;
     let (w, h) = (filtered.width, filtered.height);
     outputs.stage_bytes(out, &piaf_metrics::encode_exr(out, w, h, &filtered.image)?)?;
     if let Some(p) = preview {

@@ -37,9 +37,9 @@ pub use band::{
 pub use error::{Context, Error, ErrorKind, Result};
 pub use export::{Exported, export};
 pub use filter::{
-    FilterMethod, FilterRequest, Filtered, MIXING_NAMES, Preview, RejectionRun, SweepRequest,
-    SweepSummary, filter_capture, filter_file, filter_params, mixing_from_name, mixing_name,
-    reject_capture, reject_file, rejection_params, rejection_params_for, sweep_file,
+    FilterMethod, FilterProgress, FilterRequest, Filtered, MIXING_NAMES, Preview, RejectionRun,
+    SweepRequest, SweepSummary, filter_capture, filter_file, filter_params, mixing_from_name,
+    mixing_name, reject_capture, reject_file, rejection_params, rejection_params_for, sweep_file,
 };
 pub use harness::{
     EvalOptions, Log, Outcome, Quiet, ReferenceRecord, ReferenceRequest, eval, reference, stability,

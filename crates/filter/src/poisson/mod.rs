@@ -43,7 +43,7 @@ use rayon::prelude::*;
 use wide::f32x4;
 
 use crate::geometry::{Geometry, LaneWindow};
-use crate::params::{FilterError, FilterParams, Mixing};
+use crate::params::{FilterError, FilterParams, Mixing, Progress};
 use crate::simd::Instructions;
 use bands::{LANES, LaneBands};
 use layer::{Layer, f_s_over_layers, neighbour_weights};
@@ -66,7 +66,14 @@ pub fn poisson_filter(
     capture: &Capture,
     params: &FilterParams,
 ) -> Result<Vec<[f32; 3]>, FilterError> {
-    run(capture, params, 0..capture.header().n_layers(), true, None)
+    run(
+        capture,
+        params,
+        0..capture.header().n_layers(),
+        true,
+        None,
+        None,
+    )
 }
 
 /// [`poisson_filter`] with the binned mixing's bins placed by `scales` (those of the
@@ -76,6 +83,19 @@ pub fn poisson_filter_with_bin_scales(
     params: &FilterParams,
     scales: &BinScales,
 ) -> Result<Vec<[f32; 3]>, FilterError> {
+    check_scales(capture, scales)?;
+    run(
+        capture,
+        params,
+        0..capture.header().n_layers(),
+        true,
+        Some(scales),
+        None,
+    )
+}
+
+/// An error unless `scales` has one scale per layer of `capture`.
+fn check_scales(capture: &Capture, scales: &BinScales) -> Result<(), FilterError> {
     let layers = capture.header().n_layers();
     if scales.0.len() != layers {
         return Err(FilterError::Params(format!(
@@ -83,7 +103,24 @@ pub fn poisson_filter_with_bin_scales(
             scales.0.len()
         )));
     }
-    run(capture, params, 0..layers, true, Some(scales))
+    Ok(())
+}
+
+/// [`poisson_filter`], or [`poisson_filter_with_bin_scales`] with `scales`, calling
+/// `progress(done, total)` after each of the `total` pieces of the image it filters
+/// (from the threads that filter them, in no set order of pieces but with `done`
+/// counting up to `total`). The image is the same.
+pub fn poisson_filter_observed(
+    capture: &Capture,
+    params: &FilterParams,
+    scales: Option<&BinScales>,
+    progress: Progress,
+) -> Result<Vec<[f32; 3]>, FilterError> {
+    if let Some(scales) = scales {
+        check_scales(capture, scales)?;
+    }
+    let layers = 0..capture.header().n_layers();
+    run(capture, params, layers, true, scales, Some(progress))
 }
 
 /// One filtered layer, without emission (for tests and per-layer output).
@@ -95,7 +132,7 @@ pub fn poisson_filter_layer(
     if layer >= capture.header().n_layers() {
         return Err(FilterError::Params(format!("layer {layer} does not exist")));
     }
-    run(capture, params, layer..layer + 1, false, None)
+    run(capture, params, layer..layer + 1, false, None, None)
 }
 
 /// Per-thread working memory, reused from stripe to stripe, never allocated per pixel.
@@ -137,6 +174,7 @@ fn run(
     layers: std::ops::Range<usize>,
     with_emission: bool,
     bin_scales: Option<&BinScales>,
+    progress: Option<Progress>,
 ) -> Result<Vec<[f32; 3]>, FilterError> {
     let layer_range = layers.clone();
     params.check()?;
@@ -194,6 +232,14 @@ fn run(
             (0..per_stripe).map(move |i| (rows, (i * part, ((i + 1) * part).min(w))))
         })
         .collect();
+    // After each piece: the pieces done, of all.
+    let pieces_done = std::sync::atomic::AtomicUsize::new(0);
+    let piece_done = || {
+        if let Some(progress) = progress {
+            let done = pieces_done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            progress(done, pieces.len());
+        }
+    };
     let filtered: Vec<Vec<[f32; 3]>> = if params.mixing == Mixing::Binned {
         let own;
         let scales = match bin_scales {
@@ -220,7 +266,9 @@ fn run(
         pieces
             .par_iter()
             .map_init(binned::Scratch::default, |s, &piece| {
-                binned::filter_piece(&context, piece, s)
+                let filtered = binned::filter_piece(&context, piece, s);
+                piece_done();
+                filtered
             })
             .collect()
     } else {
@@ -248,6 +296,7 @@ fn run(
                             }
                         }
                     }
+                    piece_done();
                     piece
                 },
             )
@@ -828,6 +877,39 @@ mod tests {
                     "{width}×{height}, σ {window}, patch radius {patch_radius}, {mixing:?}"
                 );
             }
+        }
+    }
+
+    /// The observed filter reports every piece once, counting up to their number (one
+    /// per 16 rows by half the columns), and gives the same image to the bit.
+    #[test]
+    fn progress_counts_every_piece_and_changes_nothing() {
+        let (capture, params) = random_case(40, 37, 5, 11);
+        for mixing in [Mixing::Binned, Mixing::Consistent] {
+            let params = FilterParams { mixing, ..params };
+            let seen = std::sync::Mutex::new(Vec::new());
+            let observed = poisson_filter_observed(&capture, &params, None, &|done, total| {
+                seen.lock().unwrap().push((done, total));
+            })
+            .unwrap();
+            let plain = poisson_filter(&capture, &params).unwrap();
+            assert!(
+                observed
+                    .iter()
+                    .flatten()
+                    .zip(plain.iter().flatten())
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{mixing:?}"
+            );
+            let mut seen = seen.into_inner().unwrap();
+            seen.sort();
+            // 37 rows are three stripes of 16; 40 columns two parts.
+            let total = 3 * 2;
+            assert_eq!(
+                seen,
+                (1..=total).map(|d| (d, total)).collect::<Vec<_>>(),
+                "{mixing:?}"
+            );
         }
     }
 }
