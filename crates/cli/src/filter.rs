@@ -9,7 +9,7 @@ use anyhow::Result;
 use clap::{Args, ValueEnum};
 use piaf::{FilterMethod, FilterRequest, Mixing, SweepRequest};
 
-use crate::print::{filtering_bar, print_stdout};
+use crate::print::{filtering_bar, print_stdout, show_filtering};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum MethodArg {
@@ -215,13 +215,9 @@ pub fn run_filter(a: &FilterArgs, read: piaf::ReadMode) -> Result<()> {
         return Ok(());
     }
     let bar = filtering_bar();
-    // One call per piece, from the filter's threads in any order: each adds one. The
-    // estimate of the time left starts with the first piece, not with noise removal.
+    // One call per piece, from the filter's threads in any order: each adds one.
     let progress = |_done: usize, total: usize| {
-        if bar.length() != Some(total as u64) {
-            bar.set_length(total as u64);
-            bar.reset_eta();
-        }
+        show_filtering(&bar, total as u64);
         bar.inc(1);
     };
     let filtered = piaf::filter_file(

@@ -2,7 +2,7 @@
 //! progress bars, and the harness's log.
 
 use anyhow::Result;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// Writes `text` to standard output. A closed pipe (`piaf inspect … | head`) ends the
 /// output quietly instead of panicking, as a Unix tool does.
@@ -35,16 +35,26 @@ pub fn tracing_bar(samples: u64) -> ProgressBar {
 }
 
 /// The progress bar of the Poisson filter over the pieces of the image (16 rows by half
-/// its width each); its length is set by the first piece done. Hidden where standard
-/// error is not a terminal, as the render's is.
+/// its width each). Hidden until [`show_filtering`] gives it their number (the other
+/// methods never do), and where standard error is not a terminal, as the render's is.
 pub fn filtering_bar() -> ProgressBar {
-    let bar = ProgressBar::new(0);
+    let bar = ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::hidden());
     bar.set_style(
         ProgressStyle::with_template("{spinner} filtering [{bar:30}] {percent} %, ETA {eta}")
             .expect("a valid progress template")
             .progress_chars("=> "),
     );
     bar
+}
+
+/// Shows `bar` ([`filtering_bar`]) over `pieces` pieces, its estimate of the time left
+/// starting now (not with noise removal, which came before), unless it already is.
+pub fn show_filtering(bar: &ProgressBar, pieces: u64) {
+    if bar.length() != Some(pieces) {
+        bar.set_length(pieces);
+        bar.set_draw_target(ProgressDrawTarget::stderr());
+        bar.reset_eta();
+    }
 }
 
 /// A rate as people read it: 950, 256 k, 2.5 M.
