@@ -50,23 +50,19 @@ pub fn filter(
     method: Method,
     params: &FilterParams,
 ) -> Result<Vec<[f32; 3]>, FilterError> {
-    params.check()?;
-    match method {
-        Method::Poisson => poisson_filter(capture, params),
-        Method::CrossBilateral => cross_bilateral(capture, params),
-        Method::None => Ok(capture.radiance().to_vec()),
-    }
+    filter_observed(capture, method, params, None, None)
 }
 
 /// [`filter`] (with `scales`, [`filter_with_bin_scales`]), calling `progress(done,
-/// total)` as the Poisson filter gets through the pieces of the image (the other
-/// methods take a fraction of its time and do not call it). The image is the same.
+/// total)`, if given, as the Poisson filter gets through the pieces of the image (the
+/// other methods take a fraction of its time and do not call it). The image is the
+/// same.
 pub fn filter_observed(
     capture: &piaf_format::Capture,
     method: Method,
     params: &FilterParams,
     scales: Option<&BinScales>,
-    progress: Progress,
+    progress: Option<Progress>,
 ) -> Result<Vec<[f32; 3]>, FilterError> {
     params.check()?;
     match method {
@@ -74,7 +70,8 @@ pub fn filter_observed(
             let scales = scales.filter(|_| params.mixing == Mixing::Binned);
             poisson_filter_observed(capture, params, scales, progress)
         }
-        _ => filter(capture, method, params),
+        Method::CrossBilateral => cross_bilateral(capture, params),
+        Method::None => Ok(capture.radiance().to_vec()),
     }
 }
 
@@ -87,11 +84,5 @@ pub fn filter_with_bin_scales(
     params: &FilterParams,
     scales: &BinScales,
 ) -> Result<Vec<[f32; 3]>, FilterError> {
-    params.check()?;
-    match method {
-        Method::Poisson if params.mixing == Mixing::Binned => {
-            poisson_filter_with_bin_scales(capture, params, scales)
-        }
-        _ => filter(capture, method, params),
-    }
+    filter_observed(capture, method, params, Some(scales), None)
 }

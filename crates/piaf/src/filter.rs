@@ -353,15 +353,8 @@ pub(crate) fn filter_after_noise_removal(
             } else {
                 format!("{name} (σ = {}, µ = {}{mixing})", request.sigma, request.mu)
             };
-            let mut image = match (bin_scales, progress) {
-                (scales, Some(progress)) => {
-                    piaf_filter::filter_observed(capture, filter, params, scales, progress)?
-                }
-                (Some(scales), None) => {
-                    piaf_filter::filter_with_bin_scales(capture, filter, params, scales)?
-                }
-                (None, None) => piaf_filter::filter(capture, filter, params)?,
-            };
+            let mut image =
+                piaf_filter::filter_observed(capture, filter, params, bin_scales, progress)?;
             let energy = match energy_step {
                 Some(p) => Some(piaf_filter::keep_energy(capture, &mut image, p)?),
                 None => None,

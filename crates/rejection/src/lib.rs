@@ -367,7 +367,7 @@ fn neighbours_reach_density(
     c: &ClusterStatistics,
     (d, mu): (u32, f32),
     density: &mut u64,
-) -> bool {
+) {
     let clusters = capture.clusters();
     let index = &capture.cluster_index()[layer * w * h..];
     let start_of = |pixel: usize| index[pixel] as usize;
@@ -403,10 +403,9 @@ fn neighbours_reach_density(
             reaches(&clusters[first..end])
         };
         if found {
-            return true;
+            return;
         }
     }
-    false
 }
 
 /// Runs noise removal on a writable capture: sets every cluster's outlier flag (clearing

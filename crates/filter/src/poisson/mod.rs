@@ -66,14 +66,7 @@ pub fn poisson_filter(
     capture: &Capture,
     params: &FilterParams,
 ) -> Result<Vec<[f32; 3]>, FilterError> {
-    run(
-        capture,
-        params,
-        0..capture.header().n_layers(),
-        true,
-        None,
-        None,
-    )
+    poisson_filter_observed(capture, params, None, None)
 }
 
 /// [`poisson_filter`] with the binned mixing's bins placed by `scales` (those of the
@@ -83,44 +76,29 @@ pub fn poisson_filter_with_bin_scales(
     params: &FilterParams,
     scales: &BinScales,
 ) -> Result<Vec<[f32; 3]>, FilterError> {
-    check_scales(capture, scales)?;
-    run(
-        capture,
-        params,
-        0..capture.header().n_layers(),
-        true,
-        Some(scales),
-        None,
-    )
+    poisson_filter_observed(capture, params, Some(scales), None)
 }
 
-/// An error unless `scales` has one scale per layer of `capture`.
-fn check_scales(capture: &Capture, scales: &BinScales) -> Result<(), FilterError> {
+/// [`poisson_filter`], or [`poisson_filter_with_bin_scales`] with `scales`, calling
+/// `progress(done, total)`, if given, after each of the `total` pieces of the image it
+/// filters (from the threads that filter them, in no set order of pieces but with
+/// `done` counting up to `total`). The image is the same.
+pub fn poisson_filter_observed(
+    capture: &Capture,
+    params: &FilterParams,
+    scales: Option<&BinScales>,
+    progress: Option<Progress>,
+) -> Result<Vec<[f32; 3]>, FilterError> {
     let layers = capture.header().n_layers();
-    if scales.0.len() != layers {
+    if let Some(scales) = scales
+        && scales.0.len() != layers
+    {
         return Err(FilterError::Params(format!(
             "bin scales for {} layers given to a capture of {layers}",
             scales.0.len()
         )));
     }
-    Ok(())
-}
-
-/// [`poisson_filter`], or [`poisson_filter_with_bin_scales`] with `scales`, calling
-/// `progress(done, total)` after each of the `total` pieces of the image it filters
-/// (from the threads that filter them, in no set order of pieces but with `done`
-/// counting up to `total`). The image is the same.
-pub fn poisson_filter_observed(
-    capture: &Capture,
-    params: &FilterParams,
-    scales: Option<&BinScales>,
-    progress: Progress,
-) -> Result<Vec<[f32; 3]>, FilterError> {
-    if let Some(scales) = scales {
-        check_scales(capture, scales)?;
-    }
-    let layers = 0..capture.header().n_layers();
-    run(capture, params, layers, true, scales, Some(progress))
+    run(capture, params, 0..layers, true, scales, progress)
 }
 
 /// One filtered layer, without emission (for tests and per-layer output).
@@ -888,10 +866,9 @@ mod tests {
         for mixing in [Mixing::Binned, Mixing::Consistent] {
             let params = FilterParams { mixing, ..params };
             let seen = std::sync::Mutex::new(Vec::new());
-            let observed = poisson_filter_observed(&capture, &params, None, &|done, total| {
-                seen.lock().unwrap().push((done, total));
-            })
-            .unwrap();
+            let progress = |done, total| seen.lock().unwrap().push((done, total));
+            let observed = poisson_filter_observed(&capture, &params, None, Some(&progress));
+            let observed = observed.unwrap();
             let plain = poisson_filter(&capture, &params).unwrap();
             assert!(
                 observed
