@@ -938,14 +938,27 @@ fn filter_group<L: LaneBits>(
             let patch_dof = two.mul(popcount(patch_terms).sub(one).max(one));
             let e = pixel.div(pixel_dof).max(patch.div(patch_dof));
             let e = weighable.select(e_g.add(e), infinity);
-            let weight = exp_neg::<L>(e);
-            let weight = weight.and(tiny.le(weight));
-            if weight.gt(zero).any() {
-                weight.store_at(&mut omega[o * GROUP..]);
-                weighed.push((o, base_c));
-            }
+            e.store_at(&mut omega[o * GROUP..]);
+            weighed.push((o, base_c));
         }
     }
+    // The weights from their exponents, in a pass of their own: an exponential is a
+    // chain of dependent steps, which here overlap from offset to offset instead of
+    // waiting behind each offset's tests (the same operations, so the same values; the
+    // filter in 0.93 × the time, docs/performance.md). Offsets where no lane weighs
+    // anything are dropped.
+    let mut kept = 0;
+    for i in 0..weighed.len() {
+        let (o, base_c) = weighed[i];
+        let weight = exp_neg::<L>(L::load_at(&omega[o * GROUP..]));
+        let weight = weight.and(tiny.le(weight));
+        if weight.gt(zero).any() {
+            weight.store_at(&mut omega[o * GROUP..]);
+            weighed[kept] = (o, base_c);
+            kept += 1;
+        }
+    }
+    weighed.truncate(kept);
     // The window's sums per bin, its rows' sums held in registers.
     let mut sums = [[0.0f32; GROUP]; SUMMED * BINS];
     for &k in bins {
