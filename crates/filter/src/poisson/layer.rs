@@ -191,8 +191,14 @@ pub(super) fn pooled_texture(
                     continue;
                 }
                 let difference: f32 = (0..3).map(|ch| (t_p[ch] - t_c[ch]).abs()).sum();
-                let d = difference / (0..3).map(|ch| t_p[ch] + t_c[ch]).sum::<f32>();
-                let weight = neighbours[p][k] * (-d * d / s2).exp();
+                // Where the texels are the same (a plain surface, most of an image) the
+                // factor is exactly 1: no exponential.
+                let weight = if difference == 0.0 {
+                    neighbours[p][k]
+                } else {
+                    let d = difference / (0..3).map(|ch| t_p[ch] + t_c[ch]).sum::<f32>();
+                    neighbours[p][k] * (-d * d / s2).exp()
+                };
                 (0..3).for_each(|ch| sum[ch] += weight * t_c[ch]);
                 weights += weight;
             }
