@@ -201,7 +201,10 @@ fn run(
     };
     // The work in pieces of a stripe of rows by a part of the columns, each piece's
     // pixels row after row: the last piece runs alone, so it is kept short (a whole
-    // stripe of 16 rows was a sixteenth of the work at 256²).
+    // stripe of 16 rows was a sixteenth of the work at 256²). Each piece is a task of
+    // its own (`with_max_len(1)`): rayon's split otherwise leaves runs of pieces that
+    // no idle thread can take a share of, and at 1024² one thread ran alone for the
+    // last quarter second.
     let part = w.div_ceil(COLUMN_PARTS).next_multiple_of(BLOCK_COLUMNS);
     let per_stripe = w.div_ceil(part);
     let pieces: Vec<((usize, usize), (usize, usize))> = (0..ht.div_ceil(STRIPE_ROWS))
@@ -243,6 +246,7 @@ fn run(
         };
         pieces
             .par_iter()
+            .with_max_len(1)
             .map_init(binned::Scratch::default, |s, &piece| {
                 let filtered = binned::filter_piece(&context, piece, s);
                 piece_done();
@@ -252,6 +256,7 @@ fn run(
     } else {
         pieces
             .par_iter()
+            .with_max_len(1)
             .map_init(
                 || Scratch::new(layers.len(), context.lane_window, params.mu),
                 |s, &((y0, y1), (x0, x1))| {
