@@ -192,21 +192,28 @@ pub fn spread_rejected(
         .iter()
         .map(|l| l.par_iter().map(|e| e.map(f64::from)).collect())
         .collect();
-    let mut added = vec![[0.0f64; 3]; size.0 * size.1];
-    let mut report = EnergyReport::default();
     // The layers whose wide spreads follow the image, then the others: each group's
-    // light placed at one width is scattered at once.
-    for (follows, wide) in [(true, &lit), (false, &surface)] {
-        let group: Vec<&[[f64; 3]]> = rejected
+    // light placed at one width is scattered at once. The two groups are spread side by
+    // side (each is many short parallel steps with a little serial work between, which
+    // left a core idle a third of the time at 1024²), then added in this order.
+    let group = |follows: bool| -> Vec<&[[f64; 3]]> {
+        rejected
             .iter()
             .zip(&follows_the_image)
             .filter(|(e, f)| **f == follows && e.iter().any(|e| *e != [0.0; 3]))
             .map(|(e, _)| e.as_slice())
-            .collect();
-        if group.is_empty() {
-            continue;
-        }
-        let (group_added, r) = spread(&group, &surface, wide, size, params);
+            .collect()
+    };
+    let spread_group = |group: Vec<&[[f64; 3]]>, wide: &[f64]| {
+        (!group.is_empty()).then(|| spread(&group, &surface, wide, size, params))
+    };
+    let (short, long) = rayon::join(
+        || spread_group(group(true), &lit),
+        || spread_group(group(false), &surface),
+    );
+    let mut added = vec![[0.0f64; 3]; size.0 * size.1];
+    let mut report = EnergyReport::default();
+    for (group_added, r) in [short, long].into_iter().flatten() {
         added
             .par_iter_mut()
             .zip(&group_added)
@@ -466,9 +473,10 @@ fn spread(
     };
     let area: f64 = even.iter().sum();
     if area > 0.0 {
-        for (a, w) in added.iter_mut().zip(even) {
-            (0..3).for_each(|ch| a[ch] += w * remainder[ch] / area);
-        }
+        added
+            .par_iter_mut()
+            .zip(even)
+            .for_each(|(a, w)| (0..3).for_each(|ch| a[ch] += w * remainder[ch] / area));
         report.restored_wide += left;
     } else {
         report.lost = left;
@@ -579,7 +587,12 @@ fn scatter(
             waiting[layer][q] = true;
         }
     }
-    let placed = source.iter().map(luminance_f64).sum();
+    // Over the placed pixels alone, in the image's order: the others hold +0, which
+    // adds nothing, so the sum is that over the whole image.
+    let mut at: Vec<usize> = placing.iter().map(|&(_, q)| q).collect();
+    at.sort_unstable();
+    at.dedup();
+    let placed = at.iter().map(|&q| luminance_f64(&source[q])).sum();
     // a(q), then M a in its place.
     source
         .par_iter_mut()
@@ -705,6 +718,11 @@ fn blur_in_place<const N: usize>(
     image.par_chunks_mut(w).for_each_init(
         || (vec![[0.0; N]; w], Vec::new()),
         |(line, prefix), row| {
+            // A row of +0 stays one (its prefix sums are all +0): `scatter` blurs the
+            // light of a few fireflies at its wider widths.
+            if row.iter().flatten().all(|v| v.to_bits() == 0) {
+                return;
+            }
             box_pass(row, prefix, radius, line);
             box_pass(line, prefix, radius, row);
             line.copy_from_slice(row);

@@ -180,6 +180,16 @@ pub struct RejectionReport {
 }
 
 impl RejectionReport {
+    /// The counts of `self` and `other` together.
+    fn plus(self, other: Self) -> Self {
+        Self {
+            n_clusters: self.n_clusters + other.n_clusters,
+            n_outlier_clusters: self.n_outlier_clusters + other.n_outlier_clusters,
+            n_samples: self.n_samples + other.n_samples,
+            n_outlier_samples: self.n_outlier_samples + other.n_outlier_samples,
+        }
+    }
+
     /// Share of samples flagged, 0..1.
     pub fn sample_share(&self) -> f64 {
         if self.n_samples == 0 {
@@ -420,22 +430,32 @@ pub fn reject(
     let clusters = capture
         .clusters_mut()
         .ok_or(RejectionError::ReadOnly(path))?;
-    let mut report = RejectionReport::default();
-    for (c, &flag) in clusters.iter_mut().zip(&flags) {
-        // Only where the bit changes: in a copy-on-write mapping a write copies its page,
-        // and most clusters are not outliers (at 1024², 16 spp, every page of the cluster
-        // section was copied, a fifth of a second in one thread).
-        if c.is_outlier() != flag {
-            c.set_outlier(flag);
-        }
-        let n = c.n_samples() as u64;
-        report.n_clusters += 1;
-        report.n_samples += n;
-        if flag {
-            report.n_outlier_clusters += 1;
-            report.n_outlier_samples += n;
-        }
-    }
+    // In parallel, by runs of clusters: in a copy-on-write mapping the first write to a
+    // page copies it, and at 1024², 16 spp nearly every page of the cluster section
+    // holds an outlier, a quarter of a second of page copies in one thread.
+    const RUN: usize = 1 << 14;
+    let report = clusters
+        .par_chunks_mut(RUN)
+        .zip(flags.par_chunks(RUN))
+        .map(|(clusters, flags)| {
+            let mut report = RejectionReport::default();
+            for (c, &flag) in clusters.iter_mut().zip(flags) {
+                // Only where the bit changes: most clusters are not outliers, and a page
+                // without one is then not copied.
+                if c.is_outlier() != flag {
+                    c.set_outlier(flag);
+                }
+                let n = c.n_samples() as u64;
+                report.n_clusters += 1;
+                report.n_samples += n;
+                if flag {
+                    report.n_outlier_clusters += 1;
+                    report.n_outlier_samples += n;
+                }
+            }
+            report
+        })
+        .reduce(RejectionReport::default, RejectionReport::plus);
     capture.set_keep_shares(keep_shares);
     Ok(report)
 }
