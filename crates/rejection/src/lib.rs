@@ -242,9 +242,14 @@ pub fn find_outliers_and_shares(
     // Algorithm 1 runs once, or with graded thresholds three times side by side.
     let runs = if graded { GRADED_CAPS.len() } else { 1 };
     // Each pixel's flags are independent of every other pixel's: compute them in
-    // parallel as lists of (cluster index, how many runs flag it), then set them.
+    // parallel as lists of (cluster index, how many runs flag it), then set them. At
+    // most a row of pixels to a task: rayon's split of a range otherwise leaves runs of
+    // pixels that no idle thread can take a share of, and the walks cost more in some
+    // parts of an image than in others (at 1024², 16 spp, one thread ran alone for the
+    // last 60 ms).
     let outliers: Vec<Vec<(usize, u8)>> = (0..w * ht)
         .into_par_iter()
+        .with_max_len(w.max(1))
         .map(|pixel| {
             let mut out = Vec::new();
             // Alg. 1 line 2: Lmax carries from layer to layer, in each run.

@@ -71,8 +71,10 @@ pub(crate) fn radiance_outliers(
         }
         found >= RADIANCE_SUPPORT_SAMPLES
     };
+    // At most a row of pixels to a task, as in `find_outliers_and_shares`.
     (0..w * ht)
         .into_par_iter()
+        .with_max_len(w.max(1))
         .map(|pixel| {
             let (x, y) = (pixel % w, pixel / w);
             let mut out = Vec::new();
