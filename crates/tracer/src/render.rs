@@ -160,13 +160,17 @@ pub fn render_from(
         let pass = batch.min(settings.spp - done);
         let samples = done..done + pass;
         let per_pixel = sums.per_pixel();
+        // One row to a task: rayon's split otherwise leaves runs of rows that no idle
+        // thread can take a share of, and every pass ends waiting for its slowest
+        // thread (at 1024², 16 spp, one thread traced alone for 0.3 s at the end).
+        // Each thread keeps its scratch buffers from task to task.
         sums.values_mut()
             .par_chunks_mut(w * per_pixel)
             .zip(clusters.rows_mut().par_iter_mut())
             .enumerate()
-            .for_each_init(
-                PassScratch::default,
-                |scratch, (row, (row_sums, row_clusters))| {
+            .with_max_len(1)
+            .for_each(|(row, (row_sums, row_clusters))| {
+                PASS_SCRATCH.with_borrow_mut(|scratch| {
                     let mut trace_pixel =
                         |col: usize, mut clusters: Option<&mut PixelClusters<'_>>| {
                             let mut acc =
@@ -213,8 +217,8 @@ pub fn render_from(
                         }),
                         None => (0..w).for_each(|col| trace_pixel(col, None)),
                     }
-                },
-            );
+                })
+            });
         done += pass;
         if let Some(progress) = control.progress {
             progress(done, settings.spp);
@@ -252,6 +256,11 @@ pub fn render_from(
         trace_seconds,
         cancelled,
     })
+}
+
+thread_local! {
+    /// The buffers a pass reuses from row to row, one set per thread of the pool.
+    static PASS_SCRATCH: std::cell::RefCell<PassScratch> = std::cell::RefCell::default();
 }
 
 /// The scene's camera at the settings' image size.
