@@ -353,14 +353,17 @@ impl Capture {
             ));
         }
         // The capture was opened without `verify`, perhaps: what is written must pass it.
-        check_cluster_index(
-            self.cluster_index(),
-            self.clusters().len(),
-            header.max_clusters,
-        )
-        .and_then(|()| check_invariants(&self.views(header)))
+        let sections = self.section_refs();
+        let crcs = write::checked_checksums(&sections, || {
+            check_cluster_index(
+                self.cluster_index(),
+                self.clusters().len(),
+                header.max_clusters,
+            )
+            .and_then(|()| check_invariants(&self.views(header)))
+        })
         .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e)))?;
-        write::stage(path, header, &self.section_refs())
+        write::stage(path, header, &sections, &crcs)
     }
 
     /// Every section's view, with `header` (this capture's, or one about to be written).

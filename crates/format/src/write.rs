@@ -75,12 +75,35 @@ pub(crate) fn sections_of<'a>(parts: &CaptureParts<'a>) -> Vec<SectionRef<'a>> {
     s
 }
 
-/// Writes a complete capture of `header` and `sections` to `w`; returns the bytes written.
+/// The CRC-32 of each of `sections`, in order.
+pub(crate) fn checksums(sections: &[SectionRef<'_>]) -> Vec<u32> {
+    sections.iter().map(SectionRef::crc32).collect()
+}
+
+/// `check()` (what `--verify` checks besides the checksums) and [`checksums`] of
+/// `sections`, side by side on two threads: each reads every cluster, and at 1024²,
+/// 16 spp they take 0.1 s and 0.05 s. An error of `check` comes first.
+pub(crate) fn checked_checksums(
+    sections: &[SectionRef<'_>],
+    check: impl FnOnce() -> Result<(), String>,
+) -> Result<Vec<u32>, String> {
+    let (checked, crcs) = std::thread::scope(|scope| {
+        let crcs = scope.spawn(|| checksums(sections));
+        (check(), crcs.join())
+    });
+    checked?;
+    Ok(crcs.unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+}
+
+/// Writes a complete capture of `header` and `sections` (whose CRC-32s are `crcs`,
+/// [`checksums`]) to `w`; returns the bytes written.
 pub(crate) fn encode(
     header: &CaptureHeader,
     sections: &[SectionRef<'_>],
+    crcs: &[u32],
     w: &mut impl Write,
 ) -> io::Result<u64> {
+    debug_assert_eq!(crcs, checksums(sections));
     let header_bytes = header::encode(header);
     let header_offset = PRELUDE_LEN as u64;
     let table_offset = align_up(header_offset + header_bytes.len() as u64);
@@ -89,7 +112,7 @@ pub(crate) fn encode(
     let mut entries = Vec::with_capacity(sections.len());
     let mut pos = align_up(table_offset + table_len);
     let mut file_len = table_offset + table_len;
-    for s in sections {
+    for (s, &crc32) in sections.iter().zip(crcs) {
         let length = s.len();
         debug_assert_eq!(length % s.element_size.max(1) as u64, 0);
         entries.push(SectionEntry {
@@ -99,7 +122,7 @@ pub(crate) fn encode(
             element_count: length / s.element_size.max(1) as u64,
             offset: pos,
             length,
-            crc32: s.crc32(),
+            crc32,
         });
         file_len = pos + length;
         pos = align_up(file_len);
@@ -147,12 +170,13 @@ pub(crate) fn stage(
     path: &Path,
     header: &CaptureHeader,
     sections: &[SectionRef<'_>],
+    crcs: &[u32],
 ) -> Result<StagedFile, CaptureError> {
     let fail = |e: io::Error| CaptureError::new(path, Problem::Io(e));
     let mut staged = StagedFile::new(path).map_err(fail)?;
     {
         let mut w = io::BufWriter::with_capacity(1 << 20, staged.file());
-        encode(header, sections, &mut w).map_err(fail)?;
+        encode(header, sections, crcs, &mut w).map_err(fail)?;
         w.flush().map_err(fail)?;
     }
     staged.sync().map_err(fail)?;
@@ -165,7 +189,9 @@ impl CaptureParts<'_> {
         self.check_consistent()
             .map_err(|e| CaptureError::new(Path::new("<memory>"), Problem::Inconsistent(e)))?;
         let mut out = Vec::new();
-        encode(self.header, &sections_of(self), &mut out).expect("writing to a Vec cannot fail");
+        let sections = sections_of(self);
+        encode(self.header, &sections, &checksums(&sections), &mut out)
+            .expect("writing to a Vec cannot fail");
         Ok(out)
     }
 
@@ -183,9 +209,10 @@ impl CaptureParts<'_> {
     /// `path` (see [`StagedFile`]): nothing at `path` changes until the staged file is
     /// committed, and nothing is staged that `--verify` would reject.
     pub fn stage(&self, path: &Path) -> Result<StagedFile, CaptureError> {
-        self.verify()
+        let sections = sections_of(self);
+        let crcs = checked_checksums(&sections, || self.verify())
             .map_err(|e| CaptureError::new(path, Problem::Inconsistent(e)))?;
-        stage(path, self.header, &sections_of(self))
+        stage(path, self.header, &sections, &crcs)
     }
 }
 

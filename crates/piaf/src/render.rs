@@ -352,25 +352,40 @@ impl RenderJob {
                 "interrupted before the first batch finished; nothing written",
             ));
         }
-        if let Some(capture) = &rendered.capture {
-            let mut capture = capture.parts();
-            if !writing.keep_sums {
-                capture
-                    .extra_sections
-                    .retain(|s| s.tag != piaf_format::SUMS_TAG);
-            }
-            outputs.stage_file(
-                capture
-                    .stage(&paths.capture)
-                    .context("writing the capture")?,
-            );
-        }
         let (w, h, image) = (rendered.width, rendered.height, &rendered.image);
-        outputs.stage_bytes(
-            &paths.exr,
-            &piaf_metrics::encode_exr(&paths.exr, w, h, image)?,
-        )?;
-        let png = piaf_metrics::encode_png_preview(&paths.png, w, h, image, writing.exposure)?;
+        // The capture is checked and written on one thread while the image and its
+        // preview are encoded on the other (at 1024², 16 spp the capture's write alone
+        // takes most of a second).
+        let (capture, images) = std::thread::scope(|scope| {
+            let images = scope.spawn(|| -> Result<(Vec<u8>, Vec<u8>)> {
+                Ok((
+                    piaf_metrics::encode_exr(&paths.exr, w, h, image)?,
+                    piaf_metrics::encode_png_preview(&paths.png, w, h, image, writing.exposure)?,
+                ))
+            });
+            let capture = rendered
+                .capture
+                .as_ref()
+                .map(|capture| {
+                    let mut capture = capture.parts();
+                    if !writing.keep_sums {
+                        capture
+                            .extra_sections
+                            .retain(|s| s.tag != piaf_format::SUMS_TAG);
+                    }
+                    capture.stage(&paths.capture).context("writing the capture")
+                })
+                .transpose();
+            let images = images
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+            (capture, images)
+        });
+        if let Some(staged) = capture? {
+            outputs.stage_file(staged);
+        }
+        let (exr, png) = images?;
+        outputs.stage_bytes(&paths.exr, &exr)?;
         outputs.stage_bytes(&paths.png, &png)?;
         outputs.commit()?;
         Ok(RenderSummary {

@@ -238,7 +238,7 @@ pub fn render_from(
     let trace_seconds = earlier_seconds + start.elapsed().as_secs_f64();
     let n_rays = sums.total_rays();
     let image: Vec<[f32; 3]> = sums
-        .pixels()
+        .par_pixels()
         .map(|s| mean3(s.radiance(), s.n_samples()))
         .collect();
 
@@ -428,24 +428,25 @@ struct Sections {
 }
 
 impl Sections {
+    /// Each section pixel by pixel in parallel (at 1024² they took a quarter second
+    /// in one thread after the trace).
     fn new(sums: &ImageSums, clusters: &ClusterRows, n_layers: usize) -> Self {
-        let texture = (0..n_layers)
-            .flat_map(|layer| {
-                sums.pixels().map(move |s| {
-                    let (sum, n) = s.texture(layer);
-                    mean3(sum, n)
-                })
-            })
-            .collect();
+        let mut texture = Vec::with_capacity(n_layers * sums.n_pixels());
+        for layer in 0..n_layers {
+            texture.par_extend(sums.par_pixels().map(move |s| {
+                let (sum, n) = s.texture(layer);
+                mean3(sum, n)
+            }));
+        }
         let normal = sums
-            .pixels()
+            .par_pixels()
             .map(|s| {
                 let n = Vec3::from_array(mean3(s.normal(), s.n_hits())).normalize_or_zero();
                 n.to_array()
             })
             .collect();
         let depth = sums
-            .pixels()
+            .par_pixels()
             .map(|s| {
                 if s.n_hits() == 0 {
                     0.0
@@ -460,14 +461,14 @@ impl Sections {
             normal,
             texture,
             emission: sums
-                .pixels()
+                .par_pixels()
                 .map(|s| mean3(s.emission(), s.n_samples()))
                 .collect(),
             radiance: sums
-                .pixels()
+                .par_pixels()
                 .map(|s| mean3(s.radiance(), s.n_samples()))
                 .collect(),
-            sample_count: sums.pixels().map(|s| s.n_samples()).collect(),
+            sample_count: sums.par_pixels().map(|s| s.n_samples()).collect(),
         }
     }
 

@@ -7,6 +7,7 @@
 //! section's own layout, so writing them copies nothing.
 
 use piaf_format::{CaptureHeader, ClusterStatistics, ExtraSectionRef, SUMS_TAG};
+use rayon::prelude::*;
 
 use crate::integrator::{MAX_TRACE_LAYERS, PathSample};
 
@@ -63,6 +64,13 @@ impl ImageSums {
     pub fn pixels(&self) -> impl Iterator<Item = PixelSums<'_>> {
         self.values
             .chunks_exact(sums_per_pixel(self.n_layers))
+            .map(PixelSums)
+    }
+
+    /// [`ImageSums::pixels`] in parallel, in order.
+    pub fn par_pixels(&self) -> impl IndexedParallelIterator<Item = PixelSums<'_>> {
+        self.values
+            .par_chunks_exact(sums_per_pixel(self.n_layers))
             .map(PixelSums)
     }
 
