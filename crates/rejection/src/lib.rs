@@ -180,16 +180,6 @@ pub struct RejectionReport {
 }
 
 impl RejectionReport {
-    /// The counts of `self` and `other` together.
-    fn plus(self, other: Self) -> Self {
-        Self {
-            n_clusters: self.n_clusters + other.n_clusters,
-            n_outlier_clusters: self.n_outlier_clusters + other.n_outlier_clusters,
-            n_samples: self.n_samples + other.n_samples,
-            n_outlier_samples: self.n_outlier_samples + other.n_outlier_samples,
-        }
-    }
-
     /// Share of samples flagged, 0..1.
     pub fn sample_share(&self) -> f64 {
         if self.n_samples == 0 {
@@ -435,32 +425,25 @@ pub fn reject(
     let clusters = capture
         .clusters_mut()
         .ok_or(RejectionError::ReadOnly(path))?;
-    // In parallel, by runs of clusters: in a copy-on-write mapping the first write to a
-    // page copies it, and at 1024², 16 spp nearly every page of the cluster section
-    // holds an outlier, a quarter of a second of page copies in one thread.
-    const RUN: usize = 1 << 14;
-    let report = clusters
-        .par_chunks_mut(RUN)
-        .zip(flags.par_chunks(RUN))
-        .map(|(clusters, flags)| {
-            let mut report = RejectionReport::default();
-            for (c, &flag) in clusters.iter_mut().zip(flags) {
-                // Only where the bit changes: most clusters are not outliers, and a page
-                // without one is then not copied.
-                if c.is_outlier() != flag {
-                    c.set_outlier(flag);
-                }
-                let n = c.n_samples() as u64;
-                report.n_clusters += 1;
-                report.n_samples += n;
-                if flag {
-                    report.n_outlier_clusters += 1;
-                    report.n_outlier_samples += n;
-                }
-            }
-            report
-        })
-        .reduce(RejectionReport::default, RejectionReport::plus);
+    // In one thread: in a copy-on-write mapping the first write to a page copies it,
+    // and nearly every page of the cluster section holds an outlier at 1024², 16 spp;
+    // written from two threads, each copy also stopped the other thread to flush its
+    // TLB, and noise removal took 1.12 × the time (docs/performance.md).
+    let mut report = RejectionReport::default();
+    for (c, &flag) in clusters.iter_mut().zip(&flags) {
+        // Only where the bit changes: most clusters are not outliers, and a page
+        // without one is then not copied.
+        if c.is_outlier() != flag {
+            c.set_outlier(flag);
+        }
+        let n = c.n_samples() as u64;
+        report.n_clusters += 1;
+        report.n_samples += n;
+        if flag {
+            report.n_outlier_clusters += 1;
+            report.n_outlier_samples += n;
+        }
+    }
     capture.set_keep_shares(keep_shares);
     Ok(report)
 }
