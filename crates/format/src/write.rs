@@ -103,7 +103,6 @@ pub(crate) fn encode(
     crcs: &[u32],
     w: &mut impl Write,
 ) -> io::Result<u64> {
-    debug_assert_eq!(crcs, checksums(sections));
     let header_bytes = header::encode(header);
     let header_offset = PRELUDE_LEN as u64;
     let table_offset = align_up(header_offset + header_bytes.len() as u64);

@@ -946,7 +946,8 @@ fn filter_group<L: LaneBits>(
     // chain of dependent steps, which here overlap from offset to offset instead of
     // waiting behind each offset's tests (the same operations, so the same values; the
     // filter in 0.93 × the time, docs/performance.md). Offsets where no lane weighs
-    // anything are dropped.
+    // anything are dropped (by hand, not `retain`: its closure would not be compiled
+    // for this function's instruction set; tried, the filter took 2.7 × the time).
     let mut kept = 0;
     for i in 0..weighed.len() {
         let (o, base_c) = weighed[i];
