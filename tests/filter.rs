@@ -31,6 +31,17 @@ fn plane(
     t: impl Fn(u32, u32) -> f32,
     irr: impl Fn(u32, u32, &mut SampleStream) -> f32,
 ) -> Capture {
+    coloured_plane(w, h, spp, t, |x, y, rng| [irr(x, y, rng); 3])
+}
+
+/// [`plane`] with a per-sample irradiance of any colour.
+fn coloured_plane(
+    w: u32,
+    h: u32,
+    spp: u32,
+    t: impl Fn(u32, u32) -> f32,
+    irr: impl Fn(u32, u32, &mut SampleStream) -> [f32; 3],
+) -> Capture {
     let mut header = CaptureHeader::with_paper_defaults(w, h);
     header.layers.truncate(1);
     header.samples_per_pixel = spp;
@@ -43,7 +54,7 @@ fn plane(
             let samples: Vec<_> = (0..spp)
                 .map(|_| {
                     let i = irr(x, y, &mut rng);
-                    ([i * texture / std::f32::consts::PI; 3], [i; 3])
+                    (i.map(|i| i * texture / std::f32::consts::PI), i)
                 })
                 .collect();
             let mut radiance = [0.0f32; 3];
@@ -245,6 +256,73 @@ fn binned_spreads_light_below(share: f32, irr: impl Fn(u32, u32, &mut SampleStre
     assert!(
         filtered < share * traced,
         "binned {filtered:.4} against path tracing {traced:.4}"
+    );
+}
+
+/// Two lights of one luminance and different colours: left of x = 16 each sample is lit
+/// by the red one or the blue one (a coin toss, as a path tracer picks one of several
+/// lights), right of it by the blue one alone. The luminance bins cannot tell the halves
+/// apart, so every window pixel weighs alike, and a bin's colour taken from the whole
+/// window mixed the other half's into every pixel within five of the edge (`bars`'
+/// coloured shadows). Two to four pixels from the edge, where the ring of eight about a
+/// pixel lies on its side, the red share of the filtered light must be within 4.5 % of
+/// the two lights' difference of the truth at 256 spp (measured: at most 3.1 %; with the
+/// bins' colour from the window's alone, 8.4 % and 7.0 % at the two columns nearest
+/// the edge); and at 16 spp, far from the edge, the filter must still remove most of
+/// the coin tosses' colour noise.
+#[test]
+fn a_colour_edge_the_luminance_cannot_see_stays_in_place() {
+    let red = [2.0, 0.5, 0.5];
+    let blue_b = (lum(red) - lum([0.5, 0.5, 0.0])) / lum([0.0, 0.0, 1.0]);
+    let blue = [0.5, 0.5, blue_b];
+    let irr = move |x: u32, _, rng: &mut SampleStream| {
+        let light = if x < 16 && rng.uniform() < 0.5 {
+            red
+        } else {
+            blue
+        };
+        let intensity = 0.5 + rng.uniform();
+        light.map(|c| c * intensity)
+    };
+    let red_share = |v: [f32; 3]| v[0] / lum(v);
+    let want = |x: u32| {
+        if x < 16 {
+            red_share([0, 1, 2].map(|ch| 0.5 * (red[ch] + blue[ch])))
+        } else {
+            red_share(blue)
+        }
+    };
+    let scale = red_share(red) - red_share(blue);
+    let c = coloured_plane(32, 16, 256, |_, _| 0.8, irr);
+    let image = filter(&c, Method::Poisson, &FilterParams::paper()).unwrap();
+    let errors = [12, 13, 14, 17, 18, 19].map(|x| {
+        let error = (4..12)
+            .map(|y| red_share(image[(y * 32 + x) as usize]) - want(x))
+            .sum::<f32>()
+            / 8.0;
+        (x, error / scale)
+    });
+    eprintln!("red share off by (column, share of the lights' difference): {errors:.4?}");
+    for (x, error) in errors {
+        assert!(
+            error.abs() < 0.045,
+            "x = {x}: the red share is off by {error:.3} of the lights' difference"
+        );
+    }
+    let c = coloured_plane(32, 16, 16, |_, _| 0.8, irr);
+    let image = filter(&c, Method::Poisson, &FilterParams::paper()).unwrap();
+    let spread = |img: &[[f32; 3]]| {
+        let shares: Vec<f32> = (4..12)
+            .flat_map(|y| (2..10).map(move |x| red_share(img[y * 32 + x])))
+            .collect();
+        let mean = shares.iter().sum::<f32>() / shares.len() as f32;
+        (shares.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / shares.len() as f32).sqrt()
+    };
+    let (filtered, traced) = (spread(&image), spread(c.radiance()));
+    eprintln!("spread of the red share at 16 spp: filtered {filtered:.4}, path traced {traced:.4}");
+    assert!(
+        filtered < 0.35 * traced,
+        "filtered {filtered:.4} against path tracing {traced:.4}"
     );
 }
 

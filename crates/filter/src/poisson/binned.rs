@@ -25,10 +25,11 @@
 //! - Per bin the window's sums S = Σ_c ω_c · (N, Σ Î, lum Σ R̂, lum Σ Î·T).
 //! - L_p = (Σ R̂_p + T̃_p · Σ_k f_k · S_Î,k) / (N_p + Σ_k S_N,k) (Eqn. 13 summed over
 //!   bins, as the consistent mixing sums its slots), f_k p's own f̂_s in bin k where p
-//!   has samples there (with the bin's colour from p's own Î, shrunk toward the window's
-//!   by [`COLOUR_PRIOR`] samples, as the consistent mixing does per band), else the
-//!   window's f̂_s of the bin, lum S_R̂ / lum S_Î·T, at most p's f̂_s over all its
-//!   samples (the bound of a gap's f̂_s).
+//!   has samples there (with the bin's colour from p's own Î, shrunk toward its ring's,
+//!   the eight pixels about it, by [`OWN_COLOUR_PRIOR`] samples, and the ring's toward
+//!   the window's by [`RING_COLOUR_PRIOR`]), else the window's f̂_s of the bin,
+//!   lum S_R̂ / lum S_Î·T, at most p's f̂_s over all its samples (the bound of a gap's
+//!   f̂_s).
 //!
 //! A target's work is its window's pixels times the bins in use there, whatever the
 //! clusters per pixel: it does not grow with the sample count. Eight neighbouring
@@ -44,7 +45,6 @@ use super::gather::MEAN_TEST_SLACK;
 use super::lanes::LaneBits;
 use super::layer::{BLACK, Layer, f_s_of};
 use super::patches::RING_SAMPLES;
-use super::target::COLOUR_PRIOR;
 use crate::geometry::{EXP_POLYNOMIAL, Geometry, LN_2_HIGH, LN_2_LOW};
 use crate::simd::Instructions;
 
@@ -63,6 +63,8 @@ const LUM_R: usize = 4;
 const LUM_LIT: usize = 5;
 /// The rows a window adds up.
 const SUMMED: usize = 6;
+/// The rows the ring about p adds up (N and Σ Î).
+const RING_ROWS: usize = 4;
 const LUM_I: usize = 6;
 const RING_N: usize = 7;
 const ROWS: usize = 8;
@@ -93,6 +95,24 @@ const MEAN_TOLERANCE_OF_LIGHT: f32 = 0.01;
 /// 0.94, 0.94; `bars` 2 spp 1.01, 0.81, 0.77, 0.75; `spheres` 16 spp 1.07, 1.04, 1.02,
 /// 1.00; `bars` 256 spp 1.01 at each (docs/filter.md, "The binned mixing").
 const PIXEL_DOF_EXTRA: f32 = 2.0;
+
+/// The colour of p's samples in a bin where it has some: their own Î, shrunk toward
+/// the ring's colour (below) by a prior worth this many samples. Luminance bins do not
+/// tell lights of different colours apart where their luminances meet (`bars`: three
+/// coloured lights and their shadows), so neighbours whose counts match p's can hold
+/// another light's colour; p's own colour is consistent but noisy (a pixel's samples
+/// pick one light each, and a cluster that holds two lights' samples gives each of its
+/// bins their mixture).
+const OWN_COLOUR_PRIOR: f32 = 512.0;
+
+/// The ring's colour of a bin: the ω-weighed Î of the eight pixels about p, shrunk toward
+/// the whole window's by a prior worth this many samples. The window's colour, taken
+/// alone (with p's own by 128 samples, as the consistent mixing does per band), mixed
+/// the colour of the other side of a coloured shadow into every pixel within half a
+/// window of it; the ring's reaches one pixel. Measured on the seed-1 256² captures
+/// (docs/filter.md, "The colour of a bin from its ring"): `bars` relMSE 0.945 × at 64
+/// spp and 0.884 × at 256 spp, every other capture within 0.7 %.
+const RING_COLOUR_PRIOR: f32 = 128.0;
 
 /// The share of a layer's samples (those of lit clusters) that may lie above its top
 /// bin's luminance, in it.
@@ -344,6 +364,9 @@ pub(super) struct Scratch {
     geometry: Vec<f32>,
     /// A group's ω per window offset, one per lane.
     omega: Vec<f32>,
+    /// A group's sums per bin over the ring of eight pixels about each target, one per
+    /// lane: only the bins the group uses are written, and only those read.
+    ring: Vec<[f32; GROUP]>,
     /// The window offsets where some lane has a weight, and where the window pixel's
     /// values lie from lane 0's first (in `Grid::values`).
     weighed: Vec<(usize, usize)>,
@@ -355,6 +378,15 @@ pub(super) struct Scratch {
     patch_mask: Vec<f32>,
     patch_bins: Vec<u32>,
 }
+
+/// The scratch buffers of `filter_group`: ω, the ring's sums, the weighed offsets and
+/// the bins in use per window column.
+type GroupScratch<'a> = (
+    &'a mut Vec<f32>,
+    &'a mut Vec<[f32; GROUP]>,
+    &'a mut Vec<(usize, usize)>,
+    &'a mut Vec<u32>,
+);
 
 /// The filtered layers, summed, of the pixels in rows `y0..y1` and columns `x0..x1`,
 /// row after row.
@@ -422,7 +454,7 @@ fn filter_piece_with<L: LaneBits>(
                 let at = ((y - y0) * groups + group) * window * GROUP;
                 let geometry = &s.geometry[at..at + window * GROUP];
                 let values = filter_group::<L>(context, layer, &s.grid, (xg, y), x1, geometry, {
-                    (&mut s.omega, &mut s.weighed, &mut s.columns)
+                    (&mut s.omega, &mut s.ring, &mut s.weighed, &mut s.columns)
                 });
                 for (lane, v) in values.iter().enumerate().take(x1 - xg) {
                     let t = (y - y0) * (x1 - x0) + xg + lane - x0;
@@ -737,7 +769,7 @@ fn filter_group<L: LaneBits>(
     (xg, y): (usize, usize),
     x1: usize,
     geometry: &[f32],
-    (omega, weighed, columns): (&mut Vec<f32>, &mut Vec<(usize, usize)>, &mut Vec<u32>),
+    (omega, ring_sums, weighed, columns): GroupScratch,
 ) -> [[f32; 3]; GROUP] {
     let w = context.size.0;
     let half = context.half;
@@ -948,6 +980,16 @@ fn filter_group<L: LaneBits>(
     // filter in 0.93 × the time, docs/performance.md). Offsets where no lane weighs
     // anything are dropped (by hand, not `retain`: its closure would not be compiled
     // for this function's instruction set; tried, the filter took 2.7 × the time).
+    // The ring of eight pixels about each target, whose sums give the colour of its
+    // bins, is kept apart (`ring`) and summed first; its three rows of offsets are
+    // found by comparisons (a division by `side` per offset cost the filter 4 %).
+    let centre = half * side + half;
+    let ring_rows = (half > 0).then(|| [centre - side - 1, centre - 1, centre + side - 1]);
+    let in_ring = |o: usize| {
+        o != centre && ring_rows.is_some_and(|rows| rows.iter().any(|&r| (r..=r + 2).contains(&o)))
+    };
+    let mut ring = [(0usize, 0usize); 8];
+    let mut n_ring = 0;
     let mut kept = 0;
     for i in 0..weighed.len() {
         let (o, base_c) = weighed[i];
@@ -955,15 +997,32 @@ fn filter_group<L: LaneBits>(
         let weight = weight.and(tiny.le(weight));
         if weight.gt(zero).any() {
             weight.store_at(&mut omega[o * GROUP..]);
-            weighed[kept] = (o, base_c);
-            kept += 1;
+            if in_ring(o) {
+                ring[n_ring] = (o, base_c);
+                n_ring += 1;
+            } else {
+                weighed[kept] = (o, base_c);
+                kept += 1;
+            }
         }
     }
     weighed.truncate(kept);
-    // The window's sums per bin, its rows' sums held in registers.
+    let ring = &ring[..n_ring];
+    // The window's sums per bin, its rows' sums held in registers: first over the ring,
+    // whose sums of N and Σ Î are kept, then over the rest of the window.
     let mut sums = [[0.0f32; GROUP]; SUMMED * BINS];
+    ring_sums.resize(RING_ROWS * BINS, [0.0; GROUP]);
     for &k in bins {
         let mut rows = [zero; SUMMED];
+        for &(o, base_c) in ring {
+            let weight = L::load_at(&omega[o * GROUP..]);
+            for (row, sum) in rows.iter_mut().enumerate() {
+                *sum = sum.add(weight.mul(load::<L>(&g.values, g.value(base_c, row, k))));
+            }
+        }
+        for (row, sum) in rows.iter().enumerate().take(RING_ROWS) {
+            sum.store_at(&mut ring_sums[row * BINS + k]);
+        }
         for &(o, base_c) in weighed.iter() {
             let weight = L::load_at(&omega[o * GROUP..]);
             for (row, sum) in rows.iter_mut().enumerate() {
@@ -984,13 +1043,20 @@ fn filter_group<L: LaneBits>(
             g.values[g.value(base_p + t, row, k)]
         });
         let window: [f32; SUMMED * BINS] = std::array::from_fn(|i| sums[i][t]);
-        *out =
-            finish(context, layer, y * w + xg + t, &own, &window).unwrap_or_else(|| path_traced(t));
+        *out = finish(
+            context,
+            layer,
+            y * w + xg + t,
+            &own,
+            &window,
+            (ring_sums, t),
+        )
+        .unwrap_or_else(|| path_traced(t));
     }
     out
 }
 
-/// L_p from p's own clusters and the window's sums per bin (module doc).
+/// L_p from p's own clusters and the window's and the ring's sums per bin (module doc).
 #[inline(always)]
 fn finish(
     context: &Context,
@@ -998,6 +1064,7 @@ fn finish(
     p: usize,
     own: &[f32],
     sums: &[f32],
+    (ring, lane): (&[[f32; GROUP]], usize),
 ) -> Option<[f32; 3]> {
     let t_p = layer.texture[p];
     let pooled = layer.pooled_texture[p];
@@ -1028,9 +1095,14 @@ fn finish(
         den += n as f64;
         let mut irradiance = [0, 1, 2].map(|ch| sums[(IRRADIANCE + ch) * BINS + k]);
         let f_s = if own[N * BINS + k] > 0.0 {
-            // p's own colour of the bin, shrunk toward the window's.
+            // p's own colour of the bin, shrunk toward the ring's, and the ring's toward
+            // the window's.
             let own_i = [0, 1, 2].map(|ch| own[(IRRADIANCE + ch) * BINS + k]);
-            let colour = [0, 1, 2].map(|ch| own_i[ch] + COLOUR_PRIOR * irradiance[ch] / n);
+            let ring_share = OWN_COLOUR_PRIOR / (ring[N * BINS + k][lane] + RING_COLOUR_PRIOR);
+            let colour = [0, 1, 2].map(|ch| {
+                let ring_i = ring[(IRRADIANCE + ch) * BINS + k][lane];
+                own_i[ch] + ring_share * (ring_i + RING_COLOUR_PRIOR * irradiance[ch] / n)
+            });
             let (l_colour, l) = (luminance(colour), luminance(irradiance));
             if l_colour > 0.0 {
                 irradiance = colour.map(|c| l * c / l_colour);
