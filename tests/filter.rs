@@ -326,6 +326,68 @@ fn a_colour_edge_the_luminance_cannot_see_stays_in_place() {
     );
 }
 
+/// `bars`' pixel (206, 149), 256 spp, in the layer of direct light, by its clusters: in a
+/// line two pixels wide the samples of two lights (luminance 1.0 and 1.8) made one
+/// cluster, which the bins spread up to 2.5, and the third light (3.3) is in shadow; the
+/// pixels on either side have a cluster per light. Their counts differ from the line's
+/// in the third light's bin by some 40 samples, which the sum over the bins, taken over
+/// its degrees of freedom, weighed at a few hundredths each, and a window holds a hundred
+/// such: the line took the third light's light into its shadow (+3.9 % on its path-traced
+/// value). One bin's difference now counts on its own in that layer: the line must stay
+/// within 2 % of its own path-traced value (measured: +0.00 %), and the lit sides within
+/// 1 % of theirs.
+#[test]
+fn one_bins_difference_keeps_a_thin_shadow_of_one_light_dark() {
+    let (w, h) = (32u32, 16u32);
+    let in_line = |x: u32| x == 15 || x == 16;
+    let cluster = |n: u32, mean: f32, min: f32, max: f32| {
+        let i = [mean * n as f32; 3];
+        let r = i.map(|v| v * 0.8 / std::f32::consts::PI);
+        ClusterStatistics::from_parts(r, i, min, max, n, false).unwrap()
+    };
+    let black =
+        |n: u32| ClusterStatistics::from_parts([0.0; 3], [0.0; 3], 0.0, 0.0, n, false).unwrap();
+    let line = [
+        black(163),
+        cluster(3, 0.12, 0.117, 0.132),
+        cluster(90, 1.486, 0.756, 3.31),
+    ];
+    let side = [
+        black(123),
+        cluster(3, 0.11, 0.074, 0.146),
+        cluster(48, 0.974, 0.656, 1.249),
+        cluster(35, 1.727, 1.623, 1.858),
+        cluster(47, 3.324, 3.282, 3.36),
+    ];
+    let mut header = CaptureHeader::with_paper_defaults(w, h);
+    header.layers.truncate(1);
+    header.samples_per_pixel = 256;
+    let mut b = CaptureBuilder::new(header);
+    for y in 0..h {
+        for x in 0..w {
+            let p = (y * w + x) as usize;
+            let clusters: &[ClusterStatistics] = if in_line(x) { &line } else { &side };
+            b.set_clusters(0, p, clusters);
+            b.texture[p] = [0.8; 3];
+            b.radiance[p] =
+                [0, 1, 2].map(|ch| clusters.iter().map(|c| c.radiance[ch]).sum::<f32>() / 256.0);
+            b.sample_count[p] = 256;
+            b.depth[p] = 1.0;
+            b.normal[p] = [0.0, 0.0, 1.0];
+        }
+    }
+    let c = Capture::from_data(&b.build().unwrap()).unwrap();
+    let image = filter(&c, Method::Poisson, &FilterParams::paper()).unwrap();
+    let error = |x: u32| {
+        let p = (8 * w + x) as usize;
+        lum(image[p]) / lum(c.radiance()[p]) - 1.0
+    };
+    let (line, lit) = ((error(15) + error(16)) / 2.0, (error(10) + error(21)) / 2.0);
+    eprintln!("the line's light off by {line:+.4}, the lit sides' by {lit:+.4}");
+    assert!(line.abs() < 0.02, "the thin shadow: {line:+.4}");
+    assert!(lit.abs() < 0.01, "the lit sides: {lit:+.4}");
+}
+
 /// A penumbra: the share of lit samples ramps from 0 to 1 across 64 pixels, so every
 /// window holds several proportions. The consistent mixing's error falls as the sample
 /// count grows (the paper's rises: each band's effective window shrinks with n).

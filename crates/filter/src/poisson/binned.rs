@@ -21,7 +21,8 @@
 //!   / 3 per sample); the patches' counts Ñ = N + w·N_ring with w = [`RING_SAMPLES`] /
 //!   N_p (at most 1). Degrees of freedom as p's bands and gaps would count them (in
 //!   `filter_group`), ν_patch that count less 1 (at least 1) and ν_pix that count plus
-//!   [`PIXEL_DOF_EXTRA`].
+//!   [`PIXEL_DOF_EXTRA`]. In the layer of direct light the exponent also takes half of
+//!   what the largest one bin's term of χ²_pix exceeds [`ONE_BIN_TOLERANCE`] by.
 //! - Per bin the window's sums S = Σ_c ω_c · (N, Σ Î, lum Σ R̂, lum Σ Î·T).
 //! - L_p = (Σ R̂_p + T̃_p · Σ_k f_k · S_Î,k) / (N_p + Σ_k S_N,k) (Eqn. 13 summed over
 //!   bins, as the consistent mixing sums its slots), f_k p's own f̂_s in bin k where p
@@ -95,6 +96,16 @@ const MEAN_TOLERANCE_OF_LIGHT: f32 = 0.01;
 /// 0.94, 0.94; `bars` 2 spp 1.01, 0.81, 0.77, 0.75; `spheres` 16 spp 1.07, 1.04, 1.02,
 /// 1.00; `bars` 256 spp 1.01 at each (docs/filter.md, "The binned mixing").
 const PIXEL_DOF_EXTRA: f32 = 2.0;
+
+/// In the layer of direct light, a single bin's term of the pixels' test beyond this
+/// adds half its excess to the exponent: a 2σ difference in one bin's counts (or means)
+/// is evidence of another light however many bins agree, which the sum over bins, taken
+/// over 2(ν + 2), dilutes. Along `bars`' hard shadows a neighbour with 45 samples of a
+/// light in a bin where p has 10 kept a weight of 0.02–0.05, and a window holds a
+/// hundred such (docs/filter.md, "One bin's difference in the direct light"). Only
+/// there: the same test in the layer of one bounce gave `cornell` 256 spp 1.014 × its
+/// relMSE, in the layer of longer paths 1.069 ×.
+const ONE_BIN_TOLERANCE: f32 = 4.0;
 
 /// The colour of p's samples in a bin where it has some: their own Î, shrunk toward
 /// the ring's colour (below) by a prior worth this many samples. Luminance bins do not
@@ -453,9 +464,17 @@ fn filter_piece_with<L: LaneBits>(
                 let xg = x0 + group * GROUP;
                 let at = ((y - y0) * groups + group) * window * GROUP;
                 let geometry = &s.geometry[at..at + window * GROUP];
-                let values = filter_group::<L>(context, layer, &s.grid, (xg, y), x1, geometry, {
-                    (&mut s.omega, &mut s.ring, &mut s.weighed, &mut s.columns)
-                });
+                let scratch = (&mut s.omega, &mut s.ring, &mut s.weighed, &mut s.columns);
+                let at_group = (xg, y);
+                let values = if layer.direct {
+                    filter_group::<L, true>(
+                        context, layer, &s.grid, at_group, x1, geometry, scratch,
+                    )
+                } else {
+                    filter_group::<L, false>(
+                        context, layer, &s.grid, at_group, x1, geometry, scratch,
+                    )
+                };
                 for (lane, v) in values.iter().enumerate().take(x1 - xg) {
                     let t = (y - y0) * (x1 - x0) + xg + lane - x0;
                     for ch in 0..3 {
@@ -762,7 +781,7 @@ fn gaps_met<L: LaneBits>(gaps: L, terms: L) -> L {
 /// from the piece's histograms `g` (`geometry`: their windows', one per lane per
 /// offset). A target with nothing usable in its window gets its path-traced value.
 #[inline(always)]
-fn filter_group<L: LaneBits>(
+fn filter_group<L: LaneBits, const DIRECT: bool>(
     context: &Context,
     layer: &Layer,
     g: &Grid,
@@ -889,6 +908,9 @@ fn filter_group<L: LaneBits>(
     let (two, infinity) = (L::splat(2.0), L::splat(f32::INFINITY));
     let pixel_dof_extra = L::splat(PIXEL_DOF_EXTRA);
     let tiny = L::splat(f32::MIN_POSITIVE);
+    // In the layer of direct light only (`DIRECT`, compiled apart: in the others it
+    // would cost the filter 3 % for nothing).
+    let (one_bin, half_excess) = (L::splat(ONE_BIN_TOLERANCE), L::splat(0.5));
     // Only the offsets in `weighed` are read, each written first.
     omega.resize(side * side * GROUP, 0.0);
     weighed.clear();
@@ -919,7 +941,10 @@ fn filter_group<L: LaneBits>(
             }
             // χ² of the pixels' test and of the patches' test, summed bin by bin.
             let (mut pixel, mut patch) = (zero, zero);
+            // The largest one bin's term of the pixels' test.
+            let mut largest = zero;
             for &(k, p_has, at_n, at_lum, at_ring) in at_bin {
+                let before = pixel;
                 let (a, b) = (own_n[k], load::<L>(&g.values, base_c + at_n));
                 let sum = a.add(b);
                 let counted = sum.gt(zero);
@@ -945,6 +970,9 @@ fn filter_group<L: LaneBits>(
                     let t2 = own_mean_test[k].mul(e).mul(e).mul(inverse);
                     pixel = pixel.add(t2.sub(slack).max(zero).and(shared));
                 }
+                if DIRECT {
+                    largest = largest.max(pixel.sub(before));
+                }
                 if patches {
                     let ring_b = load::<L>(&g.values, base_c + at_ring);
                     let var = patch_var[k].add(b).add(ring2.mul(ring_b));
@@ -969,6 +997,11 @@ fn filter_group<L: LaneBits>(
             let pixel_dof = two.mul(popcount(pixel_terms).add(pixel_dof_extra));
             let patch_dof = two.mul(popcount(patch_terms).sub(one).max(one));
             let e = pixel.div(pixel_dof).max(patch.div(patch_dof));
+            let e = if DIRECT {
+                e.add(largest.sub(one_bin).max(zero).mul(half_excess))
+            } else {
+                e
+            };
             let e = weighable.select(e_g.add(e), infinity);
             e.store_at(&mut omega[o * GROUP..]);
             weighed.push((o, base_c));

@@ -30,6 +30,8 @@ pub(super) struct Layer<'a> {
     /// T per pixel as the window's light is multiplied by it (Eqn. 13):
     /// [`pooled_texture`].
     pub pooled_texture: Vec<[f32; 3]>,
+    /// Whether the layer holds direct light alone (its paths end at their first vertex).
+    pub direct: bool,
 }
 
 impl<'a> Layer<'a> {
@@ -41,6 +43,7 @@ impl<'a> Layer<'a> {
             keep_shares: capture.keep_shares(),
             texture: capture.texture_of_layer(layer),
             pooled_texture: pooled_texture(capture, layer, neighbours, window_px),
+            direct: capture.header().layers[layer].last_vertex == Some(1),
         }
     }
 }
