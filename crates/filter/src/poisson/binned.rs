@@ -752,6 +752,24 @@ fn load<L: LaneBits>(values: &[f32], at: usize) -> L {
     }
 }
 
+/// Adds to `rows` the ω-weighed values of bin `k` of the window pixels at `offsets`
+/// (window offset, where its values lie in the grid), each row in its own register.
+#[inline(always)]
+fn add_weighed<L: LaneBits>(
+    rows: &mut [L; SUMMED],
+    offsets: &[(usize, usize)],
+    omega: &[f32],
+    g: &Grid,
+    k: usize,
+) {
+    for &(o, base_c) in offsets {
+        let weight = L::load_at(&omega[o * GROUP..]);
+        for (row, sum) in rows.iter_mut().enumerate() {
+            *sum = sum.add(weight.mul(load::<L>(&g.values, g.value(base_c, row, k))));
+        }
+    }
+}
+
 /// The number of bits set in each lane's bits, as a float.
 #[inline(always)]
 fn popcount<L: LaneBits>(x: L) -> L {
@@ -1047,21 +1065,11 @@ fn filter_group<L: LaneBits, const DIRECT: bool>(
     ring_sums.resize(RING_ROWS * BINS, [0.0; GROUP]);
     for &k in bins {
         let mut rows = [zero; SUMMED];
-        for &(o, base_c) in ring {
-            let weight = L::load_at(&omega[o * GROUP..]);
-            for (row, sum) in rows.iter_mut().enumerate() {
-                *sum = sum.add(weight.mul(load::<L>(&g.values, g.value(base_c, row, k))));
-            }
-        }
+        add_weighed(&mut rows, ring, omega, g, k);
         for (row, sum) in rows.iter().enumerate().take(RING_ROWS) {
             sum.store_at(&mut ring_sums[row * BINS + k]);
         }
-        for &(o, base_c) in weighed.iter() {
-            let weight = L::load_at(&omega[o * GROUP..]);
-            for (row, sum) in rows.iter_mut().enumerate() {
-                *sum = sum.add(weight.mul(load::<L>(&g.values, g.value(base_c, row, k))));
-            }
-        }
+        add_weighed(&mut rows, weighed, omega, g, k);
         for (row, sum) in rows.into_iter().enumerate() {
             sum.store_at(&mut sums[row * BINS + k]);
         }
